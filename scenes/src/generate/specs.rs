@@ -1,0 +1,176 @@
+//! ProcTHOR-10K room specs (SCENES.md §1.2): trees of Meta and Leaf nodes with area ratios.
+
+use crate::model::RoomType;
+
+/// A node of a room-spec tree.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SpecNode {
+    /// A group of rooms that must connect among themselves.
+    Meta {
+        /// Area ratio among its siblings.
+        ratio: f32,
+        /// The group's members.
+        children: Vec<SpecNode>,
+    },
+    /// One room.
+    Leaf {
+        /// Room type.
+        room: RoomType,
+        /// Area ratio among its siblings.
+        ratio: f32,
+        /// Its doors are made last, so it usually has one (bathrooms).
+        avoid_doors_from_meta: bool,
+    },
+}
+
+impl SpecNode {
+    /// Area ratio among siblings.
+    pub fn ratio(&self) -> f32 {
+        match self {
+            SpecNode::Meta { ratio, .. } | SpecNode::Leaf { ratio, .. } => *ratio,
+        }
+    }
+
+    /// Number of leaves below (itself for a leaf).
+    pub fn leaf_count(&self) -> usize {
+        match self {
+            SpecNode::Meta { children, .. } => children.iter().map(SpecNode::leaf_count).sum(),
+            SpecNode::Leaf { .. } => 1,
+        }
+    }
+}
+
+/// A named room spec with its sampling weight and optional grid dimensions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RoomSpec {
+    /// ProcTHOR's spec id.
+    pub name: &'static str,
+    /// Relative sampling weight.
+    pub weight: f32,
+    /// Top-level siblings.
+    pub root: Vec<SpecNode>,
+    /// Interior grid size ranges `((x_min, x_max), (z_min, z_max))` in cells, when fixed.
+    pub dims: Option<((u32, u32), (u32, u32))>,
+}
+
+impl RoomSpec {
+    /// Number of rooms.
+    pub fn leaf_count(&self) -> usize {
+        self.root.iter().map(SpecNode::leaf_count).sum()
+    }
+}
+
+fn leaf(room: RoomType, ratio: f32) -> SpecNode {
+    SpecNode::Leaf { room, ratio, avoid_doors_from_meta: room == RoomType::Bathroom }
+}
+
+fn meta(ratio: f32, children: Vec<SpecNode>) -> SpecNode {
+    SpecNode::Meta { ratio, children }
+}
+
+/// The sampler's specs; the four single-room ones only with `include_single_room`.
+pub fn room_specs(include_single_room: bool) -> Vec<RoomSpec> {
+    use RoomType::{Bathroom as Ba, Bedroom as Be, Kitchen as K, LivingRoom as L};
+    let spec = |name, weight, root, dims| RoomSpec { name, weight, root, dims };
+    let be_ba = || meta(1.0, vec![leaf(Be, 2.0), leaf(Ba, 1.0)]);
+    let mut specs = vec![
+        spec(
+            "8-room-3-bed",
+            1.0,
+            vec![
+                meta(4.0, vec![meta(2.0, vec![leaf(K, 3.0), leaf(L, 3.0)]), meta(1.0, vec![leaf(L, 2.0), leaf(Ba, 1.0)])]),
+                leaf(Be, 1.0),
+                leaf(Be, 1.0),
+                meta(2.0, vec![leaf(Be, 1.0), leaf(Ba, 1.0)]),
+            ],
+            Some(((13, 16), (5, 8))),
+        ),
+        spec(
+            "7-room-3-bed",
+            1.0,
+            vec![
+                meta(3.0, vec![meta(2.0, vec![leaf(K, 3.0), leaf(L, 3.0)]), meta(1.0, vec![leaf(L, 2.0), leaf(Ba, 1.0)])]),
+                meta(2.0, vec![leaf(Be, 2.0), leaf(Be, 2.0), leaf(Be, 2.0)]),
+            ],
+            None,
+        ),
+        spec(
+            "12-room-3-bed",
+            1.0,
+            vec![
+                meta(1.0, vec![meta(1.0, vec![leaf(K, 3.0), leaf(L, 3.0)]), meta(1.0, vec![leaf(L, 1.0), leaf(L, 1.0)])]),
+                meta(1.0, vec![be_ba(), be_ba(), be_ba()]),
+            ],
+            None,
+        ),
+        spec(
+            "12-room",
+            1.0,
+            vec![
+                meta(2.0, vec![meta(1.0, vec![leaf(K, 3.0), leaf(L, 3.0)]), be_ba()]),
+                meta(3.0, vec![be_ba(), be_ba(), be_ba()]),
+            ],
+            None,
+        ),
+        spec(
+            "4-room",
+            5.0,
+            vec![meta(2.0, vec![leaf(Be, 2.0), leaf(Ba, 1.0)]), meta(2.0, vec![leaf(K, 3.0), leaf(L, 2.0)])],
+            None,
+        ),
+        spec(
+            "2-bed-1-bath",
+            1.0,
+            vec![meta(2.0, vec![leaf(K, 3.0), leaf(Ba, 2.0), leaf(L, 3.0)]), leaf(Be, 1.0), leaf(Be, 1.0)],
+            None,
+        ),
+        spec(
+            "5-room",
+            1.0,
+            vec![
+                meta(2.0, vec![leaf(Be, 2.0), leaf(Ba, 1.0)]),
+                leaf(Be, 2.0),
+                meta(2.0, vec![leaf(K, 3.0), leaf(L, 2.0)]),
+            ],
+            None,
+        ),
+        spec(
+            "2-bed-2-bath",
+            1.0,
+            vec![
+                meta(2.0, vec![leaf(Be, 2.0), leaf(Ba, 1.0)]),
+                meta(2.0, vec![leaf(Be, 2.0), leaf(Ba, 1.0)]),
+                meta(2.0, vec![leaf(K, 3.0), leaf(L, 2.0)]),
+            ],
+            None,
+        ),
+        spec("bedroom-bathroom", 2.0, vec![leaf(Be, 2.0), leaf(Ba, 1.0)], None),
+        spec("kitchen-living-bedroom", 1.0, vec![meta(2.0, vec![leaf(K, 3.0), leaf(L, 2.0)]), leaf(Be, 1.0)], None),
+        spec("kitchen-living-bedroom-b", 1.0, vec![meta(2.0, vec![leaf(K, 1.0), leaf(L, 1.0)]), leaf(Be, 1.0)], None),
+        spec("kitchen-living", 2.0, vec![leaf(K, 1.0), leaf(L, 1.0)], None),
+    ];
+    if include_single_room {
+        for (name, room) in [("kitchen", K), ("living-room", L), ("bedroom", Be), ("bathroom", Ba)] {
+            specs.push(spec(name, 1.0, vec![leaf(room, 1.0)], None));
+        }
+    }
+    specs
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weights_and_room_counts_match_the_spec_table() {
+        let specs = room_specs(false);
+        let total: f32 = specs.iter().map(|s| s.weight).sum();
+        assert_eq!(total, 18.0);
+        let rooms = |name: &str| specs.iter().find(|s| s.name == name).unwrap().leaf_count();
+        assert_eq!(rooms("12-room"), 10);
+        assert_eq!(rooms("12-room-3-bed"), 10);
+        assert_eq!(rooms("8-room-3-bed"), 8);
+        assert_eq!(rooms("4-room"), 4);
+        assert_eq!(room_specs(true).len(), specs.len() + 4);
+    }
+}

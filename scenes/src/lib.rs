@@ -1,0 +1,25 @@
+//! ferret_scenes — the static world of ferret: the scene model and its RON files, procedural
+//! houses, and the geometry the simulator needs (ray casts, colliders, navigability).
+//!
+//! Frame everywhere: right-handed, metres, +Y up, −Z forward (Habitat's).
+
+pub mod assets;
+pub mod colliders;
+pub mod furniture;
+pub mod generate;
+pub mod geometry;
+pub mod io;
+pub mod model;
+pub mod navgrid;
+pub mod raycast;
+pub mod render;
+pub mod solid;
+pub mod validate;
+pub mod viewpoints;
+
+pub use generate::{GeneratedHouse, HouseConfig, generate_house};
+pub use geometry::SceneGeometry;
+pub use io::{SceneError, load_scene, parse_scene, save_scene, scene_to_ron};
+pub use model::{Category, InstanceId, ObjectInstance, Obb, Room, RoomType, Scene, Wall};
+pub use navgrid::{AgentBody, NavGrid};
+pub use raycast::{RayCaster, RayHit};

@@ -1,0 +1,161 @@
+//! Ray casts against a scene's solid boxes through a parry3d BVH.
+//!
+//! Built once per scene and shared across episodes behind an `Arc`.
+
+use glam::Vec3;
+use parry3d::bounding_volume::Aabb;
+use parry3d::partitioning::{Bvh, BvhBuildStrategy};
+use parry3d::query::{Ray, RayCast};
+
+use crate::model::InstanceId;
+use crate::solid::{SolidBox, Surface};
+
+/// The first surface a ray meets.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RayHit {
+    /// Distance along the (unit) ray direction (m).
+    pub distance_m: f32,
+    /// Outward unit normal of the surface hit (world frame).
+    pub normal: Vec3,
+    /// Instance id of the surface hit.
+    pub instance: InstanceId,
+    /// What the surface is.
+    pub surface: Surface,
+}
+
+/// A solid box prepared for casting: world centre, half extents, cos/sin of its yaw.
+#[derive(Clone, Copy, Debug)]
+struct Prim {
+    centre: Vec3,
+    local: Aabb,
+    cos: f32,
+    sin: f32,
+    id: InstanceId,
+    surface: Surface,
+}
+
+impl Prim {
+    /// The ray in the box's own frame (inverse yaw about +Y).
+    fn local_ray(&self, origin: Vec3, dir: Vec3) -> Ray {
+        let d = origin - self.centre;
+        let rot = |v: Vec3| Vec3::new(self.cos * v.x - self.sin * v.z, v.y, self.sin * v.x + self.cos * v.z);
+        Ray::new(rot(d), rot(dir))
+    }
+
+    fn normal_to_world(&self, n: Vec3) -> Vec3 {
+        Vec3::new(self.cos * n.x + self.sin * n.z, n.y, -self.sin * n.x + self.cos * n.z)
+    }
+}
+
+/// A ray-cast acceleration structure over a scene's solid boxes.
+pub struct RayCaster {
+    bvh: Bvh,
+    prims: Vec<Prim>,
+}
+
+impl RayCaster {
+    /// Builds the BVH over the boxes (world frame).
+    pub fn new(boxes: &[SolidBox]) -> RayCaster {
+        let prims: Vec<Prim> = boxes
+            .iter()
+            .map(|b| {
+                let (sin, cos) = b.obb.yaw.sin_cos();
+                Prim {
+                    centre: b.obb.centre,
+                    local: Aabb::new(-b.obb.half_extents, b.obb.half_extents),
+                    cos,
+                    sin,
+                    id: b.id,
+                    surface: b.surface,
+                }
+            })
+            .collect();
+        let leaves: Vec<Aabb> = boxes
+            .iter()
+            .map(|b| {
+                let (lo, hi) = b.obb.aabb();
+                Aabb::new(lo, hi)
+            })
+            .collect();
+        RayCaster { bvh: Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves), prims }
+    }
+
+    /// Number of boxes in the structure.
+    pub fn len(&self) -> usize {
+        self.prims.len()
+    }
+
+    /// Whether the structure holds no box.
+    pub fn is_empty(&self) -> bool {
+        self.prims.is_empty()
+    }
+
+    /// Distance to the first hit along a unit direction, within `max_m` (m).
+    pub fn cast_distance(&self, origin: Vec3, dir: Vec3, max_m: f32) -> Option<(u32, f32)> {
+        let ray = Ray::new(origin, dir);
+        self.bvh.cast_ray(&ray, max_m, |leaf, best| {
+            let p = &self.prims[leaf as usize];
+            p.local.cast_local_ray(&p.local_ray(origin, dir), best, true)
+        })
+    }
+
+    /// The first surface hit from `origin` along the unit direction `dir`, within `max_m` (m).
+    pub fn cast_ray(&self, origin: Vec3, dir: Vec3, max_m: f32) -> Option<RayHit> {
+        let (leaf, toi) = self.cast_distance(origin, dir, max_m)?;
+        let p = &self.prims[leaf as usize];
+        // The winner is cast once more for its normal; the BVH closure only reports distances.
+        let hit = p.local.cast_local_ray_and_get_normal(&p.local_ray(origin, dir), toi + 1e-4, true);
+        let normal = hit.map_or(-dir, |h| p.normal_to_world(h.normal));
+        Some(RayHit { distance_m: toi, normal, instance: p.id, surface: p.surface })
+    }
+
+    /// Whether the segment `a → b` is free of surfaces other than `target` (line of sight).
+    pub fn sees(&self, a: Vec3, b: Vec3, target: InstanceId) -> bool {
+        let d = b - a;
+        let len = d.length();
+        if len < 1e-6 {
+            return true;
+        }
+        match self.cast_ray(a, d / len, len - 1e-3) {
+            None => true,
+            Some(hit) => hit.instance == target,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Obb;
+
+    fn wall(id: u32, centre: Vec3, h: Vec3, yaw: f32) -> SolidBox {
+        SolidBox { obb: Obb { centre, half_extents: h, yaw }, id: InstanceId(id), surface: Surface::Wall }
+    }
+
+    #[test]
+    fn hits_nearest_box_with_normal_and_id() {
+        let boxes = [
+            wall(1, Vec3::new(0.0, 1.0, -3.0), Vec3::new(2.0, 1.0, 0.05), 0.0),
+            wall(2, Vec3::new(0.0, 1.0, -5.0), Vec3::new(2.0, 1.0, 0.05), 0.0),
+        ];
+        let rc = RayCaster::new(&boxes);
+        let hit = rc.cast_ray(Vec3::new(0.0, 1.0, 0.0), Vec3::NEG_Z, 10.0).unwrap();
+        assert!((hit.distance_m - 2.95).abs() < 1e-5, "{hit:?}");
+        assert_eq!(hit.instance, InstanceId(1));
+        assert!((hit.normal - Vec3::Z).length() < 1e-5);
+        assert!(rc.cast_ray(Vec3::new(0.0, 1.0, 0.0), Vec3::Z, 10.0).is_none());
+    }
+
+    #[test]
+    fn yawed_box_is_hit_where_it_stands() {
+        // A 2 m × 0.1 m slab turned 45°: its centre line is z = −x, its front face z = −x + 0.05·√2,
+        // so a ray along −Z from (0.5, 5) meets it at z = −0.5 + 0.05·√2.
+        let b = wall(3, Vec3::ZERO, Vec3::new(1.0, 1.0, 0.05), std::f32::consts::FRAC_PI_4);
+        let rc = RayCaster::new(&[b]);
+        let hit = rc.cast_ray(Vec3::new(0.5, 0.0, 5.0), Vec3::NEG_Z, 10.0).unwrap();
+        let expected = 5.0 + 0.5 - 0.05 * std::f32::consts::SQRT_2;
+        assert!((hit.distance_m - expected).abs() < 1e-4, "{} vs {expected}", hit.distance_m);
+        let n = hit.normal;
+        assert!((n.x - n.z).abs() < 1e-4 && n.z > 0.0, "{n}");
+    }
+}

@@ -1,0 +1,170 @@
+//! Rules a scene must keep: the model's own (ids, storeys, shapes) and, for houses, that an
+//! agent can reach every room and see every goal object from a reachable view point.
+
+use std::collections::HashSet;
+
+use crate::geometry::SceneGeometry;
+use crate::model::{Frame, InstanceId, Scene, polygon_area, polygon_contains};
+use crate::viewpoints::{ViewPointSettings, view_points};
+
+/// A broken rule of the scene model, naming the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {message}")]
+pub struct SceneProblem {
+    /// Path of the offending field, e.g. `walls[3].openings[0].width`.
+    pub field: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+fn problem(field: impl Into<String>, message: impl Into<String>) -> SceneProblem {
+    SceneProblem { field: field.into(), message: message.into() }
+}
+
+/// Checks the model's rules: frame, storeys, polygons, walls, openings, unique ids.
+pub fn check_model(scene: &Scene) -> Result<(), SceneProblem> {
+    if scene.frame != Frame::default() {
+        return Err(problem("frame", "only Y-up, −Z-forward metres is supported; convert on import"));
+    }
+    if scene.storeys.is_empty() {
+        return Err(problem("storeys", "a scene needs at least one storey"));
+    }
+    for (i, s) in scene.storeys.iter().enumerate() {
+        if !(s.ceiling_height > 0.0) || !s.floor_height.is_finite() {
+            return Err(problem(format!("storeys[{i}]"), "ceiling_height must be > 0 and floor_height finite"));
+        }
+    }
+    let storeys = scene.storeys.len() as u32;
+    let mut ids = HashSet::new();
+    let mut claim = |id: InstanceId, field: String| {
+        if id == InstanceId::NONE {
+            return Err(problem(field, "id 0 is reserved for \"no surface\""));
+        }
+        if !ids.insert(id) {
+            return Err(problem(field, format!("id {} is used twice", id.0)));
+        }
+        Ok(())
+    };
+    for (i, r) in scene.rooms.iter().enumerate() {
+        let f = format!("rooms[{i}]");
+        claim(r.id, format!("{f}.id"))?;
+        if r.storey >= storeys {
+            return Err(problem(format!("{f}.storey"), format!("storey {} does not exist", r.storey)));
+        }
+        if r.polygon.len() < 4 {
+            return Err(problem(format!("{f}.polygon"), "needs at least 4 corners"));
+        }
+        let n = r.polygon.len();
+        for k in 0..n {
+            let d = r.polygon[(k + 1) % n] - r.polygon[k];
+            if d.x.abs() > 1e-4 && d.y.abs() > 1e-4 {
+                return Err(problem(format!("{f}.polygon[{k}]"), "edges must be axis-aligned"));
+            }
+        }
+        if polygon_area(&r.polygon) < 1e-3 {
+            return Err(problem(format!("{f}.polygon"), "has no area"));
+        }
+    }
+    for (i, w) in scene.walls.iter().enumerate() {
+        let f = format!("walls[{i}]");
+        claim(w.id, format!("{f}.id"))?;
+        if w.storey >= storeys {
+            return Err(problem(format!("{f}.storey"), format!("storey {} does not exist", w.storey)));
+        }
+        if !(w.height > 0.0 && w.thickness > 0.0) {
+            return Err(problem(f, "height and thickness must be > 0"));
+        }
+        let len = w.length_m();
+        for (k, o) in w.openings.iter().enumerate() {
+            let of = format!("{f}.openings[{k}]");
+            if o.offset < -1e-3 || o.width <= 0.0 || o.offset + o.width > len + 1e-3 {
+                return Err(problem(format!("{of}.width"), format!("does not fit in the {len:.2} m wall")));
+            }
+            if o.sill < 0.0 || o.height <= 0.0 || o.sill + o.height > w.height + 1e-3 {
+                return Err(problem(format!("{of}.height"), "must lie between the floor and the wall's top"));
+            }
+        }
+    }
+    for (i, o) in scene.objects.iter().enumerate() {
+        let f = format!("objects[{i}]");
+        claim(o.id, format!("{f}.id"))?;
+        if !o.bounds.half_extents.cmpgt(glam::Vec3::ZERO).all() || !o.bounds.centre.is_finite() {
+            return Err(problem(format!("{f}.bounds"), "half_extents must be > 0 and centre finite"));
+        }
+        if let Some(room) = o.room
+            && scene.room(room).is_none()
+        {
+            return Err(problem(format!("{f}.room"), format!("room {} does not exist", room.0)));
+        }
+        for (k, p) in o.parts.iter().enumerate() {
+            if !p.half_extents.cmpgt(glam::Vec3::ZERO).all() {
+                return Err(problem(format!("{f}.parts[{k}].half_extents"), "must be > 0"));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Why a generated house was rejected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ValidationFailure {
+    /// The floor plan or its doors could not be built.
+    #[error("floor plan could not be built or connected")]
+    FloorPlan,
+    /// The house has no instance of any goal category.
+    #[error("no goal-category object")]
+    NoGoal,
+    /// A room has under 1 m² navigable in the largest component.
+    #[error("room {room} ({room_type}) has {area_m2:.2} m² reachable, needs 1 m²")]
+    RoomUnreachable {
+        /// Room id.
+        room: u32,
+        /// Room type name.
+        room_type: &'static str,
+        /// Reachable navigable area (m²).
+        area_m2: f32,
+    },
+    /// A goal-category object has no view point in the largest component.
+    #[error("{object} has no reachable view point")]
+    GoalUnreachable {
+        /// Object name, e.g. `chair_31`.
+        object: String,
+    },
+}
+
+/// Minimum reachable navigable area per room (m²), SCENES.md §1.1 step 4.
+pub const MIN_ROOM_REACHABLE_M2: f32 = 1.0;
+
+/// Checks a house: rooms reachable, every goal object seen from a reachable view point.
+pub fn validate_house(scene: &Scene, geometry: &SceneGeometry) -> Result<(), ValidationFailure> {
+    let nav = &geometry.nav;
+    let goals: Vec<_> = scene.objects.iter().filter(|o| o.category.goal_id().is_some()).collect();
+    if goals.is_empty() {
+        return Err(ValidationFailure::NoGoal);
+    }
+    let cell_area = nav.cell_m * nav.cell_m;
+    let mut reachable = vec![0.0_f32; scene.rooms.len()];
+    for j in 0..nav.depth {
+        for i in 0..nav.width {
+            if nav.component[nav.index(i, j)] != 1 {
+                continue;
+            }
+            let c = nav.cell_centre_xz(i, j);
+            if let Some(k) = scene.rooms.iter().position(|r| polygon_contains(&r.polygon, c)) {
+                reachable[k] += cell_area;
+            }
+        }
+    }
+    for (room, &area) in scene.rooms.iter().zip(&reachable) {
+        if area < MIN_ROOM_REACHABLE_M2 {
+            return Err(ValidationFailure::RoomUnreachable { room: room.id.0, room_type: room.room_type.name(), area_m2: area });
+        }
+    }
+    let settings = ViewPointSettings::default();
+    for o in goals {
+        if view_points(o, nav, &geometry.rays, &settings, Some(1), true).is_empty() {
+            return Err(ValidationFailure::GoalUnreachable { object: o.name() });
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,196 @@
+//! View points of an object instance (TASK.md §2.2): navigable lattice points within 1.0 m
+//! of its box from which the agent's camera sees it at pitch −30°, 0° or +30°.
+
+use glam::{Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::furniture::standard_parts;
+use crate::model::{ObjectInstance, Part};
+use crate::navgrid::NavGrid;
+use crate::raycast::RayCaster;
+
+/// Camera and lattice settings of the view-point test.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct ViewPointSettings {
+    /// Candidate lattice spacing on the floor plane (m); the reference uses 0.1.
+    pub lattice_m: f32,
+    /// Maximum 3-D distance from the candidate (at the object's centre height) to its box (m).
+    pub max_distance_m: f32,
+    /// Camera height above the floor (m).
+    pub camera_height_m: f32,
+    /// Horizontal field of view (degrees).
+    pub hfov_deg: f32,
+    /// Image aspect, height over width (480/640 for Habitat's camera).
+    pub aspect: f32,
+    /// Camera pitches tried (degrees, positive up).
+    pub pitches_deg: [f32; 3],
+    /// Sample points on the object's surface.
+    pub samples: usize,
+}
+
+impl Default for ViewPointSettings {
+    fn default() -> Self {
+        ViewPointSettings {
+            lattice_m: 0.1,
+            max_distance_m: 1.0,
+            camera_height_m: 0.88,
+            hfov_deg: 79.0,
+            aspect: 480.0 / 640.0,
+            pitches_deg: [-30.0, 0.0, 30.0],
+            samples: 64,
+        }
+    }
+}
+
+/// A place from which the object is seen.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+pub struct ViewPoint {
+    /// Agent base point on the floor (world, m).
+    pub position: Vec3,
+    /// Agent yaw facing the object's centre (rad, Habitat convention).
+    pub yaw: f32,
+    /// Fraction of surface samples seen, summed over the three pitches (the reference's `iou`).
+    pub iou: f32,
+}
+
+/// Up to `n` points spread over the faces of the object's parts, area-weighted (world, m).
+pub fn surface_samples(object: &ObjectInstance, n: usize) -> Vec<Vec3> {
+    let standard;
+    let parts: &[Part] = if object.parts.is_empty() {
+        standard = standard_parts(object.category, object.bounds.half_extents);
+        &standard
+    } else {
+        &object.parts
+    };
+    // Faces as (part centre, face centre, u half-axis, v half-axis, area) in the object frame.
+    let mut faces = Vec::with_capacity(parts.len() * 6);
+    for p in parts {
+        let h = p.half_extents;
+        for axis in 0..3 {
+            let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+            for sign in [-1.0, 1.0] {
+                let mut c = p.centre;
+                c[axis] += sign * h[axis];
+                let mut du = Vec3::ZERO;
+                du[u] = h[u];
+                let mut dv = Vec3::ZERO;
+                dv[v] = h[v];
+                faces.push((p.centre, c, du, dv, 4.0 * h[u] * h[v]));
+            }
+        }
+    }
+    let total: f32 = faces.iter().map(|f| f.4).sum();
+    let mut out = Vec::with_capacity(n);
+    if total <= 0.0 {
+        return out;
+    }
+    // Each face gets samples in proportion to its area, on a stratified k × k pattern.
+    let mut carry = 0.0;
+    for (part_centre, c, du, dv, area) in faces {
+        carry += area / total * n as f32;
+        let count = carry.floor() as usize;
+        carry -= count as f32;
+        let k = (count as f32).sqrt().ceil().max(1.0) as usize;
+        for s in 0..count {
+            let (a, b) = ((s % k) as f32, (s / k) as f32);
+            let fu = (a + 0.5) / k as f32 * 2.0 - 1.0;
+            let fv = (b + 0.5) / k as f32 * 2.0 - 1.0;
+            // 1 mm inside the surface, so the ray's first hit is the object itself.
+            let local = c + du * fu * 0.999 + dv * fv * 0.999;
+            let inward = (part_centre - local).normalize_or_zero() * 1e-3;
+            out.push(object.bounds.local_to_world(local + inward));
+        }
+    }
+    out
+}
+
+/// Camera basis (right, up, forward) for Habitat yaw `yaw` and pitch `pitch` (rad).
+pub fn camera_basis(yaw: f32, pitch: f32) -> (Vec3, Vec3, Vec3) {
+    let (sy, cy) = yaw.sin_cos();
+    let (sp, cp) = pitch.sin_cos();
+    let forward = Vec3::new(-sy * cp, sp, -cy * cp);
+    let right = Vec3::new(cy, 0.0, -sy);
+    (right, right.cross(forward), forward)
+}
+
+/// Habitat yaw that faces from `from` towards `to` on the floor plane (rad).
+pub fn yaw_towards(from: Vec3, to: Vec3) -> f32 {
+    let d = to - from;
+    (-d.x).atan2(-d.z)
+}
+
+/// Fraction of `samples` visible from an agent standing at `base`, summed over the pitches.
+fn visibility(object: &ObjectInstance, samples: &[Vec3], base: Vec3, s: &ViewPointSettings, rays: &RayCaster) -> (f32, f32) {
+    let eye = base + Vec3::Y * s.camera_height_m;
+    let yaw = yaw_towards(eye, object.bounds.centre);
+    let tan_h = (0.5 * s.hfov_deg.to_radians()).tan();
+    let tan_v = tan_h * s.aspect;
+    let mut seen_any = vec![false; samples.len()];
+    let mut sum = 0.0;
+    for pitch in s.pitches_deg {
+        let (r, u, f) = camera_basis(yaw, pitch.to_radians());
+        let mut seen = 0;
+        for (k, &p) in samples.iter().enumerate() {
+            let d = p - eye;
+            let z = d.dot(f);
+            if z <= 1e-3 || d.dot(r).abs() > z * tan_h || d.dot(u).abs() > z * tan_v {
+                continue;
+            }
+            // A sample seen at another pitch has the same ray; only the frustum differs.
+            let visible = seen_any[k] || {
+                let len = d.length();
+                rays.cast_ray(eye, d / len, len + 0.01).is_some_and(|h| h.instance == object.id)
+            };
+            if visible {
+                seen_any[k] = true;
+                seen += 1;
+            }
+        }
+        sum += seen as f32 / samples.len().max(1) as f32;
+    }
+    (sum, yaw)
+}
+
+/// The object's view points; with `component = Some(c)` only those in navigable component `c`.
+/// With `first_only` the search stops at the first one found (a reachability check).
+pub fn view_points(
+    object: &ObjectInstance,
+    nav: &NavGrid,
+    rays: &RayCaster,
+    settings: &ViewPointSettings,
+    component: Option<u32>,
+    first_only: bool,
+) -> Vec<ViewPoint> {
+    let samples = surface_samples(object, settings.samples);
+    let (lo, hi) = object.bounds.aabb();
+    let grow = Vec2::splat(settings.max_distance_m);
+    let (lo, hi) = (Vec2::new(lo.x, lo.z) - grow, Vec2::new(hi.x, hi.z) + grow);
+    let step = settings.lattice_m;
+    // The lattice is anchored to world multiples of its spacing so neighbours share points.
+    let (i0, j0) = ((lo.x / step).ceil() as i64, (lo.y / step).ceil() as i64);
+    let (i1, j1) = ((hi.x / step).floor() as i64, (hi.y / step).floor() as i64);
+    let mut out = Vec::new();
+    for j in j0..=j1 {
+        for i in i0..=i1 {
+            let (x, z) = (i as f32 * step, j as f32 * step);
+            let at_centre_height = Vec3::new(x, object.bounds.centre.y, z);
+            if object.bounds.distance_to_point(at_centre_height) > settings.max_distance_m {
+                continue;
+            }
+            let Some((ci, cj)) = nav.cell_of(Vec3::new(x, 0.0, z)) else { continue };
+            let k = nav.index(ci, cj);
+            if !nav.navigable[k] || component.is_some_and(|c| nav.component[k] != c) {
+                continue;
+            }
+            let base = Vec3::new(x, nav.floor_y[k], z);
+            let (iou, yaw) = visibility(object, &samples, base, settings, rays);
+            if iou > 0.0 {
+                out.push(ViewPoint { position: base, yaw, iou });
+                if first_only {
+                    return out;
+                }
+            }
+        }
+    }
+    out
+}
