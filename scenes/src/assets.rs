@@ -7,9 +7,18 @@ use crate::model::Scene;
 
 /// Names and RON text of the hand-made scenes.
 pub const HAND_MADE: [(&str, &str); 3] = [
-    ("one_room_chair", include_str!("../assets/one_room_chair.ron")),
-    ("two_room_apartment", include_str!("../assets/two_room_apartment.ron")),
-    ("corridor_dead_ends", include_str!("../assets/corridor_dead_ends.ron")),
+    (
+        "one_room_chair",
+        include_str!("../assets/one_room_chair.ron"),
+    ),
+    (
+        "two_room_apartment",
+        include_str!("../assets/two_room_apartment.ron"),
+    ),
+    (
+        "corridor_dead_ends",
+        include_str!("../assets/corridor_dead_ends.ron"),
+    ),
 ];
 
 /// A hand-made scene by name (`one_room_chair`, `two_room_apartment`, `corridor_dead_ends`).

@@ -15,10 +15,15 @@ impl StaticColliders {
     /// One fixed collider per box; floor slabs are left out (the body stands on them).
     pub fn new(boxes: &[SolidBox]) -> StaticColliders {
         let mut world = PhysicsWorld::default();
-        for b in boxes.iter().filter(|b| !matches!(b.surface, Surface::Floor(_))) {
+        for b in boxes
+            .iter()
+            .filter(|b| !matches!(b.surface, Surface::Floor(_)))
+        {
             let h = b.obb.half_extents;
             let pose = Pose::from_parts(b.obb.centre, Rot3::from_rotation_y(b.obb.yaw));
-            let collider = ColliderBuilder::cuboid(h.x, h.y, h.z).position(pose).user_data(b.id.0 as u128);
+            let collider = ColliderBuilder::cuboid(h.x, h.y, h.z)
+                .position(pose)
+                .user_data(b.id.0 as u128);
             world.insert_collider(collider, None);
         }
         // One collision pass brings the broad-phase tree up to date for queries.
@@ -43,9 +48,15 @@ impl StaticColliders {
         let half = 0.5 * (height_m - 0.02);
         let shape = Cylinder::new(half, radius_m);
         let pose = Pose::from_translation(base + Vec3::Y * (0.02 + half));
-        let options = ShapeCastOptions { max_time_of_impact: 1.0, stop_at_penetration: true, ..Default::default() };
+        let options = ShapeCastOptions {
+            max_time_of_impact: 1.0,
+            stop_at_penetration: true,
+            ..Default::default()
+        };
         let query = self.world.query_pipeline();
-        query.cast_shape(&pose, motion, &shape, options).map_or(1.0, |(_, hit)| hit.time_of_impact)
+        query
+            .cast_shape(&pose, motion, &shape, options)
+            .map_or(1.0, |(_, hit)| hit.time_of_impact)
     }
 }
 
@@ -57,7 +68,11 @@ mod tests {
     #[test]
     fn body_stops_at_a_wall() {
         let wall = SolidBox {
-            obb: Obb { centre: Vec3::new(0.0, 1.0, -1.0), half_extents: Vec3::new(2.0, 1.0, 0.05), yaw: 0.0 },
+            obb: Obb {
+                centre: Vec3::new(0.0, 1.0, -1.0),
+                half_extents: Vec3::new(2.0, 1.0, 0.05),
+                yaw: 0.0,
+            },
             id: InstanceId(4),
             surface: Surface::Wall,
         };
@@ -66,6 +81,9 @@ mod tests {
         // Body front starts 0.77 m from the wall face (1 − 0.05 − 0.18): a 1 m move is cut at 0.77.
         let t = c.sweep_cylinder(Vec3::ZERO, 0.18, 0.88, Vec3::new(0.0, 0.0, -1.0));
         assert!((t - 0.77).abs() < 1e-3, "{t}");
-        assert_eq!(c.sweep_cylinder(Vec3::ZERO, 0.18, 0.88, Vec3::new(0.0, 0.0, 0.5)), 1.0);
+        assert_eq!(
+            c.sweep_cylinder(Vec3::ZERO, 0.18, 0.88, Vec3::new(0.0, 0.0, 0.5)),
+            1.0
+        );
     }
 }

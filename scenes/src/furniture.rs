@@ -9,7 +9,10 @@ use crate::model::{Category, Part};
 
 /// A box from its local min and max corners (object frame, m).
 fn span(min: Vec3, max: Vec3) -> Part {
-    Part { centre: (min + max) * 0.5, half_extents: (max - min) * 0.5 }
+    Part {
+        centre: (min + max) * 0.5,
+        half_extents: (max - min) * 0.5,
+    }
 }
 
 /// Four legs of side `leg` under a top at height `top` (object frame, m), inset 0.02 m.
@@ -40,84 +43,189 @@ pub fn standard_parts(category: Category, h: Vec3) -> Vec<Part> {
         Category::Chair if w < 0.8 => {
             let seat = y(0.5);
             let back = (0.12 * d).max(0.04);
-            p.push(span(Vec3::new(-h.x, seat - 0.05, -h.z), Vec3::new(h.x, seat, h.z)));
-            p.push(span(Vec3::new(-h.x, seat, -h.z), Vec3::new(h.x, h.y, -h.z + back)));
+            p.push(span(
+                Vec3::new(-h.x, seat - 0.05, -h.z),
+                Vec3::new(h.x, seat, h.z),
+            ));
+            p.push(span(
+                Vec3::new(-h.x, seat, -h.z),
+                Vec3::new(h.x, h.y, -h.z + back),
+            ));
             legs(h, 0.02, seat - 0.05, &mut p);
         }
         Category::Chair | Category::Sofa => {
             let seat = y(0.48);
             let arm = (0.18 * w.min(d)).min(0.2);
             let back = 0.25 * d;
-            p.push(span(Vec3::new(-h.x, y(0.1), -h.z), Vec3::new(h.x, seat, h.z)));
-            p.push(span(Vec3::new(-h.x, seat, -h.z), Vec3::new(h.x, h.y, -h.z + back)));
-            p.push(span(Vec3::new(-h.x, seat, -h.z), Vec3::new(-h.x + arm, y(0.7), h.z)));
-            p.push(span(Vec3::new(h.x - arm, seat, -h.z), Vec3::new(h.x, y(0.7), h.z)));
+            p.push(span(
+                Vec3::new(-h.x, y(0.1), -h.z),
+                Vec3::new(h.x, seat, h.z),
+            ));
+            p.push(span(
+                Vec3::new(-h.x, seat, -h.z),
+                Vec3::new(h.x, h.y, -h.z + back),
+            ));
+            p.push(span(
+                Vec3::new(-h.x, seat, -h.z),
+                Vec3::new(-h.x + arm, y(0.7), h.z),
+            ));
+            p.push(span(
+                Vec3::new(h.x - arm, seat, -h.z),
+                Vec3::new(h.x, y(0.7), h.z),
+            ));
             legs(h, 0.03, y(0.1), &mut p);
         }
         Category::Bed => {
             let head = 0.08_f32.min(0.1 * d);
-            p.push(span(Vec3::new(-h.x, y(0.1), -h.z + head), Vec3::new(h.x, y(0.33), h.z)));
-            p.push(span(Vec3::new(-h.x + 0.03, y(0.33), -h.z + head), Vec3::new(h.x - 0.03, y(0.6), h.z - 0.03)));
-            p.push(span(Vec3::new(-h.x, -h.y, -h.z), Vec3::new(h.x, h.y, -h.z + head)));
+            p.push(span(
+                Vec3::new(-h.x, y(0.1), -h.z + head),
+                Vec3::new(h.x, y(0.33), h.z),
+            ));
+            p.push(span(
+                Vec3::new(-h.x + 0.03, y(0.33), -h.z + head),
+                Vec3::new(h.x - 0.03, y(0.6), h.z - 0.03),
+            ));
+            p.push(span(
+                Vec3::new(-h.x, -h.y, -h.z),
+                Vec3::new(h.x, h.y, -h.z + head),
+            ));
             legs(h, 0.04, y(0.1), &mut p);
         }
         Category::Toilet => {
             let tank = 0.25 * d;
-            p.push(span(Vec3::new(-h.x, y(0.42), -h.z), Vec3::new(h.x, h.y, -h.z + tank)));
-            p.push(span(Vec3::new(-0.7 * h.x, -h.y, -h.z), Vec3::new(0.7 * h.x, y(0.42), h.z)));
+            p.push(span(
+                Vec3::new(-h.x, y(0.42), -h.z),
+                Vec3::new(h.x, h.y, -h.z + tank),
+            ));
+            p.push(span(
+                Vec3::new(-0.7 * h.x, -h.y, -h.z),
+                Vec3::new(0.7 * h.x, y(0.42), h.z),
+            ));
         }
         Category::TvMonitor if d > 0.12 => {
             let screen = 0.03;
-            p.push(span(Vec3::new(-h.x, y(0.1), -screen), Vec3::new(h.x, h.y, screen)));
-            p.push(span(Vec3::new(-0.06, -h.y, -0.02), Vec3::new(0.06, y(0.1), 0.02)));
-            p.push(span(Vec3::new(-0.3 * h.x, -h.y, -h.z), Vec3::new(0.3 * h.x, y(0.03), h.z)));
+            p.push(span(
+                Vec3::new(-h.x, y(0.1), -screen),
+                Vec3::new(h.x, h.y, screen),
+            ));
+            p.push(span(
+                Vec3::new(-0.06, -h.y, -0.02),
+                Vec3::new(0.06, y(0.1), 0.02),
+            ));
+            p.push(span(
+                Vec3::new(-0.3 * h.x, -h.y, -h.z),
+                Vec3::new(0.3 * h.x, y(0.03), h.z),
+            ));
         }
         Category::Plant => {
             let pot = 0.6 * h.x.min(h.z);
-            p.push(span(Vec3::new(-pot, -h.y, -pot), Vec3::new(pot, y(0.35), pot)));
-            p.push(span(Vec3::new(-h.x, y(0.35), -h.z), Vec3::new(h.x, h.y, h.z)));
+            p.push(span(
+                Vec3::new(-pot, -h.y, -pot),
+                Vec3::new(pot, y(0.35), pot),
+            ));
+            p.push(span(
+                Vec3::new(-h.x, y(0.35), -h.z),
+                Vec3::new(h.x, h.y, h.z),
+            ));
         }
         Category::Sink | Category::Counter => {
             let top = 0.04_f32.min(0.1 * ht);
             p.push(span(Vec3::new(-h.x, h.y - top, -h.z), h));
-            p.push(span(Vec3::new(-h.x, y(0.1), -h.z), Vec3::new(h.x, h.y - top, h.z - 0.03)));
-            p.push(span(Vec3::new(-h.x, -h.y, -h.z), Vec3::new(h.x, y(0.1), h.z - 0.08)));
+            p.push(span(
+                Vec3::new(-h.x, y(0.1), -h.z),
+                Vec3::new(h.x, h.y - top, h.z - 0.03),
+            ));
+            p.push(span(
+                Vec3::new(-h.x, -h.y, -h.z),
+                Vec3::new(h.x, y(0.1), h.z - 0.08),
+            ));
         }
         Category::Bathtub => {
             let t = 0.08;
-            p.push(span(Vec3::new(-h.x, -h.y, -h.z), Vec3::new(h.x, y(0.15), h.z)));
-            p.push(span(Vec3::new(-h.x, y(0.15), -h.z), Vec3::new(h.x, h.y, -h.z + t)));
-            p.push(span(Vec3::new(-h.x, y(0.15), h.z - t), Vec3::new(h.x, h.y, h.z)));
-            p.push(span(Vec3::new(-h.x, y(0.15), -h.z + t), Vec3::new(-h.x + t, h.y, h.z - t)));
-            p.push(span(Vec3::new(h.x - t, y(0.15), -h.z + t), Vec3::new(h.x, h.y, h.z - t)));
+            p.push(span(
+                Vec3::new(-h.x, -h.y, -h.z),
+                Vec3::new(h.x, y(0.15), h.z),
+            ));
+            p.push(span(
+                Vec3::new(-h.x, y(0.15), -h.z),
+                Vec3::new(h.x, h.y, -h.z + t),
+            ));
+            p.push(span(
+                Vec3::new(-h.x, y(0.15), h.z - t),
+                Vec3::new(h.x, h.y, h.z),
+            ));
+            p.push(span(
+                Vec3::new(-h.x, y(0.15), -h.z + t),
+                Vec3::new(-h.x + t, h.y, h.z - t),
+            ));
+            p.push(span(
+                Vec3::new(h.x - t, y(0.15), -h.z + t),
+                Vec3::new(h.x, h.y, h.z - t),
+            ));
         }
         Category::Shower => {
             // A closed cabin on a tray: glass counts as solid to depth (SCENES.md §2.4).
-            p.push(span(Vec3::new(-h.x, -h.y, -h.z), Vec3::new(h.x, y(0.05), h.z)));
-            p.push(span(Vec3::new(-h.x + 0.02, y(0.05), -h.z + 0.02), Vec3::new(h.x - 0.02, h.y, h.z - 0.02)));
+            p.push(span(
+                Vec3::new(-h.x, -h.y, -h.z),
+                Vec3::new(h.x, y(0.05), h.z),
+            ));
+            p.push(span(
+                Vec3::new(-h.x + 0.02, y(0.05), -h.z + 0.02),
+                Vec3::new(h.x - 0.02, h.y, h.z - 0.02),
+            ));
         }
         Category::Fireplace => {
             let pillar = 0.22 * w;
-            p.push(span(Vec3::new(-h.x, -h.y, -h.z), Vec3::new(h.x, y(0.08), h.z)));
-            p.push(span(Vec3::new(-h.x, y(0.08), -h.z), Vec3::new(-h.x + pillar, y(0.75), h.z - 0.05)));
-            p.push(span(Vec3::new(h.x - pillar, y(0.08), -h.z), Vec3::new(h.x, y(0.75), h.z - 0.05)));
-            p.push(span(Vec3::new(-h.x + pillar, y(0.08), -h.z), Vec3::new(h.x - pillar, y(0.75), -h.z + 0.4 * d)));
+            p.push(span(
+                Vec3::new(-h.x, -h.y, -h.z),
+                Vec3::new(h.x, y(0.08), h.z),
+            ));
+            p.push(span(
+                Vec3::new(-h.x, y(0.08), -h.z),
+                Vec3::new(-h.x + pillar, y(0.75), h.z - 0.05),
+            ));
+            p.push(span(
+                Vec3::new(h.x - pillar, y(0.08), -h.z),
+                Vec3::new(h.x, y(0.75), h.z - 0.05),
+            ));
+            p.push(span(
+                Vec3::new(-h.x + pillar, y(0.08), -h.z),
+                Vec3::new(h.x - pillar, y(0.75), -h.z + 0.4 * d),
+            ));
             p.push(span(Vec3::new(-h.x, y(0.75), -h.z), h));
         }
         Category::ChestOfDrawers | Category::Cabinet => {
-            p.push(span(Vec3::new(-h.x + 0.03, -h.y, -h.z), Vec3::new(h.x - 0.03, y(0.08), h.z - 0.04)));
+            p.push(span(
+                Vec3::new(-h.x + 0.03, -h.y, -h.z),
+                Vec3::new(h.x - 0.03, y(0.08), h.z - 0.04),
+            ));
             p.push(span(Vec3::new(-h.x, y(0.08), -h.z), h));
         }
         Category::Oven => {
-            p.push(span(Vec3::new(-h.x, -h.y, -h.z), Vec3::new(h.x, h.y, h.z - 0.03)));
-            p.push(span(Vec3::new(-0.8 * h.x, y(0.8), h.z - 0.03), Vec3::new(0.8 * h.x, y(0.84), h.z)));
+            p.push(span(
+                Vec3::new(-h.x, -h.y, -h.z),
+                Vec3::new(h.x, h.y, h.z - 0.03),
+            ));
+            p.push(span(
+                Vec3::new(-0.8 * h.x, y(0.8), h.z - 0.03),
+                Vec3::new(0.8 * h.x, y(0.84), h.z),
+            ));
         }
         Category::TvStand => {
             let t = 0.04;
             p.push(span(Vec3::new(-h.x, h.y - t, -h.z), h));
-            p.push(span(Vec3::new(-h.x, y(0.12), -h.z), Vec3::new(h.x, y(0.12) + t, h.z)));
-            p.push(span(Vec3::new(-h.x, -h.y, -h.z), Vec3::new(-h.x + t, h.y - t, h.z)));
-            p.push(span(Vec3::new(h.x - t, -h.y, -h.z), Vec3::new(h.x, h.y - t, h.z)));
+            p.push(span(
+                Vec3::new(-h.x, y(0.12), -h.z),
+                Vec3::new(h.x, y(0.12) + t, h.z),
+            ));
+            p.push(span(
+                Vec3::new(-h.x, -h.y, -h.z),
+                Vec3::new(-h.x + t, h.y - t, h.z),
+            ));
+            p.push(span(
+                Vec3::new(h.x - t, -h.y, -h.z),
+                Vec3::new(h.x, h.y - t, h.z),
+            ));
         }
         Category::TvMonitor
         | Category::Refrigerator
@@ -136,13 +244,20 @@ mod tests {
 
     #[test]
     fn parts_stay_inside_bounds_and_tables_have_legs() {
-        let sizes = [Vec3::new(0.3, 0.44, 0.25), Vec3::new(1.2, 0.46, 0.47), Vec3::new(0.7, 0.45, 1.1)];
+        let sizes = [
+            Vec3::new(0.3, 0.44, 0.25),
+            Vec3::new(1.2, 0.46, 0.47),
+            Vec3::new(0.7, 0.45, 1.1),
+        ];
         for c in Category::ALL {
             for h in sizes {
                 for part in standard_parts(c, h) {
                     let lo = part.centre - part.half_extents;
                     let hi = part.centre + part.half_extents;
-                    assert!(lo.cmpge(-h - 1e-4).all() && hi.cmple(h + 1e-4).all(), "{c:?} {part:?}");
+                    assert!(
+                        lo.cmpge(-h - 1e-4).all() && hi.cmple(h + 1e-4).all(),
+                        "{c:?} {part:?}"
+                    );
                     assert!(part.half_extents.cmpgt(Vec3::ZERO).all(), "{c:?} {part:?}");
                 }
             }
@@ -150,7 +265,13 @@ mod tests {
         let table = standard_parts(Category::Table, Vec3::new(0.7, 0.38, 0.45));
         assert_eq!(table.len(), 5);
         // Under a table top there is free space between the legs.
-        let centre_column = table.iter().filter(|p| p.centre.x.abs() < p.half_extents.x && p.centre.z.abs() < p.half_extents.z);
-        assert_eq!(centre_column.count(), 1, "only the top covers the table's centre");
+        let centre_column = table
+            .iter()
+            .filter(|p| p.centre.x.abs() < p.half_extents.x && p.centre.z.abs() < p.half_extents.z);
+        assert_eq!(
+            centre_column.count(),
+            1,
+            "only the top covers the table's centre"
+        );
     }
 }

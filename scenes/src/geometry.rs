@@ -30,11 +30,21 @@ impl SceneGeometry {
     }
 
     /// Compiles what validation needs: boxes, rays and the grid, no colliders.
-    pub fn build_for_validation(scene: &Scene, options: CompileOptions, body: AgentBody) -> SceneGeometry {
+    pub fn build_for_validation(
+        scene: &Scene,
+        options: CompileOptions,
+        body: AgentBody,
+    ) -> SceneGeometry {
         let boxes = solid_boxes(scene, options);
         let rays = RayCaster::new(&boxes);
         let floor_y = scene.storeys.first().map_or(0.0, |s| s.floor_height);
         let nav = NavGrid::build(&boxes, floor_y, body);
-        SceneGeometry { boxes, rays, colliders: None, nav, body }
+        SceneGeometry {
+            boxes,
+            rays,
+            colliders: None,
+            nav,
+            body,
+        }
     }
 }

@@ -66,32 +66,45 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
             return Err(parse_error(spanned, field));
         }
     };
-    de.end().map_err(|e| parse_error(de.span_error(e), String::from("(after the scene)")))?;
-    check_model(&scene).map_err(|problem| SceneError::Invalid { path: path.to_owned(), problem })?;
+    de.end()
+        .map_err(|e| parse_error(de.span_error(e), String::from("(after the scene)")))?;
+    check_model(&scene).map_err(|problem| SceneError::Invalid {
+        path: path.to_owned(),
+        problem,
+    })?;
     Ok(scene)
 }
 
 /// Reads and checks a scene RON file.
 pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| SceneError::Io { path: path.to_owned(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
     parse_scene(&text, path)
 }
 
 /// Serialises a scene to pretty RON; the same scene always gives the same bytes.
 pub fn scene_to_ron(scene: &Scene) -> Result<String, ron::Error> {
-    let config = ron::ser::PrettyConfig::new().depth_limit(4).indentor("  ".to_string());
+    let config = ron::ser::PrettyConfig::new()
+        .depth_limit(4)
+        .indentor("  ".to_string());
     ron::ser::to_string_pretty(scene, config)
 }
 
 /// Writes a scene RON file (whole file, then renamed into place so no reader sees half of it).
 pub fn save_scene(scene: &Scene, path: &Path) -> Result<(), SceneError> {
-    let text = scene_to_ron(scene)
-        .map_err(|e| SceneError::Write { path: path.to_owned(), message: e.to_string() })?;
+    let text = scene_to_ron(scene).map_err(|e| SceneError::Write {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })?;
     let tmp = path.with_extension("ron.tmp");
     std::fs::write(&tmp, text.as_bytes())
         .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|source| SceneError::Io { path: path.to_owned(), source })
+        .map_err(|source| SceneError::Io {
+            path: path.to_owned(),
+            source,
+        })
 }
 
 #[cfg(test)]
@@ -114,7 +127,13 @@ mod tests {
   ],
 )"#;
         match parse(text) {
-            SceneError::Parse { line, column, field, message, .. } => {
+            SceneError::Parse {
+                line,
+                column,
+                field,
+                message,
+                ..
+            } => {
                 assert_eq!(line, 7, "{message}");
                 assert!(column > 20, "column {column}");
                 assert_eq!(field, "objects[0].category");
@@ -130,11 +149,17 @@ mod tests {
         let e = parse(text);
         let s = e.to_string();
         assert!(s.starts_with("broken.ron:3:"), "{s}");
-        assert!(s.contains("storeys[0]") && s.contains("ceiling_height"), "{s}");
+        assert!(
+            s.contains("storeys[0]") && s.contains("ceiling_height"),
+            "{s}"
+        );
 
         let text = "(\n  id: \"x\",\n  storeys: [(floor_height: 0.0, ceiling_height: \"high\")],\n  rooms: [], walls: [],\n)";
         let s = parse(text).to_string();
-        assert!(s.starts_with("broken.ron:3:") && s.contains("storeys[0].ceiling_height"), "{s}");
+        assert!(
+            s.starts_with("broken.ron:3:") && s.contains("storeys[0].ceiling_height"),
+            "{s}"
+        );
     }
 
     #[test]

@@ -20,6 +20,6 @@ pub mod viewpoints;
 pub use generate::{GeneratedHouse, HouseConfig, generate_house};
 pub use geometry::SceneGeometry;
 pub use io::{SceneError, load_scene, parse_scene, save_scene, scene_to_ron};
-pub use model::{Category, InstanceId, ObjectInstance, Obb, Room, RoomType, Scene, Wall};
+pub use model::{Category, InstanceId, Obb, ObjectInstance, Room, RoomType, Scene, Wall};
 pub use navgrid::{AgentBody, NavGrid};
 pub use raycast::{RayCaster, RayHit};

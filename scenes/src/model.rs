@@ -8,7 +8,9 @@ use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
 /// Semantic instance id of a surface; 0 is reserved for "no return".
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+#[derive(
+    Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Default,
+)]
 #[serde(transparent)]
 pub struct InstanceId(pub u32);
 
@@ -49,7 +51,11 @@ pub struct Frame {
 
 impl Default for Frame {
     fn default() -> Self {
-        Frame { up: Axis::PosY, forward: Axis::NegZ, units: Units::Metres }
+        Frame {
+            up: Axis::PosY,
+            forward: Axis::NegZ,
+            units: Units::Metres,
+        }
     }
 }
 
@@ -298,7 +304,10 @@ impl Category {
 
     /// Habitat ObjectNav task id (0..6) of a goal category, `None` for the others.
     pub fn goal_id(self) -> Option<u32> {
-        Category::GOALS.iter().position(|&c| c == self).map(|i| i as u32)
+        Category::GOALS
+            .iter()
+            .position(|&c| c == self)
+            .map(|i| i as u32)
     }
 }
 
@@ -348,13 +357,20 @@ impl Obb {
     pub fn aabb(&self) -> (Vec3, Vec3) {
         let (s, c) = self.yaw.sin_cos();
         let h = self.half_extents;
-        let ext = Vec3::new(c.abs() * h.x + s.abs() * h.z, h.y, s.abs() * h.x + c.abs() * h.z);
+        let ext = Vec3::new(
+            c.abs() * h.x + s.abs() * h.z,
+            h.y,
+            s.abs() * h.x + c.abs() * h.z,
+        );
         (self.centre - ext, self.centre + ext)
     }
 
     /// Bottom and top world Y (m).
     pub fn y_range(&self) -> (f32, f32) {
-        (self.centre.y - self.half_extents.y, self.centre.y + self.half_extents.y)
+        (
+            self.centre.y - self.half_extents.y,
+            self.centre.y + self.half_extents.y,
+        )
     }
 }
 
@@ -409,7 +425,10 @@ impl Scene {
 
     /// Goal categories present in the scene, in task-id order.
     pub fn goal_categories(&self) -> Vec<Category> {
-        Category::GOALS.into_iter().filter(|&c| self.objects_of(c).next().is_some()).collect()
+        Category::GOALS
+            .into_iter()
+            .filter(|&c| self.objects_of(c).next().is_some())
+            .collect()
     }
 
     /// Floor-plane bounds `(min, max)` of all rooms and walls, m.
@@ -457,7 +476,9 @@ pub fn polygon_contains(polygon: &[Vec2], p: Vec2) -> bool {
 /// Area of a simple polygon (m², unsigned), floor plane.
 pub fn polygon_area(polygon: &[Vec2]) -> f32 {
     let n = polygon.len();
-    let twice: f32 = (0..n).map(|i| polygon[i].perp_dot(polygon[(i + 1) % n])).sum();
+    let twice: f32 = (0..n)
+        .map(|i| polygon[i].perp_dot(polygon[(i + 1) % n]))
+        .sum();
     twice.abs() * 0.5
 }
 
@@ -467,7 +488,11 @@ mod tests {
 
     #[test]
     fn obb_round_trips_and_measures_distance() {
-        let b = Obb { centre: Vec3::new(1.0, 0.5, 2.0), half_extents: Vec3::new(1.0, 0.5, 0.25), yaw: 0.7 };
+        let b = Obb {
+            centre: Vec3::new(1.0, 0.5, 2.0),
+            half_extents: Vec3::new(1.0, 0.5, 0.25),
+            yaw: 0.7,
+        };
         let p = Vec3::new(0.3, 0.2, -0.4);
         assert!((b.world_to_local(b.local_to_world(p)) - p).length() < 1e-5);
         // A point 1 m in front of the local +Z face.
@@ -480,14 +505,23 @@ mod tests {
     fn yaw_turns_front_counter_clockwise() {
         // Seen from above (looking down −Y, +X right, +Z down the page) a counter-clockwise
         // quarter turn takes +Z to +X, and Habitat's forward −Z to −X (TURN_LEFT).
-        let b = Obb { centre: Vec3::ZERO, half_extents: Vec3::ONE, yaw: std::f32::consts::FRAC_PI_2 };
+        let b = Obb {
+            centre: Vec3::ZERO,
+            half_extents: Vec3::ONE,
+            yaw: std::f32::consts::FRAC_PI_2,
+        };
         let f = b.local_to_world(Vec3::Z);
         assert!((f - Vec3::X).length() < 1e-5, "{f}");
     }
 
     #[test]
     fn polygon_helpers() {
-        let sq = [Vec2::new(0.0, 0.0), Vec2::new(2.0, 0.0), Vec2::new(2.0, 3.0), Vec2::new(0.0, 3.0)];
+        let sq = [
+            Vec2::new(0.0, 0.0),
+            Vec2::new(2.0, 0.0),
+            Vec2::new(2.0, 3.0),
+            Vec2::new(0.0, 3.0),
+        ];
         assert_eq!(polygon_area(&sq), 6.0);
         assert!(polygon_contains(&sq, Vec2::new(1.0, 1.0)));
         assert!(!polygon_contains(&sq, Vec2::new(2.5, 1.0)));
@@ -498,6 +532,9 @@ mod tests {
         assert_eq!(Category::TvMonitor.goal_id(), Some(4));
         assert_eq!(Category::Sofa.goal_id(), Some(5));
         assert_eq!(Category::Table.goal_id(), None);
-        assert_eq!(Category::from_name("chest_of_drawers"), Some(Category::ChestOfDrawers));
+        assert_eq!(
+            Category::from_name("chest_of_drawers"),
+            Some(Category::ChestOfDrawers)
+        );
     }
 }

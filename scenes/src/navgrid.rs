@@ -22,7 +22,11 @@ pub struct AgentBody {
 
 impl Default for AgentBody {
     fn default() -> Self {
-        AgentBody { radius_m: 0.18, height_m: 0.88, max_step_m: 0.2 }
+        AgentBody {
+            radius_m: 0.18,
+            height_m: 0.88,
+            max_step_m: 0.2,
+        }
     }
 }
 
@@ -61,12 +65,14 @@ fn square_overlaps_footprint(lo: Vec2, hi: Vec2, b: &SolidBox) -> bool {
     // Grid axes.
     let ext_x = hx * ax.x.abs() + hz * az.x.abs();
     let ext_z = hx * ax.y.abs() + hz * az.y.abs();
-    if d.x.abs() >= ext_x + sq_h.x || d.y.abs() >= ext_z + sq_h.y {
+    // Squares that only touch the box (within float noise) do not overlap it.
+    const TOUCH: f32 = 1e-4;
+    if d.x.abs() >= ext_x + sq_h.x - TOUCH || d.y.abs() >= ext_z + sq_h.y - TOUCH {
         return false;
     }
     // Box axes.
     let sq_on = |a: Vec2| sq_h.x * a.x.abs() + sq_h.y * a.y.abs();
-    d.dot(ax).abs() < hx + sq_on(ax) && d.dot(az).abs() < hz + sq_on(az)
+    d.dot(ax).abs() < hx + sq_on(ax) - TOUCH && d.dot(az).abs() < hz + sq_on(az) - TOUCH
 }
 
 impl NavGrid {
@@ -76,7 +82,11 @@ impl NavGrid {
         let mut lo = Vec2::splat(f32::INFINITY);
         let mut hi = Vec2::splat(f32::NEG_INFINITY);
         let on_storey = |b: &&SolidBox| (b.obb.y_range().1 - floor_y).abs() < 1e-3;
-        for b in boxes.iter().filter(|b| matches!(b.surface, Surface::Floor(_))).filter(on_storey) {
+        for b in boxes
+            .iter()
+            .filter(|b| matches!(b.surface, Surface::Floor(_)))
+            .filter(on_storey)
+        {
             let (a, z) = b.obb.aabb();
             lo = lo.min(Vec2::new(a.x, a.z));
             hi = hi.max(Vec2::new(z.x, z.z));
@@ -102,14 +112,20 @@ impl NavGrid {
             component_cells: Vec::new(),
         };
         // Floor under each centre.
-        for b in boxes.iter().filter(|b| matches!(b.surface, Surface::Floor(_))).filter(on_storey) {
+        for b in boxes
+            .iter()
+            .filter(|b| matches!(b.surface, Surface::Floor(_)))
+            .filter(on_storey)
+        {
             let top = b.obb.y_range().1;
             let (i0, i1, j0, j1) = grid.cell_range(b);
             for j in j0..j1 {
                 for i in i0..i1 {
                     let c = grid.cell_centre_xz(i, j);
                     let local = b.obb.world_to_local(Vec3::new(c.x, b.obb.centre.y, c.y));
-                    if local.x.abs() <= b.obb.half_extents.x && local.z.abs() <= b.obb.half_extents.z {
+                    if local.x.abs() <= b.obb.half_extents.x
+                        && local.z.abs() <= b.obb.half_extents.z
+                    {
                         grid.floor_y[j * width + i] = top;
                     }
                 }
@@ -118,7 +134,10 @@ impl NavGrid {
         let mut walkable: Vec<bool> = grid.floor_y.iter().map(|y| y.is_finite()).collect();
         // Anything in the body's band above the step height blocks the cells it overlaps.
         let (band_lo, band_hi) = (floor_y + body.max_step_m, floor_y + body.height_m);
-        for b in boxes.iter().filter(|b| !matches!(b.surface, Surface::Floor(_))) {
+        for b in boxes
+            .iter()
+            .filter(|b| !matches!(b.surface, Surface::Floor(_)))
+        {
             let (y0, y1) = b.obb.y_range();
             if y1 <= band_lo || y0 > band_hi {
                 continue;
@@ -141,7 +160,8 @@ impl NavGrid {
     /// Cell index ranges `[i0, i1) × [j0, j1)` covering a box's footprint.
     fn cell_range(&self, b: &SolidBox) -> (usize, usize, usize, usize) {
         let (lo, hi) = b.obb.aabb();
-        let f = |v: f32, o: f32, n: usize| (((v - o) / self.cell_m).floor().max(0.0) as usize).min(n);
+        let f =
+            |v: f32, o: f32, n: usize| (((v - o) / self.cell_m).floor().max(0.0) as usize).min(n);
         let i0 = f(lo.x, self.origin.x, self.width);
         let j0 = f(lo.z, self.origin.y, self.depth);
         let i1 = (f(hi.x, self.origin.x, self.width) + 1).min(self.width);
@@ -236,7 +256,11 @@ impl NavGrid {
             rank[label as usize] = r as u32 + 1;
         }
         for k in 0..n {
-            self.component[k] = if raw[k] == u32::MAX { 0 } else { rank[raw[k] as usize] };
+            self.component[k] = if raw[k] == u32::MAX {
+                0
+            } else {
+                rank[raw[k] as usize]
+            };
         }
         self.component_cells = order.iter().map(|&(size, _)| size).collect();
     }
@@ -275,17 +299,21 @@ impl NavGrid {
 
     /// Whether the cell under a world point is navigable.
     pub fn is_navigable(&self, p: Vec3) -> bool {
-        self.cell_of(p).is_some_and(|(i, j)| self.navigable[self.index(i, j)])
+        self.cell_of(p)
+            .is_some_and(|(i, j)| self.navigable[self.index(i, j)])
     }
 
     /// Component label under a world point (0 when not navigable).
     pub fn component_at(&self, p: Vec3) -> u32 {
-        self.cell_of(p).map_or(0, |(i, j)| self.component[self.index(i, j)])
+        self.cell_of(p)
+            .map_or(0, |(i, j)| self.component[self.index(i, j)])
     }
 
     /// Navigable area of one component (m²).
     pub fn component_area_m2(&self, label: u32) -> f32 {
-        let cells = label.checked_sub(1).and_then(|k| self.component_cells.get(k as usize));
+        let cells = label
+            .checked_sub(1)
+            .and_then(|k| self.component_cells.get(k as usize));
         cells.map_or(0.0, |&c| c as f32 * self.cell_m * self.cell_m)
     }
 }
@@ -301,26 +329,41 @@ mod tests {
             half_extents: Vec3::new(0.5 * (hi.x - lo.x), 0.05, 0.5 * (hi.y - lo.y)),
             yaw: 0.0,
         };
-        SolidBox { obb, id: InstanceId(1), surface: Surface::Floor(RoomType::Bedroom) }
+        SolidBox {
+            obb,
+            id: InstanceId(1),
+            surface: Surface::Floor(RoomType::Bedroom),
+        }
     }
 
     #[test]
     fn open_floor_is_eroded_by_exactly_the_radius() {
-        let g = NavGrid::build(&[floor(Vec2::ZERO, Vec2::new(2.0, 2.0))], 0.0, AgentBody::default());
+        let g = NavGrid::build(
+            &[floor(Vec2::ZERO, Vec2::new(2.0, 2.0))],
+            0.0,
+            AgentBody::default(),
+        );
         assert_eq!(g.component_cells.len(), 1);
         // Centres at 0.025 + 0.05 k; the first navigable one is ≥ 0.18 m from the edge: 0.225 m.
         let row: Vec<f32> = (0..g.width)
             .filter(|&i| g.navigable[g.index(i, g.depth / 2)])
             .map(|i| g.cell_centre_xz(i, 0).x)
             .collect();
-        assert!((row[0] - 0.225).abs() < 1e-4 && (row[row.len() - 1] - 1.775).abs() < 1e-4, "{row:?}");
+        assert!(
+            (row[0] - 0.225).abs() < 1e-4 && (row[row.len() - 1] - 1.775).abs() < 1e-4,
+            "{row:?}"
+        );
     }
 
     #[test]
     fn a_low_box_is_stepped_over_and_a_tall_one_splits_the_floor() {
         let f = floor(Vec2::ZERO, Vec2::new(4.0, 2.0));
         let obstacle = |height: f32| SolidBox {
-            obb: Obb { centre: Vec3::new(2.0, 0.5 * height, 1.0), half_extents: Vec3::new(0.1, 0.5 * height, 1.0), yaw: 0.0 },
+            obb: Obb {
+                centre: Vec3::new(2.0, 0.5 * height, 1.0),
+                half_extents: Vec3::new(0.1, 0.5 * height, 1.0),
+                yaw: 0.0,
+            },
             id: InstanceId(2),
             surface: Surface::Wall,
         };
@@ -329,6 +372,9 @@ mod tests {
         let tall = NavGrid::build(&[f, obstacle(1.0)], 0.0, AgentBody::default());
         assert_eq!(tall.component_cells.len(), 2);
         assert!(!tall.is_navigable(Vec3::new(2.0, 0.0, 1.0)));
-        assert_ne!(tall.component_at(Vec3::new(1.0, 0.0, 1.0)), tall.component_at(Vec3::new(3.0, 0.0, 1.0)));
+        assert_ne!(
+            tall.component_at(Vec3::new(1.0, 0.0, 1.0)),
+            tall.component_at(Vec3::new(3.0, 0.0, 1.0))
+        );
     }
 }

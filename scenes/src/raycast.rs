@@ -38,12 +38,22 @@ impl Prim {
     /// The ray in the box's own frame (inverse yaw about +Y).
     fn local_ray(&self, origin: Vec3, dir: Vec3) -> Ray {
         let d = origin - self.centre;
-        let rot = |v: Vec3| Vec3::new(self.cos * v.x - self.sin * v.z, v.y, self.sin * v.x + self.cos * v.z);
+        let rot = |v: Vec3| {
+            Vec3::new(
+                self.cos * v.x - self.sin * v.z,
+                v.y,
+                self.sin * v.x + self.cos * v.z,
+            )
+        };
         Ray::new(rot(d), rot(dir))
     }
 
     fn normal_to_world(&self, n: Vec3) -> Vec3 {
-        Vec3::new(self.cos * n.x + self.sin * n.z, n.y, -self.sin * n.x + self.cos * n.z)
+        Vec3::new(
+            self.cos * n.x + self.sin * n.z,
+            n.y,
+            -self.sin * n.x + self.cos * n.z,
+        )
     }
 }
 
@@ -77,7 +87,10 @@ impl RayCaster {
                 Aabb::new(lo, hi)
             })
             .collect();
-        RayCaster { bvh: Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves), prims }
+        RayCaster {
+            bvh: Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves),
+            prims,
+        }
     }
 
     /// Number of boxes in the structure.
@@ -95,7 +108,8 @@ impl RayCaster {
         let ray = Ray::new(origin, dir);
         self.bvh.cast_ray(&ray, max_m, |leaf, best| {
             let p = &self.prims[leaf as usize];
-            p.local.cast_local_ray(&p.local_ray(origin, dir), best, true)
+            p.local
+                .cast_local_ray(&p.local_ray(origin, dir), best, true)
         })
     }
 
@@ -104,9 +118,16 @@ impl RayCaster {
         let (leaf, toi) = self.cast_distance(origin, dir, max_m)?;
         let p = &self.prims[leaf as usize];
         // The winner is cast once more for its normal; the BVH closure only reports distances.
-        let hit = p.local.cast_local_ray_and_get_normal(&p.local_ray(origin, dir), toi + 1e-4, true);
+        let hit =
+            p.local
+                .cast_local_ray_and_get_normal(&p.local_ray(origin, dir), toi + 1e-4, true);
         let normal = hit.map_or(-dir, |h| p.normal_to_world(h.normal));
-        Some(RayHit { distance_m: toi, normal, instance: p.id, surface: p.surface })
+        Some(RayHit {
+            distance_m: toi,
+            normal,
+            instance: p.id,
+            surface: p.surface,
+        })
     }
 
     /// Whether the segment `a → b` is free of surfaces other than `target` (line of sight).
@@ -129,7 +150,15 @@ mod tests {
     use crate::model::Obb;
 
     fn wall(id: u32, centre: Vec3, h: Vec3, yaw: f32) -> SolidBox {
-        SolidBox { obb: Obb { centre, half_extents: h, yaw }, id: InstanceId(id), surface: Surface::Wall }
+        SolidBox {
+            obb: Obb {
+                centre,
+                half_extents: h,
+                yaw,
+            },
+            id: InstanceId(id),
+            surface: Surface::Wall,
+        }
     }
 
     #[test]
@@ -139,22 +168,38 @@ mod tests {
             wall(2, Vec3::new(0.0, 1.0, -5.0), Vec3::new(2.0, 1.0, 0.05), 0.0),
         ];
         let rc = RayCaster::new(&boxes);
-        let hit = rc.cast_ray(Vec3::new(0.0, 1.0, 0.0), Vec3::NEG_Z, 10.0).unwrap();
+        let hit = rc
+            .cast_ray(Vec3::new(0.0, 1.0, 0.0), Vec3::NEG_Z, 10.0)
+            .unwrap();
         assert!((hit.distance_m - 2.95).abs() < 1e-5, "{hit:?}");
         assert_eq!(hit.instance, InstanceId(1));
         assert!((hit.normal - Vec3::Z).length() < 1e-5);
-        assert!(rc.cast_ray(Vec3::new(0.0, 1.0, 0.0), Vec3::Z, 10.0).is_none());
+        assert!(
+            rc.cast_ray(Vec3::new(0.0, 1.0, 0.0), Vec3::Z, 10.0)
+                .is_none()
+        );
     }
 
     #[test]
     fn yawed_box_is_hit_where_it_stands() {
         // A 2 m × 0.1 m slab turned 45°: its centre line is z = −x, its front face z = −x + 0.05·√2,
         // so a ray along −Z from (0.5, 5) meets it at z = −0.5 + 0.05·√2.
-        let b = wall(3, Vec3::ZERO, Vec3::new(1.0, 1.0, 0.05), std::f32::consts::FRAC_PI_4);
+        let b = wall(
+            3,
+            Vec3::ZERO,
+            Vec3::new(1.0, 1.0, 0.05),
+            std::f32::consts::FRAC_PI_4,
+        );
         let rc = RayCaster::new(&[b]);
-        let hit = rc.cast_ray(Vec3::new(0.5, 0.0, 5.0), Vec3::NEG_Z, 10.0).unwrap();
+        let hit = rc
+            .cast_ray(Vec3::new(0.5, 0.0, 5.0), Vec3::NEG_Z, 10.0)
+            .unwrap();
         let expected = 5.0 + 0.5 - 0.05 * std::f32::consts::SQRT_2;
-        assert!((hit.distance_m - expected).abs() < 1e-4, "{} vs {expected}", hit.distance_m);
+        assert!(
+            (hit.distance_m - expected).abs() < 1e-4,
+            "{} vs {expected}",
+            hit.distance_m
+        );
         let n = hit.normal;
         assert!((n.x - n.z).abs() < 1e-4 && n.z > 0.0, "{n}");
     }

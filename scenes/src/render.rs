@@ -80,7 +80,9 @@ fn draw_label(img: &mut RgbImage, x: i64, y: i64, text: &str) {
         }
     }
     for (k, ch) in text.chars().enumerate() {
-        let Some(glyph) = font8x8::BASIC_FONTS.get(ch) else { continue };
+        let Some(glyph) = font8x8::BASIC_FONTS.get(ch) else {
+            continue;
+        };
         for (row, bits) in glyph.iter().enumerate() {
             for col in 0..8 {
                 if bits >> col & 1 == 1 {
@@ -106,7 +108,9 @@ pub fn render_top_down(scene: &Scene, geometry: &SceneGeometry, px_per_m: f32) -
     let to_world = |px: u32, py: u32| origin + (Vec2::new(px as f32, py as f32) + 0.5) / px_per_m;
     let pixel_range = |a: Vec2, b: Vec2| {
         let p0 = ((a - origin) * px_per_m).floor().max(Vec2::ZERO);
-        let p1 = ((b - origin) * px_per_m).ceil().min(Vec2::new(w as f32, (h - legend_h) as f32));
+        let p1 = ((b - origin) * px_per_m)
+            .ceil()
+            .min(Vec2::new(w as f32, (h - legend_h) as f32));
         (p0.x as u32, p1.x as u32, p0.y as u32, p1.y as u32)
     };
     // Rooms, lighter where the agent can stand.
@@ -122,7 +126,11 @@ pub fn render_top_down(scene: &Scene, geometry: &SceneGeometry, px_per_m: f32) -
                         continue;
                     }
                     let navigable = nav.is_navigable(glam::Vec3::new(p.x, 0.0, p.y));
-                    let c = if navigable { mix(tint, [255, 255, 255], 0.55) } else { Rgb(tint) };
+                    let c = if navigable {
+                        mix(tint, [255, 255, 255], 0.55)
+                    } else {
+                        Rgb(tint)
+                    };
                     img.put_pixel(px, py, c);
                 }
             }
@@ -136,7 +144,9 @@ pub fn render_top_down(scene: &Scene, geometry: &SceneGeometry, px_per_m: f32) -
         .collect();
     boxes.sort_by(|a, b| {
         let key = |s: &Surface| matches!(s, Surface::Object(_)) as u8;
-        key(&a.surface).cmp(&key(&b.surface)).then(a.obb.y_range().1.total_cmp(&b.obb.y_range().1))
+        key(&a.surface)
+            .cmp(&key(&b.surface))
+            .then(a.obb.y_range().1.total_cmp(&b.obb.y_range().1))
     });
     for b in boxes {
         let (a3, b3) = b.obb.aabb();
@@ -146,24 +156,46 @@ pub fn render_top_down(scene: &Scene, geometry: &SceneGeometry, px_per_m: f32) -
         for py in y0..y1 {
             for px in x0..x1 {
                 let p = to_world(px, py);
-                let l = b.obb.world_to_local(glam::Vec3::new(p.x, b.obb.centre.y, p.y));
+                let l = b
+                    .obb
+                    .world_to_local(glam::Vec3::new(p.x, b.obb.centre.y, p.y));
                 let (hx, hz) = (b.obb.half_extents.x, b.obb.half_extents.z);
                 if l.x.abs() > hx || l.z.abs() > hz {
                     continue;
                 }
-                let outline = matches!(b.surface, Surface::Object(_)) && (hx - l.x.abs() < edge || hz - l.z.abs() < edge);
-                img.put_pixel(px, py, if outline { Rgb([20, 20, 20]) } else { Rgb(colour) });
+                let outline = matches!(b.surface, Surface::Object(_))
+                    && (hx - l.x.abs() < edge || hz - l.z.abs() < edge);
+                img.put_pixel(
+                    px,
+                    py,
+                    if outline {
+                        Rgb([20, 20, 20])
+                    } else {
+                        Rgb(colour)
+                    },
+                );
             }
         }
     }
     for o in &scene.objects {
         let c = (Vec2::new(o.bounds.centre.x, o.bounds.centre.z) - origin) * px_per_m;
         let name = o.category.name();
-        draw_label(&mut img, c.x as i64 - 4 * name.len() as i64, c.y as i64 - 4, name);
+        draw_label(
+            &mut img,
+            c.x as i64 - 4 * name.len() as i64,
+            c.y as i64 - 4,
+            name,
+        );
     }
     // Legend: room types along the bottom.
     let mut x = 4i64;
-    for t in [RoomType::Kitchen, RoomType::LivingRoom, RoomType::Bedroom, RoomType::Bathroom, RoomType::Corridor] {
+    for t in [
+        RoomType::Kitchen,
+        RoomType::LivingRoom,
+        RoomType::Bedroom,
+        RoomType::Bathroom,
+        RoomType::Corridor,
+    ] {
         let y0 = (h - legend_h + 3) as i64;
         for py in y0..y0 + 8 {
             for px in x..x + 8 {
@@ -179,6 +211,11 @@ pub fn render_top_down(scene: &Scene, geometry: &SceneGeometry, px_per_m: f32) -
 }
 
 /// Renders and writes the top-down picture as PNG.
-pub fn write_top_down_png(scene: &Scene, geometry: &SceneGeometry, px_per_m: f32, path: &Path) -> Result<(), image::ImageError> {
+pub fn write_top_down_png(
+    scene: &Scene,
+    geometry: &SceneGeometry,
+    px_per_m: f32,
+    path: &Path,
+) -> Result<(), image::ImageError> {
     render_top_down(scene, geometry, px_per_m).save(path)
 }

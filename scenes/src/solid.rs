@@ -71,7 +71,11 @@ pub fn yaw_of_x_axis(d: Vec2) -> f32 {
 }
 
 fn axis_box(min: Vec3, max: Vec3, id: InstanceId, surface: Surface) -> SolidBox {
-    let obb = Obb { centre: (min + max) * 0.5, half_extents: (max - min) * 0.5, yaw: 0.0 };
+    let obb = Obb {
+        centre: (min + max) * 0.5,
+        half_extents: (max - min) * 0.5,
+        yaw: 0.0,
+    };
     SolidBox { obb, id, surface }
 }
 
@@ -95,7 +99,11 @@ fn wall_boxes(wall: &Wall, floor_y: f32, options: CompileOptions, out: &mut Vec<
             half_extents: Vec3::new(0.5 * (b - a), 0.5 * (y1 - y0), half_t - inset),
             yaw,
         };
-        out.push(SolidBox { obb, id: wall.id, surface });
+        out.push(SolidBox {
+            obb,
+            id: wall.id,
+            surface,
+        });
     };
     let mut openings = wall.openings.clone();
     openings.sort_by(|a, b| a.offset.total_cmp(&b.offset));
@@ -108,10 +116,17 @@ fn wall_boxes(wall: &Wall, floor_y: f32, options: CompileOptions, out: &mut Vec<
         piece(a, b, o.sill + o.height, wall.height, 0.0, Surface::Wall);
         match o.kind {
             OpeningKind::Doorway => {}
-            OpeningKind::ClosedDoor => piece(a, b, o.sill, o.sill + o.height, 0.3 * half_t, Surface::Door),
-            OpeningKind::Window if !options.transparent_windows => {
-                piece(a, b, o.sill, o.sill + o.height, 0.6 * half_t, Surface::Window)
+            OpeningKind::ClosedDoor => {
+                piece(a, b, o.sill, o.sill + o.height, 0.3 * half_t, Surface::Door)
             }
+            OpeningKind::Window if !options.transparent_windows => piece(
+                a,
+                b,
+                o.sill,
+                o.sill + o.height,
+                0.6 * half_t,
+                Surface::Window,
+            ),
             OpeningKind::Window => {}
         }
         cursor = cursor.max(b);
@@ -124,7 +139,10 @@ pub fn solid_boxes(scene: &Scene, options: CompileOptions) -> Vec<SolidBox> {
     let mut out = Vec::new();
     for room in &scene.rooms {
         let storey = scene.storeys[room.storey as usize];
-        let (floor, ceiling) = (storey.floor_height, storey.floor_height + storey.ceiling_height);
+        let (floor, ceiling) = (
+            storey.floor_height,
+            storey.floor_height + storey.ceiling_height,
+        );
         for (lo, hi) in rectilinear_rectangles(&room.polygon) {
             out.push(axis_box(
                 Vec3::new(lo.x, floor - SLAB_THICKNESS_M, lo.y),
@@ -141,7 +159,12 @@ pub fn solid_boxes(scene: &Scene, options: CompileOptions) -> Vec<SolidBox> {
         }
     }
     for wall in &scene.walls {
-        wall_boxes(wall, scene.storeys[wall.storey as usize].floor_height, options, &mut out);
+        wall_boxes(
+            wall,
+            scene.storeys[wall.storey as usize].floor_height,
+            options,
+            &mut out,
+        );
     }
     for object in &scene.objects {
         let standard;
@@ -157,7 +180,11 @@ pub fn solid_boxes(scene: &Scene, options: CompileOptions) -> Vec<SolidBox> {
                 half_extents: part.half_extents,
                 yaw: object.bounds.yaw,
             };
-            out.push(SolidBox { obb, id: object.id, surface: Surface::Object(object.category) });
+            out.push(SolidBox {
+                obb,
+                id: object.id,
+                surface: Surface::Object(object.category),
+            });
         }
     }
     out
@@ -192,13 +219,22 @@ mod tests {
             end: Vec2::new(4.0, 0.0),
             thickness: 0.1,
             height: 2.5,
-            openings: vec![Opening { kind: OpeningKind::Doorway, offset: 1.0, width: 1.0, sill: 0.0, height: 2.1 }],
+            openings: vec![Opening {
+                kind: OpeningKind::Doorway,
+                offset: 1.0,
+                width: 1.0,
+                sill: 0.0,
+                height: 2.1,
+            }],
         };
         let mut out = Vec::new();
         wall_boxes(&wall, 0.0, CompileOptions::default(), &mut out);
         assert_eq!(out.len(), 3, "left run, lintel, right run: {out:?}");
         let through_door = Vec3::new(1.5, 1.0, 0.0);
-        assert!(out.iter().all(|b| b.obb.distance_to_point(through_door) > 0.0));
+        assert!(
+            out.iter()
+                .all(|b| b.obb.distance_to_point(through_door) > 0.0)
+        );
         let lintel = Vec3::new(1.5, 2.3, 0.0);
         assert!(out.iter().any(|b| b.obb.distance_to_point(lintel) == 0.0));
     }

@@ -4,7 +4,8 @@
 use std::collections::HashSet;
 
 use crate::geometry::SceneGeometry;
-use crate::model::{Frame, InstanceId, Scene, polygon_area, polygon_contains};
+use crate::model::{Frame, InstanceId, Scene, polygon_area};
+use crate::solid::rectilinear_rectangles;
 use crate::viewpoints::{ViewPointSettings, view_points};
 
 /// A broken rule of the scene model, naming the field.
@@ -18,20 +19,29 @@ pub struct SceneProblem {
 }
 
 fn problem(field: impl Into<String>, message: impl Into<String>) -> SceneProblem {
-    SceneProblem { field: field.into(), message: message.into() }
+    SceneProblem {
+        field: field.into(),
+        message: message.into(),
+    }
 }
 
 /// Checks the model's rules: frame, storeys, polygons, walls, openings, unique ids.
 pub fn check_model(scene: &Scene) -> Result<(), SceneProblem> {
     if scene.frame != Frame::default() {
-        return Err(problem("frame", "only Y-up, −Z-forward metres is supported; convert on import"));
+        return Err(problem(
+            "frame",
+            "only Y-up, −Z-forward metres is supported; convert on import",
+        ));
     }
     if scene.storeys.is_empty() {
         return Err(problem("storeys", "a scene needs at least one storey"));
     }
     for (i, s) in scene.storeys.iter().enumerate() {
         if !(s.ceiling_height > 0.0) || !s.floor_height.is_finite() {
-            return Err(problem(format!("storeys[{i}]"), "ceiling_height must be > 0 and floor_height finite"));
+            return Err(problem(
+                format!("storeys[{i}]"),
+                "ceiling_height must be > 0 and floor_height finite",
+            ));
         }
     }
     let storeys = scene.storeys.len() as u32;
@@ -49,7 +59,10 @@ pub fn check_model(scene: &Scene) -> Result<(), SceneProblem> {
         let f = format!("rooms[{i}]");
         claim(r.id, format!("{f}.id"))?;
         if r.storey >= storeys {
-            return Err(problem(format!("{f}.storey"), format!("storey {} does not exist", r.storey)));
+            return Err(problem(
+                format!("{f}.storey"),
+                format!("storey {} does not exist", r.storey),
+            ));
         }
         if r.polygon.len() < 4 {
             return Err(problem(format!("{f}.polygon"), "needs at least 4 corners"));
@@ -58,7 +71,10 @@ pub fn check_model(scene: &Scene) -> Result<(), SceneProblem> {
         for k in 0..n {
             let d = r.polygon[(k + 1) % n] - r.polygon[k];
             if d.x.abs() > 1e-4 && d.y.abs() > 1e-4 {
-                return Err(problem(format!("{f}.polygon[{k}]"), "edges must be axis-aligned"));
+                return Err(problem(
+                    format!("{f}.polygon[{k}]"),
+                    "edges must be axis-aligned",
+                ));
             }
         }
         if polygon_area(&r.polygon) < 1e-3 {
@@ -69,7 +85,10 @@ pub fn check_model(scene: &Scene) -> Result<(), SceneProblem> {
         let f = format!("walls[{i}]");
         claim(w.id, format!("{f}.id"))?;
         if w.storey >= storeys {
-            return Err(problem(format!("{f}.storey"), format!("storey {} does not exist", w.storey)));
+            return Err(problem(
+                format!("{f}.storey"),
+                format!("storey {} does not exist", w.storey),
+            ));
         }
         if !(w.height > 0.0 && w.thickness > 0.0) {
             return Err(problem(f, "height and thickness must be > 0"));
@@ -78,10 +97,16 @@ pub fn check_model(scene: &Scene) -> Result<(), SceneProblem> {
         for (k, o) in w.openings.iter().enumerate() {
             let of = format!("{f}.openings[{k}]");
             if o.offset < -1e-3 || o.width <= 0.0 || o.offset + o.width > len + 1e-3 {
-                return Err(problem(format!("{of}.width"), format!("does not fit in the {len:.2} m wall")));
+                return Err(problem(
+                    format!("{of}.width"),
+                    format!("does not fit in the {len:.2} m wall"),
+                ));
             }
             if o.sill < 0.0 || o.height <= 0.0 || o.sill + o.height > w.height + 1e-3 {
-                return Err(problem(format!("{of}.height"), "must lie between the floor and the wall's top"));
+                return Err(problem(
+                    format!("{of}.height"),
+                    "must lie between the floor and the wall's top",
+                ));
             }
         }
     }
@@ -89,16 +114,25 @@ pub fn check_model(scene: &Scene) -> Result<(), SceneProblem> {
         let f = format!("objects[{i}]");
         claim(o.id, format!("{f}.id"))?;
         if !o.bounds.half_extents.cmpgt(glam::Vec3::ZERO).all() || !o.bounds.centre.is_finite() {
-            return Err(problem(format!("{f}.bounds"), "half_extents must be > 0 and centre finite"));
+            return Err(problem(
+                format!("{f}.bounds"),
+                "half_extents must be > 0 and centre finite",
+            ));
         }
         if let Some(room) = o.room
             && scene.room(room).is_none()
         {
-            return Err(problem(format!("{f}.room"), format!("room {} does not exist", room.0)));
+            return Err(problem(
+                format!("{f}.room"),
+                format!("room {} does not exist", room.0),
+            ));
         }
         for (k, p) in o.parts.iter().enumerate() {
             if !p.half_extents.cmpgt(glam::Vec3::ZERO).all() {
-                return Err(problem(format!("{f}.parts[{k}].half_extents"), "must be > 0"));
+                return Err(problem(
+                    format!("{f}.parts[{k}].half_extents"),
+                    "must be > 0",
+                ));
             }
         }
     }
@@ -138,26 +172,41 @@ pub const MIN_ROOM_REACHABLE_M2: f32 = 1.0;
 /// Checks a house: rooms reachable, every goal object seen from a reachable view point.
 pub fn validate_house(scene: &Scene, geometry: &SceneGeometry) -> Result<(), ValidationFailure> {
     let nav = &geometry.nav;
-    let goals: Vec<_> = scene.objects.iter().filter(|o| o.category.goal_id().is_some()).collect();
+    let goals: Vec<_> = scene
+        .objects
+        .iter()
+        .filter(|o| o.category.goal_id().is_some())
+        .collect();
     if goals.is_empty() {
         return Err(ValidationFailure::NoGoal);
     }
     let cell_area = nav.cell_m * nav.cell_m;
     let mut reachable = vec![0.0_f32; scene.rooms.len()];
-    for j in 0..nav.depth {
-        for i in 0..nav.width {
-            if nav.component[nav.index(i, j)] != 1 {
-                continue;
-            }
-            let c = nav.cell_centre_xz(i, j);
-            if let Some(k) = scene.rooms.iter().position(|r| polygon_contains(&r.polygon, c)) {
-                reachable[k] += cell_area;
+    for (k, room) in scene.rooms.iter().enumerate() {
+        for (lo, hi) in rectilinear_rectangles(&room.polygon) {
+            // Cells whose centres fall in [lo, hi).
+            let first = |v: f32, o: f32| ((v - o) / nav.cell_m - 0.5).ceil().max(0.0) as usize;
+            let (i0, j0) = (first(lo.x, nav.origin.x), first(lo.y, nav.origin.y));
+            let (i1, j1) = (
+                first(hi.x, nav.origin.x).min(nav.width),
+                first(hi.y, nav.origin.y).min(nav.depth),
+            );
+            for j in j0..j1 {
+                for i in i0..i1 {
+                    if nav.component[nav.index(i, j)] == 1 {
+                        reachable[k] += cell_area;
+                    }
+                }
             }
         }
     }
     for (room, &area) in scene.rooms.iter().zip(&reachable) {
         if area < MIN_ROOM_REACHABLE_M2 {
-            return Err(ValidationFailure::RoomUnreachable { room: room.id.0, room_type: room.room_type.name(), area_m2: area });
+            return Err(ValidationFailure::RoomUnreachable {
+                room: room.id.0,
+                room_type: room.room_type.name(),
+                area_m2: area,
+            });
         }
     }
     let settings = ViewPointSettings::default();

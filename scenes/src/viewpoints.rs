@@ -119,18 +119,36 @@ pub fn yaw_towards(from: Vec3, to: Vec3) -> f32 {
     (-d.x).atan2(-d.z)
 }
 
-/// Fraction of `samples` visible from an agent standing at `base`, summed over the pitches.
-fn visibility(object: &ObjectInstance, samples: &[Vec3], base: Vec3, s: &ViewPointSettings, rays: &RayCaster) -> (f32, f32) {
+/// Fraction of `samples` visible from an agent standing at `base`, summed over the pitches;
+/// with `any` it stops at the first sample seen.
+fn visibility(
+    object: &ObjectInstance,
+    samples: &[Vec3],
+    base: Vec3,
+    s: &ViewPointSettings,
+    rays: &RayCaster,
+    any: bool,
+) -> (f32, f32) {
     let eye = base + Vec3::Y * s.camera_height_m;
     let yaw = yaw_towards(eye, object.bounds.centre);
     let tan_h = (0.5 * s.hfov_deg.to_radians()).tan();
     let tan_v = tan_h * s.aspect;
     let mut seen_any = vec![false; samples.len()];
     let mut sum = 0.0;
+    // Nearest samples first: they face the camera, so an early exit comes early.
+    let mut order: Vec<usize> = (0..samples.len()).collect();
+    if any {
+        order.sort_by(|&a, &b| {
+            samples[a]
+                .distance_squared(eye)
+                .total_cmp(&samples[b].distance_squared(eye))
+        });
+    }
     for pitch in s.pitches_deg {
         let (r, u, f) = camera_basis(yaw, pitch.to_radians());
         let mut seen = 0;
-        for (k, &p) in samples.iter().enumerate() {
+        for &k in &order {
+            let p = samples[k];
             let d = p - eye;
             let z = d.dot(f);
             if z <= 1e-3 || d.dot(r).abs() > z * tan_h || d.dot(u).abs() > z * tan_v {
@@ -139,9 +157,13 @@ fn visibility(object: &ObjectInstance, samples: &[Vec3], base: Vec3, s: &ViewPoi
             // A sample seen at another pitch has the same ray; only the frustum differs.
             let visible = seen_any[k] || {
                 let len = d.length();
-                rays.cast_ray(eye, d / len, len + 0.01).is_some_and(|h| h.instance == object.id)
+                rays.cast_ray(eye, d / len, len + 0.01)
+                    .is_some_and(|h| h.instance == object.id)
             };
             if visible {
+                if any {
+                    return (1.0 / samples.len() as f32, yaw);
+                }
                 seen_any[k] = true;
                 seen += 1;
             }
@@ -152,7 +174,8 @@ fn visibility(object: &ObjectInstance, samples: &[Vec3], base: Vec3, s: &ViewPoi
 }
 
 /// The object's view points; with `component = Some(c)` only those in navigable component `c`.
-/// With `first_only` the search stops at the first one found (a reachability check).
+/// With `first_only` the search stops at the first one found (a reachability check), whose
+/// `iou` is then only a lower bound.
 pub fn view_points(
     object: &ObjectInstance,
     nav: &NavGrid,
@@ -169,7 +192,7 @@ pub fn view_points(
     // The lattice is anchored to world multiples of its spacing so neighbours share points.
     let (i0, j0) = ((lo.x / step).ceil() as i64, (lo.y / step).ceil() as i64);
     let (i1, j1) = ((hi.x / step).floor() as i64, (hi.y / step).floor() as i64);
-    let mut out = Vec::new();
+    let mut candidates = Vec::new();
     for j in j0..=j1 {
         for i in i0..=i1 {
             let (x, z) = (i as f32 * step, j as f32 * step);
@@ -177,18 +200,33 @@ pub fn view_points(
             if object.bounds.distance_to_point(at_centre_height) > settings.max_distance_m {
                 continue;
             }
-            let Some((ci, cj)) = nav.cell_of(Vec3::new(x, 0.0, z)) else { continue };
+            let Some((ci, cj)) = nav.cell_of(Vec3::new(x, 0.0, z)) else {
+                continue;
+            };
             let k = nav.index(ci, cj);
             if !nav.navigable[k] || component.is_some_and(|c| nav.component[k] != c) {
                 continue;
             }
-            let base = Vec3::new(x, nav.floor_y[k], z);
-            let (iou, yaw) = visibility(object, &samples, base, settings, rays);
-            if iou > 0.0 {
-                out.push(ViewPoint { position: base, yaw, iou });
-                if first_only {
-                    return out;
-                }
+            candidates.push(Vec3::new(x, nav.floor_y[k], z));
+        }
+    }
+    if first_only {
+        // Objects face into their room: points in front are the likeliest to see them, while
+        // those behind the wall they stand against never do.
+        let front = |p: &Vec3| -object.bounds.world_to_local(*p).z;
+        candidates.sort_by(|a, b| front(a).total_cmp(&front(b)));
+    }
+    let mut out = Vec::new();
+    for base in candidates {
+        let (iou, yaw) = visibility(object, &samples, base, settings, rays, first_only);
+        if iou > 0.0 {
+            out.push(ViewPoint {
+                position: base,
+                yaw,
+                iou,
+            });
+            if first_only {
+                return out;
             }
         }
     }

@@ -71,7 +71,11 @@ impl Plan {
                 counts[l as usize - 1] += 1;
             }
         }
-        self.rooms.iter().zip(&counts).map(|(r, &c)| (c as f32 / total).min(r.ideal_share)).sum()
+        self.rooms
+            .iter()
+            .zip(&counts)
+            .map(|(r, &c)| (c as f32 / total).min(r.ideal_share))
+            .sum()
     }
 }
 
@@ -79,7 +83,10 @@ impl Plan {
 pub fn sample_boundary(spec: &RoomSpec, rng: &mut ChaCha8Rng) -> (usize, usize, Vec<i32>) {
     let n = spec.leaf_count().max(2) as f32;
     let (nx, nz) = match spec.dims {
-        Some(((x0, x1), (z0, z1))) => (rng.random_range(x0..=x1) as usize, rng.random_range(z0..=z1) as usize),
+        Some(((x0, x1), (z0, z1))) => (
+            rng.random_range(x0..=x1) as usize,
+            rng.random_range(z0..=z1) as usize,
+        ),
         None => {
             let lo = (3.0 * n.sqrt() - 1.0).ceil() as usize;
             let hi = (3.0 * n.sqrt() + 1.0).floor() as usize;
@@ -155,7 +162,9 @@ impl Grower<'_> {
 
     /// Grows `label` by one line on a side; `full` demands the whole side line be empty.
     fn grow(&mut self, label: i32, full: bool, rng: &mut ChaCha8Rng) -> bool {
-        let Some(b) = bbox(self.labels, self.nx, label) else { return false };
+        let Some(b) = bbox(self.labels, self.nx, label) else {
+            return false;
+        };
         let mut best: Vec<Vec<(i64, i64)>> = Vec::new();
         let mut best_len = 0;
         for side in 0..4 {
@@ -196,7 +205,9 @@ impl Grower<'_> {
                 best.push(run);
             }
         }
-        let Some(run) = best.choose(rng) else { return false };
+        let Some(run) = best.choose(rng) else {
+            return false;
+        };
         for &(x, z) in run.clone().iter() {
             self.set(x, z, label);
         }
@@ -261,7 +272,11 @@ fn expand(
     let mut labels = Vec::with_capacity(nodes.len());
     for node in nodes {
         match node {
-            SpecNode::Leaf { room, ratio, avoid_doors_from_meta } => {
+            SpecNode::Leaf {
+                room,
+                ratio,
+                avoid_doors_from_meta,
+            } => {
                 rooms.push(PlanRoom {
                     room: *room,
                     avoid_doors: *avoid_doors_from_meta,
@@ -281,7 +296,9 @@ fn expand(
         .filter(|&(x, z)| g.get(x, z) == EMPTY)
         .collect();
     for &l in &labels {
-        let Some(&(x, z)) = allowed.choose(rng) else { return false };
+        let Some(&(x, z)) = allowed.choose(rng) else {
+            return false;
+        };
         g.set(x, z, l);
         allowed.retain(|&(ax, az)| (ax - x).abs() > 1 || (az - z).abs() > 1);
     }
@@ -310,7 +327,9 @@ fn expand(
         return false;
     }
     // Metas: clear their cells and grow their children inside them.
-    let mut group = ConnectGroup { members: Vec::with_capacity(nodes.len()) };
+    let mut group = ConnectGroup {
+        members: Vec::with_capacity(nodes.len()),
+    };
     for (node, &l) in nodes.iter().zip(&labels) {
         match node {
             SpecNode::Leaf { .. } => group.members.push(vec![l]),
@@ -321,7 +340,15 @@ fn expand(
                     }
                 }
                 let first = rooms.len() as i32 + 1;
-                if !expand(children, share * ratio / ratio_sum, g, rooms, groups, next_temp, rng) {
+                if !expand(
+                    children,
+                    share * ratio / ratio_sum,
+                    g,
+                    rooms,
+                    groups,
+                    next_temp,
+                    rng,
+                ) {
                     return false;
                 }
                 group.members.push((first..=rooms.len() as i32).collect());
@@ -335,23 +362,53 @@ fn expand(
 }
 
 /// One constrained-growth candidate on a boundary; `None` when it fails.
-pub fn grow_candidate(spec: &RoomSpec, nx: usize, nz: usize, boundary: &[i32], rng: &mut ChaCha8Rng) -> Option<Plan> {
+pub fn grow_candidate(
+    spec: &RoomSpec,
+    nx: usize,
+    nz: usize,
+    boundary: &[i32],
+    rng: &mut ChaCha8Rng,
+) -> Option<Plan> {
     let mut labels = boundary.to_vec();
     let mut rooms = Vec::new();
     let mut groups = Vec::new();
     let mut next_temp = OUTSIDE;
-    let mut g = Grower { nx, nz, labels: &mut labels };
-    if !expand(&spec.root, 1.0, &mut g, &mut rooms, &mut groups, &mut next_temp, rng) {
+    let mut g = Grower {
+        nx,
+        nz,
+        labels: &mut labels,
+    };
+    if !expand(
+        &spec.root,
+        1.0,
+        &mut g,
+        &mut rooms,
+        &mut groups,
+        &mut next_temp,
+        rng,
+    ) {
         return None;
     }
-    let plan = Plan { nx, nz, labels, rooms, groups };
+    let plan = Plan {
+        nx,
+        nz,
+        labels,
+        rooms,
+        groups,
+    };
     // Every room needs cells, all in one 4-connected piece.
-    (1..=plan.rooms.len() as i32).all(|l| is_connected(&plan, l)).then_some(plan)
+    (1..=plan.rooms.len() as i32)
+        .all(|l| is_connected(&plan, l))
+        .then_some(plan)
 }
 
 fn is_connected(plan: &Plan, label: i32) -> bool {
-    let cells: Vec<usize> = (0..plan.labels.len()).filter(|&k| plan.labels[k] == label).collect();
-    let Some(&start) = cells.first() else { return false };
+    let cells: Vec<usize> = (0..plan.labels.len())
+        .filter(|&k| plan.labels[k] == label)
+        .collect();
+    let Some(&start) = cells.first() else {
+        return false;
+    };
     let mut seen = vec![false; plan.labels.len()];
     let mut stack = vec![start];
     seen[start] = true;
@@ -376,7 +433,11 @@ fn is_connected(plan: &Plan, label: i32) -> bool {
 pub fn sample_plan(spec: &RoomSpec, candidates: usize, rng: &mut ChaCha8Rng) -> Option<Plan> {
     for _ in 0..10 {
         let (nx, nz, boundary) = sample_boundary(spec, rng);
-        let runs = if spec.leaf_count() == 1 { 1 } else { candidates };
+        let runs = if spec.leaf_count() == 1 {
+            1
+        } else {
+            candidates
+        };
         let mut best: Option<(f32, Plan)> = None;
         for _ in 0..runs {
             if let Some(plan) = grow_candidate(spec, nx, nz, &boundary, rng) {
@@ -403,9 +464,14 @@ mod tests {
     fn plans_cover_the_interior_with_connected_rooms_near_their_ratios() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         for spec in room_specs(false) {
-            let plan = sample_plan(&spec, 100, &mut rng).unwrap_or_else(|| panic!("{} failed", spec.name));
+            let plan =
+                sample_plan(&spec, 100, &mut rng).unwrap_or_else(|| panic!("{} failed", spec.name));
             assert_eq!(plan.rooms.len(), spec.leaf_count(), "{}", spec.name);
-            assert!(plan.labels.iter().all(|&l| l == OUTSIDE || l > 0), "{}: empty cells left", spec.name);
+            assert!(
+                plan.labels.iter().all(|&l| l == OUTSIDE || l > 0),
+                "{}: empty cells left",
+                spec.name
+            );
             assert!(plan.score() > 0.6, "{}: score {}", spec.name, plan.score());
             let members: usize = plan.groups.iter().map(|g| g.members.len()).sum();
             assert!(members >= 2, "{}", spec.name);

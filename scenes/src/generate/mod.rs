@@ -84,12 +84,19 @@ pub enum GenerateError {
 /// asset-DB size ranges of SCENES.md §2.3).
 pub fn sample_median(rng: &mut ChaCha8Rng, lo: f32, median: f32, hi: f32) -> f32 {
     let u: f32 = rng.random();
-    if u < 0.5 { lo + (median - lo) * 2.0 * u } else { median + (hi - median) * 2.0 * (u - 0.5) }
+    if u < 0.5 {
+        lo + (median - lo) * 2.0 * u
+    } else {
+        median + (hi - median) * 2.0 * (u - 0.5)
+    }
 }
 
 /// The RNG of house `index` of a batch seeded `seed` (SplitMix64 of both).
 pub fn house_rng(seed: u64, index: u64) -> ChaCha8Rng {
-    let mut z = seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0xD1B5_4A32_D192_ED03);
+    let mut z = seed
+        ^ index
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(0xD1B5_4A32_D192_ED03);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     ChaCha8Rng::seed_from_u64(z ^ (z >> 31))
@@ -113,26 +120,50 @@ fn pick_spec<'a>(specs: &'a [RoomSpec], rng: &mut ChaCha8Rng) -> &'a RoomSpec {
 }
 
 /// One unvalidated house from a spec, or `None` when its floor plan cannot be built.
-fn draw_house(id: &str, spec: &RoomSpec, config: &HouseConfig, rng: &mut ChaCha8Rng) -> Option<Scene> {
+fn draw_house(
+    id: &str,
+    spec: &RoomSpec,
+    config: &HouseConfig,
+    rng: &mut ChaCha8Rng,
+) -> Option<Scene> {
     let cell_m = rng.random_range(1.6..2.2_f32);
     let plan = floorplan::sample_plan(spec, config.floorplan_candidates, rng)?;
     let structure = structure::build_structure(&plan, cell_m, rng)?;
     let first_wall = structure.rooms.len() as u32 + 1;
     let walls = structure.walls(first_wall);
-    let knobs = PlacementKnobs { semantic_regularity: config.semantic_regularity, pin_fixtures: config.pin_fixtures };
+    let knobs = PlacementKnobs {
+        semantic_regularity: config.semantic_regularity,
+        pin_fixtures: config.pin_fixtures,
+    };
     let objects = objects::furnish(&structure, knobs, first_wall + walls.len() as u32, rng);
     Some(Scene {
         id: id.to_string(),
         frame: Frame::default(),
-        storeys: vec![Storey { floor_height: 0.0, ceiling_height: structure.ceiling_m }],
+        storeys: vec![Storey {
+            floor_height: 0.0,
+            ceiling_height: structure.ceiling_m,
+        }],
         rooms: structure.rooms,
         walls,
         objects,
     })
 }
 
+/// The first house drawn for `index` of the batch seeded `seed`, before validation: what
+/// [`generate_house`] starts from (for inspecting rejections).
+pub fn first_draw(config: &HouseConfig, seed: u64, index: u64) -> Option<Scene> {
+    let mut rng = house_rng(seed, index);
+    let specs = room_specs(config.include_single_room_specs);
+    let spec = pick_spec(&specs, &mut rng);
+    draw_house(&house_id(seed, index), spec, config, &mut rng)
+}
+
 /// Generates house `index` of the batch seeded `seed`: the same inputs give the same house.
-pub fn generate_house(config: &HouseConfig, seed: u64, index: u64) -> Result<GeneratedHouse, GenerateError> {
+pub fn generate_house(
+    config: &HouseConfig,
+    seed: u64,
+    index: u64,
+) -> Result<GeneratedHouse, GenerateError> {
     if !(0.0..=1.0).contains(&config.semantic_regularity) {
         return Err(GenerateError::Config(format!(
             "semantic_regularity must be in [0, 1], got {}",
@@ -150,12 +181,26 @@ pub fn generate_house(config: &HouseConfig, seed: u64, index: u64) -> Result<Gen
             rejections.push(ValidationFailure::FloorPlan);
             continue;
         };
-        let geometry = SceneGeometry::build_for_validation(&scene, CompileOptions::default(), config.body);
+        let geometry =
+            SceneGeometry::build_for_validation(&scene, CompileOptions::default(), config.body);
         match validate_house(&scene, &geometry) {
-            Ok(()) => return Ok(GeneratedHouse { scene, spec: spec.name, attempts: attempt, rejections }),
+            Ok(()) => {
+                return Ok(GeneratedHouse {
+                    scene,
+                    spec: spec.name,
+                    attempts: attempt,
+                    rejections,
+                });
+            }
             Err(why) => rejections.push(why),
         }
     }
-    let last = rejections.last().map_or_else(String::new, ToString::to_string);
-    Err(GenerateError::Exhausted { scene_id: id, attempts: config.max_attempts, last })
+    let last = rejections
+        .last()
+        .map_or_else(String::new, ToString::to_string);
+    Err(GenerateError::Exhausted {
+        scene_id: id,
+        attempts: config.max_attempts,
+        last,
+    })
 }

@@ -11,20 +11,30 @@ use rand_distr::{Beta, Distribution};
 
 use super::sample_median;
 use super::structure::Structure;
-use crate::model::{Category, InstanceId, Obb, ObjectInstance, OpeningKind, Room, RoomType, polygon_area, polygon_contains};
+use crate::model::{
+    Category, InstanceId, Obb, ObjectInstance, OpeningKind, Room, RoomType, polygon_area,
+    polygon_contains,
+};
 
 /// Raster cell of the placement free-space maps (m).
 const CELL_M: f32 = 0.05;
 /// Half wall thickness plus the wall padding of §2.1 (m).
 const WALL_GAP_M: f32 = 0.10;
-/// Clearance in front of corner and edge objects (m), §2.1.
-const FRONT_MARGIN_M: f32 = 0.5;
-/// Clearance around middle objects (m), §2.1.
-const MIDDLE_MARGIN_M: f32 = 0.35;
+/// Clearance in front of corner and edge objects (m). SCENES.md §2.1 says 0.5; ours is 0.6 so
+/// a 0.36 m agent fits in front even when a neighbour's clearance meets this one.
+const FRONT_MARGIN_M: f32 = 0.6;
+/// Clearance around middle objects (m). SCENES.md §2.1 says 0.35, narrower than the 0.36 m
+/// agent, which walls off rooms; ours is 0.45.
+const MIDDLE_MARGIN_M: f32 = 0.45;
 /// Door keep-out depth on both sides of an opening (m), §1.5 (our choice).
 const DOOR_KEEPOUT_M: f32 = 0.85;
 /// Keep-out strip on both sides of a removed open-plan wall (m), §1.5.
 const OPEN_PLAN_KEEPOUT_M: f32 = 0.35;
+/// Clearance the connectivity check keeps from walls and footprints: the agent radius and a
+/// cell of slack, so the check errs towards "blocked" (m).
+const AGENT_CLEARANCE_M: f32 = 0.2;
+/// Placement candidates given the connectivity check before a unit is dropped.
+const CONNECTIVITY_TRIES: usize = 6;
 
 /// Where a unit may stand in a room.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -60,7 +70,12 @@ struct Unit {
 }
 
 fn member(category: Category, x: f32, z: f32, bottom: f32, size: Vec3, yaw: f32) -> Member {
-    Member { category, centre: Vec3::new(x, bottom + 0.5 * size.y, z), half: size * 0.5, yaw }
+    Member {
+        category,
+        centre: Vec3::new(x, bottom + 0.5 * size.y, z),
+        half: size * 0.5,
+        yaw,
+    }
 }
 
 fn single(category: Category, size: Vec3, anchors: &'static [Anchor], room: usize) -> Unit {
@@ -69,7 +84,15 @@ fn single(category: Category, size: Vec3, anchors: &'static [Anchor], room: usiz
         half: Vec2::new(size.x, size.z) * 0.5,
         anchors,
         room,
-        fixture: matches!(category, Category::Toilet | Category::Sink | Category::Bathtub | Category::Shower | Category::Oven | Category::Fireplace),
+        fixture: matches!(
+            category,
+            Category::Toilet
+                | Category::Sink
+                | Category::Bathtub
+                | Category::Shower
+                | Category::Oven
+                | Category::Fireplace
+        ),
         priority: false,
         tv_stand: false,
     }
@@ -78,11 +101,14 @@ fn single(category: Category, size: Vec3, anchors: &'static [Anchor], room: usiz
 const EDGE: &[Anchor] = &[Anchor::Edge, Anchor::Corner];
 const CORNER: &[Anchor] = &[Anchor::Corner, Anchor::Edge];
 const ANY: &[Anchor] = &[Anchor::Corner, Anchor::Edge, Anchor::Middle];
-const MIDDLE: &[Anchor] = &[Anchor::Middle, Anchor::Edge];
 
 /// A size drawn around SCENES.md §2.3's medians: (lo, median, hi) per axis (width, height, depth).
 fn size(rng: &mut ChaCha8Rng, w: (f32, f32, f32), h: (f32, f32, f32), d: (f32, f32, f32)) -> Vec3 {
-    Vec3::new(sample_median(rng, w.0, w.1, w.2), sample_median(rng, h.0, h.1, h.2), sample_median(rng, d.0, d.1, d.2))
+    Vec3::new(
+        sample_median(rng, w.0, w.1, w.2),
+        sample_median(rng, h.0, h.1, h.2),
+        sample_median(rng, d.0, d.1, d.2),
+    )
 }
 
 fn about(v: f32) -> (f32, f32, f32) {
@@ -108,7 +134,11 @@ fn dining_group(rng: &mut ChaCha8Rng, chairs_wanted: bool, room: usize) -> Unit 
     let c = chair_size(rng);
     let mut members = vec![member(Category::Table, 0.0, 0.0, 0.0, t, 0.0)];
     let per_side = ((t.x / 0.6).floor() as usize).max(1);
-    let n = if chairs_wanted { rng.random_range(1..=(2 * per_side).min(6)) } else { 0 };
+    let n = if chairs_wanted {
+        rng.random_range(1..=(2 * per_side).min(6))
+    } else {
+        0
+    };
     let z = 0.5 * t.z + 0.1 + 0.5 * c.z;
     for k in 0..n {
         let side = if k % 2 == 0 { 1.0 } else { -1.0 };
@@ -120,7 +150,16 @@ fn dining_group(rng: &mut ChaCha8Rng, chairs_wanted: bool, room: usize) -> Unit 
         members.push(member(Category::Chair, x, side * z, 0.0, c, yaw));
     }
     let half_z = if n > 0 { z + 0.5 * c.z } else { 0.5 * t.z };
-    Unit { members, half: Vec2::new(0.5 * t.x, half_z), anchors: MIDDLE, room, fixture: false, priority: true, tv_stand: false }
+    // Middle only: against a wall the chairs on that side could not be reached.
+    Unit {
+        members,
+        half: Vec2::new(0.5 * t.x, half_z),
+        anchors: &[Anchor::Middle],
+        room,
+        fixture: false,
+        priority: true,
+        tv_stand: false,
+    }
 }
 
 /// A desk against the wall with its chair 0.15 m in front, facing it.
@@ -131,9 +170,24 @@ fn desk_group(rng: &mut ChaCha8Rng, room: usize) -> Unit {
     let z0 = -0.5 * depth;
     let members = vec![
         member(Category::Table, 0.0, z0 + 0.5 * d.z, 0.0, d, 0.0),
-        member(Category::Chair, 0.0, z0 + d.z + 0.15 + 0.5 * c.z, 0.0, c, PI),
+        member(
+            Category::Chair,
+            0.0,
+            z0 + d.z + 0.15 + 0.5 * c.z,
+            0.0,
+            c,
+            PI,
+        ),
     ];
-    Unit { members, half: Vec2::new(0.5 * d.x.max(c.x), 0.5 * depth), anchors: EDGE, room, fixture: false, priority: false, tv_stand: false }
+    Unit {
+        members,
+        half: Vec2::new(0.5 * d.x.max(c.x), 0.5 * depth),
+        anchors: EDGE,
+        room,
+        fixture: false,
+        priority: false,
+        tv_stand: false,
+    }
 }
 
 /// A TV on a stand against a wall.
@@ -142,12 +196,30 @@ fn tv_stand_group(rng: &mut ChaCha8Rng, room: usize) -> Unit {
     let mut tv = size(rng, (0.82, 1.14, 1.7), (0.6, 0.81, 1.0), about(0.31));
     tv.x = tv.x.min(s.x);
     tv.z = tv.z.min(s.z);
-    let members = vec![member(Category::TvStand, 0.0, 0.0, 0.0, s, 0.0), member(Category::TvMonitor, 0.0, 0.0, s.y, tv, 0.0)];
-    Unit { members, half: Vec2::new(0.5 * s.x, 0.5 * s.z), anchors: EDGE, room, fixture: false, priority: true, tv_stand: true }
+    let members = vec![
+        member(Category::TvStand, 0.0, 0.0, 0.0, s, 0.0),
+        member(Category::TvMonitor, 0.0, 0.0, s.y, tv, 0.0),
+    ];
+    Unit {
+        members,
+        half: Vec2::new(0.5 * s.x, 0.5 * s.z),
+        anchors: EDGE,
+        room,
+        fixture: false,
+        priority: true,
+        tv_stand: true,
+    }
 }
 
 /// The kitchen counter run along a wall: counter, sink (0.8 m) and oven (0.6 m) flush.
-fn kitchen_run(rng: &mut ChaCha8Rng, sink: bool, oven: bool, microwave: bool, cabinet: bool, room: usize) -> Unit {
+fn kitchen_run(
+    rng: &mut ChaCha8Rng,
+    sink: bool,
+    oven: bool,
+    microwave: bool,
+    cabinet: bool,
+    room: usize,
+) -> Unit {
     let len = rng.random_range(1.8..3.2_f32);
     let (depth, height) = (0.62, 0.92);
     let mut pieces: Vec<(Category, f32)> = Vec::new();
@@ -173,18 +245,47 @@ fn kitchen_run(rng: &mut ChaCha8Rng, sink: bool, oven: bool, microwave: bool, ca
     let mut members = Vec::new();
     for (cat, w) in pieces {
         let h = if cat == Category::Oven { 0.85 } else { height };
-        members.push(member(cat, x + 0.5 * w, 0.0, 0.0, Vec3::new(w, h, depth), 0.0));
+        members.push(member(
+            cat,
+            x + 0.5 * w,
+            0.0,
+            0.0,
+            Vec3::new(w, h, depth),
+            0.0,
+        ));
         x += w;
     }
     if microwave {
         let m = Vec3::new(0.5, 0.3, 0.36);
-        members.push(member(Category::Microwave, -0.5 * total + 0.3, -0.5 * depth + 0.2, height, m, 0.0));
+        members.push(member(
+            Category::Microwave,
+            -0.5 * total + 0.3,
+            -0.5 * depth + 0.2,
+            height,
+            m,
+            0.0,
+        ));
     }
     if cabinet {
         let c = Vec3::new((0.6 * total).max(0.6), 0.7, 0.35);
-        members.push(member(Category::Cabinet, 0.0, -0.5 * depth + 0.5 * c.z, 1.45, c, 0.0));
+        members.push(member(
+            Category::Cabinet,
+            0.0,
+            -0.5 * depth + 0.5 * c.z,
+            1.45,
+            c,
+            0.0,
+        ));
     }
-    Unit { members, half: Vec2::new(0.5 * total, 0.5 * depth), anchors: EDGE, room, fixture: true, priority: true, tv_stand: false }
+    Unit {
+        members,
+        half: Vec2::new(0.5 * total, 0.5 * depth),
+        anchors: EDGE,
+        room,
+        fixture: true,
+        priority: true,
+        tv_stand: false,
+    }
 }
 
 /// Wall objects placed after the floor: pictures, mirrors, towels, wall-mounted TVs.
@@ -206,12 +307,51 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
     for (r, room) in rooms.iter().enumerate() {
         let mut p = |prob: f64| rng.random_bool(prob);
         let draws: Vec<bool> = match room.room_type {
-            RoomType::Kitchen => vec![p(0.60), p(0.40), p(0.15), p(0.50), p(0.95), p(0.95), p(0.30), p(0.50)],
-            RoomType::LivingRoom => vec![p(0.75), p(0.90), p(0.70), p(0.90), p(0.95), p(0.15), p(0.30), p(0.10), p(0.15)],
+            RoomType::Kitchen => vec![
+                p(0.60),
+                p(0.40),
+                p(0.15),
+                p(0.50),
+                p(0.95),
+                p(0.95),
+                p(0.30),
+                p(0.50),
+            ],
+            RoomType::LivingRoom => vec![
+                p(0.75),
+                p(0.90),
+                p(0.70),
+                p(0.90),
+                p(0.95),
+                p(0.15),
+                p(0.30),
+                p(0.10),
+                p(0.15),
+            ],
             RoomType::Bedroom => {
-                vec![p(0.50), p(0.05), p(0.40), p(0.97), p(0.40), p(0.70), p(0.85), p(0.03), p(0.50), p(0.15)]
+                vec![
+                    p(0.50),
+                    p(0.05),
+                    p(0.40),
+                    p(0.97),
+                    p(0.40),
+                    p(0.70),
+                    p(0.85),
+                    p(0.03),
+                    p(0.50),
+                    p(0.15),
+                ]
             }
-            RoomType::Bathroom => vec![p(0.05), p(0.05), p(0.05), p(0.10), p(0.90), p(0.60), p(0.50), p(0.90)],
+            RoomType::Bathroom => vec![
+                p(0.05),
+                p(0.05),
+                p(0.05),
+                p(0.10),
+                p(0.90),
+                p(0.60),
+                p(0.50),
+                p(0.90),
+            ],
             RoomType::Corridor | RoomType::StairHall => Vec::new(),
         };
         let tv = |rng: &mut ChaCha8Rng, units: &mut Vec<Unit>, walls: &mut Vec<WallItem>| {
@@ -219,8 +359,19 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
             if rng.random_bool(0.7) {
                 units.push(tv_stand_group(rng, r));
             } else {
-                let s = size(rng, (0.82, 1.14, 1.7), (0.5, 0.68, 0.95), (0.05, 0.06, 0.07));
-                walls.push(WallItem { category: Category::TvMonitor, size: s, centre_y: rng.random_range(1.1..1.5), room: r, above: None });
+                let s = size(
+                    rng,
+                    (0.82, 1.14, 1.7),
+                    (0.5, 0.68, 0.95),
+                    (0.05, 0.06, 0.07),
+                );
+                walls.push(WallItem {
+                    category: Category::TvMonitor,
+                    size: s,
+                    centre_y: rng.random_range(1.1..1.5),
+                    room: r,
+                    above: None,
+                });
             }
         };
         let mirror = |rng: &mut ChaCha8Rng, above| WallItem {
@@ -232,10 +383,27 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
         };
         match room.room_type {
             RoomType::Kitchen => {
-                let [chair, plant, has_tv, table, fridge, oven, microwave, cabinet] = draws[..] else { unreachable!() };
+                let [
+                    chair,
+                    plant,
+                    has_tv,
+                    table,
+                    fridge,
+                    oven,
+                    microwave,
+                    cabinet,
+                ] = draws[..]
+                else {
+                    unreachable!()
+                };
                 units.push(kitchen_run(rng, true, oven, microwave, cabinet, r));
                 if fridge {
-                    let mut u = single(Category::Refrigerator, size(rng, (0.7, 1.0, 1.1), about(1.84), (0.65, 0.72, 0.8)), EDGE, r);
+                    let mut u = single(
+                        Category::Refrigerator,
+                        size(rng, (0.7, 1.0, 1.1), about(1.84), (0.65, 0.72, 0.8)),
+                        EDGE,
+                        r,
+                    );
                     u.priority = true;
                     units.push(u);
                 }
@@ -252,12 +420,30 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                 }
             }
             RoomType::LivingRoom => {
-                let [chair, sofa, plant, has_tv, table, chest, fireplace, has_mirror, cabinet] = draws[..] else { unreachable!() };
+                let [
+                    chair,
+                    sofa,
+                    plant,
+                    has_tv,
+                    table,
+                    chest,
+                    fireplace,
+                    has_mirror,
+                    cabinet,
+                ] = draws[..]
+                else {
+                    unreachable!()
+                };
                 if has_tv {
                     tv(rng, &mut units, &mut walls);
                 }
                 if sofa {
-                    let mut u = single(Category::Sofa, size(rng, (1.55, 2.4, 2.86), about(0.92), (0.85, 0.93, 1.0)), EDGE, r);
+                    let mut u = single(
+                        Category::Sofa,
+                        size(rng, (1.55, 2.4, 2.86), about(0.92), (0.85, 0.93, 1.0)),
+                        EDGE,
+                        r,
+                    );
                     u.priority = true;
                     units.push(u);
                 }
@@ -270,29 +456,68 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                     units.push(single(Category::Plant, plant_size(rng), CORNER, r));
                 }
                 if chest {
-                    units.push(single(Category::ChestOfDrawers, size(rng, (0.8, 1.2, 1.6), about(0.97), about(0.51)), EDGE, r));
+                    units.push(single(
+                        Category::ChestOfDrawers,
+                        size(rng, (0.8, 1.2, 1.6), about(0.97), about(0.51)),
+                        EDGE,
+                        r,
+                    ));
                 }
                 if fireplace {
-                    let mut u = single(Category::Fireplace, size(rng, (1.2, 1.4, 1.6), (1.0, 1.15, 1.3), (0.4, 0.6, 0.85)), &[Anchor::Edge], r);
+                    let mut u = single(
+                        Category::Fireplace,
+                        size(rng, (1.2, 1.4, 1.6), (1.0, 1.15, 1.3), (0.4, 0.6, 0.85)),
+                        &[Anchor::Edge],
+                        r,
+                    );
                     u.priority = true;
                     units.push(u);
                 }
                 if cabinet {
-                    units.push(single(Category::Cabinet, size(rng, (0.6, 0.8, 1.2), (0.8, 0.9, 1.9), about(0.45)), EDGE, r));
+                    units.push(single(
+                        Category::Cabinet,
+                        size(rng, (0.6, 0.8, 1.2), (0.8, 0.9, 1.9), about(0.45)),
+                        EDGE,
+                        r,
+                    ));
                 }
                 if has_mirror {
                     walls.push(mirror(rng, None));
                 }
             }
             RoomType::Bedroom => {
-                let [chair, sofa, plant, bed, has_tv, table, chest, fireplace, has_mirror, cabinet] = draws[..] else { unreachable!() };
+                let [
+                    chair,
+                    sofa,
+                    plant,
+                    bed,
+                    has_tv,
+                    table,
+                    chest,
+                    fireplace,
+                    has_mirror,
+                    cabinet,
+                ] = draws[..]
+                else {
+                    unreachable!()
+                };
                 if bed {
-                    let mut u = single(Category::Bed, size(rng, (0.9, 1.37, 2.07), about(0.91), (1.9, 2.1, 2.3)), EDGE, r);
+                    let mut u = single(
+                        Category::Bed,
+                        size(rng, (0.9, 1.37, 2.07), about(0.91), (1.9, 2.1, 2.3)),
+                        EDGE,
+                        r,
+                    );
                     u.priority = true;
                     units.push(u);
                 }
                 if chest {
-                    let mut u = single(Category::ChestOfDrawers, size(rng, (0.8, 1.2, 1.6), about(0.97), about(0.51)), EDGE, r);
+                    let mut u = single(
+                        Category::ChestOfDrawers,
+                        size(rng, (0.8, 1.2, 1.6), about(0.97), about(0.51)),
+                        EDGE,
+                        r,
+                    );
                     u.priority = true;
                     units.push(u);
                 }
@@ -303,14 +528,24 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                     }
                 } else {
                     if table {
-                        units.push(single(Category::Table, size(rng, (0.45, 0.62, 0.8), about(0.66), (0.35, 0.38, 0.5)), CORNER, r));
+                        units.push(single(
+                            Category::Table,
+                            size(rng, (0.45, 0.62, 0.8), about(0.66), (0.35, 0.38, 0.5)),
+                            CORNER,
+                            r,
+                        ));
                     }
                     if chair {
                         units.push(single(Category::Chair, armchair_size(rng), ANY, r));
                     }
                 }
                 if sofa {
-                    units.push(single(Category::Sofa, size(rng, (1.55, 2.0, 2.4), about(0.92), (0.85, 0.93, 1.0)), EDGE, r));
+                    units.push(single(
+                        Category::Sofa,
+                        size(rng, (1.55, 2.0, 2.4), about(0.92), (0.85, 0.93, 1.0)),
+                        EDGE,
+                        r,
+                    ));
                 }
                 if plant {
                     units.push(single(Category::Plant, plant_size(rng), CORNER, r));
@@ -319,51 +554,113 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                     tv(rng, &mut units, &mut walls);
                 }
                 if fireplace {
-                    units.push(single(Category::Fireplace, size(rng, (1.2, 1.4, 1.6), (1.0, 1.15, 1.3), (0.4, 0.6, 0.85)), &[Anchor::Edge], r));
+                    units.push(single(
+                        Category::Fireplace,
+                        size(rng, (1.2, 1.4, 1.6), (1.0, 1.15, 1.3), (0.4, 0.6, 0.85)),
+                        &[Anchor::Edge],
+                        r,
+                    ));
                 }
                 if cabinet {
-                    units.push(single(Category::Cabinet, size(rng, (0.6, 0.8, 1.2), (0.8, 0.9, 1.9), about(0.45)), EDGE, r));
+                    units.push(single(
+                        Category::Cabinet,
+                        size(rng, (0.6, 0.8, 1.2), (0.8, 0.9, 1.9), about(0.45)),
+                        EDGE,
+                        r,
+                    ));
                 }
                 if has_mirror {
                     walls.push(mirror(rng, Some(Category::ChestOfDrawers)));
                 }
             }
             RoomType::Bathroom => {
-                let [plant, table, chest, washer, towel, bathtub, shower, has_mirror] = draws[..] else { unreachable!() };
-                let mut toilet = single(Category::Toilet, size(rng, about(0.53), about(0.79), (0.65, 0.72, 0.92)), EDGE, r);
+                let [
+                    plant,
+                    table,
+                    chest,
+                    washer,
+                    towel,
+                    bathtub,
+                    shower,
+                    has_mirror,
+                ] = draws[..]
+                else {
+                    unreachable!()
+                };
+                let mut toilet = single(
+                    Category::Toilet,
+                    size(rng, about(0.53), about(0.79), (0.65, 0.72, 0.92)),
+                    EDGE,
+                    r,
+                );
                 toilet.priority = true;
                 units.push(toilet);
-                let mut sink = single(Category::Sink, size(rng, (0.55, 0.66, 0.8), (0.85, 0.9, 0.97), about(0.46)), EDGE, r);
+                let mut sink = single(
+                    Category::Sink,
+                    size(rng, (0.55, 0.66, 0.8), (0.85, 0.9, 0.97), about(0.46)),
+                    EDGE,
+                    r,
+                );
                 sink.priority = true;
                 units.push(sink);
                 // A bathroom with neither bathtub nor shower gets a shower with p 0.75 (§2.2).
                 let shower = shower || (!bathtub && rng.random_bool(0.75));
                 if bathtub {
-                    let s = Vec3::new(rng.random_range(1.5..1.8), rng.random_range(0.55..0.6), rng.random_range(0.7..0.8));
+                    let s = Vec3::new(
+                        rng.random_range(1.5..1.8),
+                        rng.random_range(0.55..0.6),
+                        rng.random_range(0.7..0.8),
+                    );
                     let mut u = single(Category::Bathtub, s, CORNER, r);
                     u.priority = true;
                     units.push(u);
                 }
                 if shower {
                     let w = rng.random_range(0.8..1.0);
-                    let mut u = single(Category::Shower, Vec3::new(w, rng.random_range(2.0..2.1), w), CORNER, r);
+                    let mut u = single(
+                        Category::Shower,
+                        Vec3::new(w, rng.random_range(2.0..2.1), w),
+                        CORNER,
+                        r,
+                    );
                     u.priority = true;
                     units.push(u);
                 }
                 if washer {
-                    units.push(single(Category::Washer, Vec3::new(0.6, 0.85, rng.random_range(0.6..0.65)), EDGE, r));
+                    units.push(single(
+                        Category::Washer,
+                        Vec3::new(0.6, 0.85, rng.random_range(0.6..0.65)),
+                        EDGE,
+                        r,
+                    ));
                 }
                 if plant {
                     units.push(single(Category::Plant, plant_size(rng), CORNER, r));
                 }
                 if table {
-                    units.push(single(Category::Table, size(rng, (0.45, 0.62, 0.8), about(0.66), (0.35, 0.38, 0.5)), CORNER, r));
+                    units.push(single(
+                        Category::Table,
+                        size(rng, (0.45, 0.62, 0.8), about(0.66), (0.35, 0.38, 0.5)),
+                        CORNER,
+                        r,
+                    ));
                 }
                 if chest {
-                    units.push(single(Category::ChestOfDrawers, size(rng, (0.6, 0.8, 1.0), about(0.9), about(0.45)), EDGE, r));
+                    units.push(single(
+                        Category::ChestOfDrawers,
+                        size(rng, (0.6, 0.8, 1.0), about(0.9), about(0.45)),
+                        EDGE,
+                        r,
+                    ));
                 }
                 if towel {
-                    walls.push(WallItem { category: Category::Towel, size: Vec3::new(0.41, 0.59, 0.04), centre_y: rng.random_range(1.1..1.4), room: r, above: None });
+                    walls.push(WallItem {
+                        category: Category::Towel,
+                        size: Vec3::new(0.41, 0.59, 0.04),
+                        centre_y: rng.random_range(1.1..1.4),
+                        room: r,
+                        above: None,
+                    });
                 }
                 if has_mirror {
                     walls.push(mirror(rng, Some(Category::Sink)));
@@ -373,10 +670,19 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
         }
         // Paintings: {0, …, 4} with p {0.05, 0.1, 0.5, 0.25, 0.1} (§1.7).
         let u: f32 = rng.random();
-        let count = [0.05, 0.15, 0.65, 0.9, 1.0].iter().position(|&c| u < c).unwrap_or(4);
+        let count = [0.05, 0.15, 0.65, 0.9, 1.0]
+            .iter()
+            .position(|&c| u < c)
+            .unwrap_or(4);
         for _ in 0..count {
             let s = Vec3::new(rng.random_range(0.4..1.0), rng.random_range(0.3..0.8), 0.03);
-            walls.push(WallItem { category: Category::Picture, size: s, centre_y: rng.random_range(1.4..1.7), room: r, above: None });
+            walls.push(WallItem {
+                category: Category::Picture,
+                size: s,
+                centre_y: rng.random_range(1.4..1.7),
+                room: r,
+                above: None,
+            });
         }
     }
     (units, walls)
@@ -392,6 +698,10 @@ struct RoomSpace {
     mg_blocked: Vec<bool>,
     fp_sat: Vec<u32>,
     mg_sat: Vec<u32>,
+    /// Where the agent's centre may be: away from walls and placed footprints.
+    agent_free: Vec<bool>,
+    /// Free cells at the room's doors and open-plan edges, which must stay connected.
+    door_cells: Vec<usize>,
     /// Polygon edges: start, end, inward normal, whether it is an exterior wall.
     edges: Vec<(Vec2, Vec2, Vec2, bool)>,
 }
@@ -401,7 +711,8 @@ fn sat(blocked: &[bool], ni: usize, nj: usize) -> Vec<u32> {
     for j in 0..nj {
         for i in 0..ni {
             let v = blocked[j * ni + i] as u32;
-            s[(j + 1) * (ni + 1) + i + 1] = v + s[j * (ni + 1) + i + 1] + s[(j + 1) * (ni + 1) + i] - s[j * (ni + 1) + i];
+            s[(j + 1) * (ni + 1) + i + 1] =
+                v + s[j * (ni + 1) + i + 1] + s[(j + 1) * (ni + 1) + i] - s[j * (ni + 1) + i];
         }
     }
     s
@@ -410,37 +721,82 @@ fn sat(blocked: &[bool], ni: usize, nj: usize) -> Vec<u32> {
 impl RoomSpace {
     fn new(room: &Room, all_rooms: &[Room], structure: &Structure) -> RoomSpace {
         let poly = &room.polygon;
-        let lo = poly.iter().fold(Vec2::splat(f32::INFINITY), |a, p| a.min(*p));
-        let hi = poly.iter().fold(Vec2::splat(f32::NEG_INFINITY), |a, p| a.max(*p));
+        let lo = poly
+            .iter()
+            .fold(Vec2::splat(f32::INFINITY), |a, p| a.min(*p));
+        let hi = poly
+            .iter()
+            .fold(Vec2::splat(f32::NEG_INFINITY), |a, p| a.max(*p));
         let ni = ((hi.x - lo.x) / CELL_M).round() as usize;
         let nj = ((hi.y - lo.y) / CELL_M).round() as usize;
-        let inside_by = |p: Vec2, d: f32| {
-            [(0.0, 0.0), (d, 0.0), (-d, 0.0), (0.0, d), (0.0, -d), (d, d), (d, -d), (-d, d), (-d, -d)]
-                .iter()
-                .all(|&(x, z)| polygon_contains(poly, p + Vec2::new(x, z)))
+        // Inside the polygon per cell centre, then eroded by whole cells through a summed-area
+        // table of the outside cells (cells beyond the raster count as outside).
+        let inside: Vec<bool> = (0..ni * nj)
+            .map(|k| {
+                polygon_contains(
+                    poly,
+                    lo + (Vec2::new((k % ni) as f32, (k / ni) as f32) + 0.5) * CELL_M,
+                )
+            })
+            .collect();
+        let outside: Vec<bool> = inside.iter().map(|v| !v).collect();
+        let out_sat = sat(&outside, ni, nj);
+        let inside_by = |i: usize, j: usize, d: f32| {
+            let k = (d / CELL_M).round() as usize;
+            if i < k || j < k || i + k >= ni || j + k >= nj {
+                return false;
+            }
+            let w = ni + 1;
+            let (i0, i1, j0, j1) = (i - k, i + k, j - k, j + k);
+            out_sat[(j1 + 1) * w + i1 + 1] + out_sat[j0 * w + i0]
+                - out_sat[j0 * w + i1 + 1]
+                - out_sat[(j1 + 1) * w + i0]
+                == 0
         };
         let mut fp_blocked = vec![true; ni * nj];
         let mut mg_blocked = vec![true; ni * nj];
+        let mut agent_free = vec![false; ni * nj];
         for j in 0..nj {
             for i in 0..ni {
-                let c = lo + (Vec2::new(i as f32, j as f32) + 0.5) * CELL_M;
-                fp_blocked[j * ni + i] = !inside_by(c, WALL_GAP_M - 0.01);
-                mg_blocked[j * ni + i] = !inside_by(c, 0.5 * WALL_GAP_M - 0.01);
+                fp_blocked[j * ni + i] = !inside_by(i, j, WALL_GAP_M);
+                mg_blocked[j * ni + i] = !inside_by(i, j, 0.5 * WALL_GAP_M);
+                agent_free[j * ni + i] = inside_by(i, j, 0.5 * WALL_GAP_M + AGENT_CLEARANCE_M);
             }
         }
         let n = poly.len();
-        let ccw = (0..n).map(|i| poly[i].perp_dot(poly[(i + 1) % n])).sum::<f32>() > 0.0;
+        let ccw = (0..n)
+            .map(|i| poly[i].perp_dot(poly[(i + 1) % n]))
+            .sum::<f32>()
+            > 0.0;
         let edges = (0..n)
             .map(|i| {
                 let (a, b) = (poly[i], poly[(i + 1) % n]);
                 let d = (b - a).normalize();
-                let normal = if ccw { Vec2::new(-d.y, d.x) } else { Vec2::new(d.y, -d.x) };
+                let normal = if ccw {
+                    Vec2::new(-d.y, d.x)
+                } else {
+                    Vec2::new(d.y, -d.x)
+                };
                 let probe = 0.5 * (a + b) - normal * 0.1;
-                let exterior = !all_rooms.iter().any(|r| polygon_contains(&r.polygon, probe));
+                let exterior = !all_rooms
+                    .iter()
+                    .any(|r| polygon_contains(&r.polygon, probe));
                 (a, b, normal, exterior)
             })
             .collect();
-        let mut space = RoomSpace { lo, ni, nj, fp_blocked, mg_blocked, fp_sat: Vec::new(), mg_sat: Vec::new(), edges };
+        let mut space = RoomSpace {
+            lo,
+            ni,
+            nj,
+            fp_blocked,
+            mg_blocked,
+            fp_sat: Vec::new(),
+            mg_sat: Vec::new(),
+            agent_free,
+            door_cells: Vec::new(),
+            edges,
+        };
+        let mut doors: Vec<(Vec2, Vec2)> = Vec::new();
         // Door keep-outs and open-plan strips: no footprint there.
         for run in &structure.runs {
             let (a, b) = run.endpoints(structure.cell_m);
@@ -452,16 +808,83 @@ impl RoomSpace {
                 let r0 = p0.min(p1) - across.abs() * depth;
                 let r1 = p0.max(p1) + across.abs() * depth;
                 space.block(r0, r1, true, false);
+                doors.push((r0, r1));
             };
             if run.removed {
                 keep(0.0, run.length_m(structure.cell_m), OPEN_PLAN_KEEPOUT_M);
             }
-            for o in run.openings.iter().filter(|o| o.kind != OpeningKind::Window) {
+            for o in run
+                .openings
+                .iter()
+                .filter(|o| o.kind != OpeningKind::Window)
+            {
                 keep(o.offset, o.offset + o.width, DOOR_KEEPOUT_M);
+            }
+        }
+        for (a, b) in doors {
+            if let Some((i0, i1, j0, j1)) = space.cells(a, b) {
+                for j in j0..=j1 {
+                    for i in i0..=i1 {
+                        if space.agent_free[j * ni + i] {
+                            space.door_cells.push(j * ni + i);
+                        }
+                    }
+                }
             }
         }
         space.refresh();
         space
+    }
+
+    /// Whether the agent's free space stays one piece, doors included, with `extra` blocked.
+    fn stays_connected(&self, extra: (Vec2, Vec2)) -> bool {
+        let cut = self.cells(extra.0, extra.1);
+        let blocked = |k: usize| {
+            !self.agent_free[k]
+                || cut.is_some_and(|(i0, i1, j0, j1)| {
+                    (i0..=i1).contains(&(k % self.ni)) && (j0..=j1).contains(&(k / self.ni))
+                })
+        };
+        let free: Vec<usize> = (0..self.agent_free.len())
+            .filter(|&k| !blocked(k))
+            .collect();
+        let Some(&start) = self
+            .door_cells
+            .iter()
+            .find(|&&k| !blocked(k))
+            .or(free.first())
+        else {
+            return false;
+        };
+        let mut seen = vec![false; self.agent_free.len()];
+        let mut stack = vec![start];
+        seen[start] = true;
+        let mut reached = 0;
+        while let Some(k) = stack.pop() {
+            reached += 1;
+            let (i, j) = (k % self.ni, k / self.ni);
+            let mut visit = |m: usize| {
+                if !seen[m] && !blocked(m) {
+                    seen[m] = true;
+                    stack.push(m);
+                }
+            };
+            if i > 0 {
+                visit(k - 1);
+            }
+            if i + 1 < self.ni {
+                visit(k + 1);
+            }
+            if j > 0 {
+                visit(k - self.ni);
+            }
+            if j + 1 < self.nj {
+                visit(k + self.ni);
+            }
+        }
+        // Every door stays reachable and at most a sliver of the room is cut off.
+        let doors_ok = self.door_cells.iter().all(|&k| blocked(k) || seen[k]);
+        doors_ok && free.len() - reached <= (free.len() / 33).max(8)
     }
 
     fn refresh(&mut self) {
@@ -504,9 +927,13 @@ impl RoomSpace {
         if b.x > hi.x + eps || b.y > hi.y + eps {
             return false;
         }
-        let Some((i0, i1, j0, j1)) = self.cells(a, b) else { return true };
+        let Some((i0, i1, j0, j1)) = self.cells(a, b) else {
+            return true;
+        };
         let w = self.ni + 1;
-        let s = sat[(j1 + 1) * w + i1 + 1] + sat[j0 * w + i0] - sat[j0 * w + i1 + 1] - sat[(j1 + 1) * w + i0];
+        let s = sat[(j1 + 1) * w + i1 + 1] + sat[j0 * w + i0]
+            - sat[j0 * w + i1 + 1]
+            - sat[(j1 + 1) * w + i0];
         s == 0
     }
 }
@@ -523,7 +950,11 @@ struct Pose2 {
 fn rects(unit: &Unit, pose: Pose2) -> ((Vec2, Vec2), (Vec2, Vec2)) {
     let (s, c) = pose.yaw.sin_cos();
     let front = Vec2::new(s, c);
-    let half = if front.x.abs() > 0.5 { Vec2::new(unit.half.y, unit.half.x) } else { unit.half };
+    let half = if front.x.abs() > 0.5 {
+        Vec2::new(unit.half.y, unit.half.x)
+    } else {
+        unit.half
+    };
     let (a, b) = (pose.centre - half, pose.centre + half);
     let (mut ma, mut mb) = (a, b);
     match pose.anchor {
@@ -544,7 +975,13 @@ fn yaw_facing(n: Vec2) -> f32 {
     n.x.atan2(n.y)
 }
 
-fn candidates(unit: &Unit, space: &RoomSpace, anchor: Anchor, polygon: &[Vec2], rng: &mut ChaCha8Rng) -> Vec<Pose2> {
+fn candidates(
+    unit: &Unit,
+    space: &RoomSpace,
+    anchor: Anchor,
+    polygon: &[Vec2],
+    rng: &mut ChaCha8Rng,
+) -> Vec<Pose2> {
     let (w, d) = (2.0 * unit.half.x, 2.0 * unit.half.y);
     let mut out = Vec::new();
     match anchor {
@@ -561,7 +998,11 @@ fn candidates(unit: &Unit, space: &RoomSpace, anchor: Anchor, polygon: &[Vec2], 
                 for k in 0..=steps {
                     let t = (t0 + jitter + k as f32 * 0.25).min(t1);
                     let centre = a + dir * t + n * (WALL_GAP_M + 0.5 * d);
-                    out.push(Pose2 { centre, yaw: yaw_facing(n), anchor });
+                    out.push(Pose2 {
+                        centre,
+                        yaw: yaw_facing(n),
+                        anchor,
+                    });
                 }
             }
         }
@@ -575,18 +1016,34 @@ fn candidates(unit: &Unit, space: &RoomSpace, anchor: Anchor, polygon: &[Vec2], 
                     continue; // a reflex corner
                 }
                 let c1 = v + n_prev * (WALL_GAP_M + 0.5 * d) + n_next * (WALL_GAP_M + 0.5 * w);
-                out.push(Pose2 { centre: c1, yaw: yaw_facing(n_prev), anchor });
+                out.push(Pose2 {
+                    centre: c1,
+                    yaw: yaw_facing(n_prev),
+                    anchor,
+                });
                 let c2 = v + n_next * (WALL_GAP_M + 0.5 * d) + n_prev * (WALL_GAP_M + 0.5 * w);
-                out.push(Pose2 { centre: c2, yaw: yaw_facing(n_next), anchor });
+                out.push(Pose2 {
+                    centre: c2,
+                    yaw: yaw_facing(n_next),
+                    anchor,
+                });
             }
         }
         Anchor::Middle => {
-            let lo = polygon.iter().fold(Vec2::splat(f32::INFINITY), |a, p| a.min(*p));
-            let hi = polygon.iter().fold(Vec2::splat(f32::NEG_INFINITY), |a, p| a.max(*p));
+            let lo = polygon
+                .iter()
+                .fold(Vec2::splat(f32::INFINITY), |a, p| a.min(*p));
+            let hi = polygon
+                .iter()
+                .fold(Vec2::splat(f32::NEG_INFINITY), |a, p| a.max(*p));
             for _ in 0..40 {
                 let centre = Vec2::new(rng.random_range(lo.x..hi.x), rng.random_range(lo.y..hi.y));
                 let yaw = [0.0, FRAC_PI_2, PI, -FRAC_PI_2][rng.random_range(0..4)];
-                out.push(Pose2 { centre, yaw, anchor });
+                out.push(Pose2 {
+                    centre,
+                    yaw,
+                    anchor,
+                });
             }
         }
     }
@@ -602,18 +1059,45 @@ fn commit(unit: &Unit, space: &mut RoomSpace, pose: Pose2) {
     let ((a, b), (ma, mb)) = rects(unit, pose);
     space.block(ma, mb, true, false);
     space.block(a, b, false, true);
+    if let Some((i0, i1, j0, j1)) = space.cells(
+        a - Vec2::splat(AGENT_CLEARANCE_M),
+        b + Vec2::splat(AGENT_CLEARANCE_M),
+    ) {
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                space.agent_free[j * space.ni + i] = false;
+            }
+        }
+    }
     space.refresh();
+}
+
+/// The footprint of a unit at a pose grown by the agent clearance (world rectangle).
+fn agent_shadow(unit: &Unit, pose: Pose2) -> (Vec2, Vec2) {
+    let ((a, b), _) = rects(unit, pose);
+    (
+        a - Vec2::splat(AGENT_CLEARANCE_M),
+        b + Vec2::splat(AGENT_CLEARANCE_M),
+    )
 }
 
 /// World objects of a placed unit (ids assigned later).
 fn emit(unit: &Unit, pose: Pose2, room: InstanceId, floor_y: f32, out: &mut Vec<ObjectInstance>) {
-    let frame = Obb { centre: Vec3::new(pose.centre.x, floor_y, pose.centre.y), half_extents: Vec3::ONE, yaw: pose.yaw };
+    let frame = Obb {
+        centre: Vec3::new(pose.centre.x, floor_y, pose.centre.y),
+        half_extents: Vec3::ONE,
+        yaw: pose.yaw,
+    };
     for m in &unit.members {
         out.push(ObjectInstance {
             id: InstanceId::NONE,
             category: m.category,
             room: Some(room),
-            bounds: Obb { centre: frame.local_to_world(m.centre), half_extents: m.half, yaw: pose.yaw + m.yaw },
+            bounds: Obb {
+                centre: frame.local_to_world(m.centre),
+                half_extents: m.half,
+                yaw: pose.yaw + m.yaw,
+            },
             parts: Vec::new(),
         });
     }
@@ -629,11 +1113,19 @@ pub struct PlacementKnobs {
 }
 
 /// Draws, places and returns the house's objects (ids from `first_id`).
-pub fn furnish(structure: &Structure, knobs: PlacementKnobs, first_id: u32, rng: &mut ChaCha8Rng) -> Vec<ObjectInstance> {
+pub fn furnish(
+    structure: &Structure,
+    knobs: PlacementKnobs,
+    first_id: u32,
+    rng: &mut ChaCha8Rng,
+) -> Vec<ObjectInstance> {
     let rooms = &structure.rooms;
     // A per-room cap on floor objects ∈ {1, 4, 5, 6, 7} with p {.005, .01, .02, .1, .865} (§1.1).
     let u: f32 = rng.random();
-    let cap = [(0.005, 1), (0.015, 4), (0.035, 5), (0.135, 6), (1.0, 7)].iter().find(|(c, _)| u < *c).map_or(7, |c| c.1);
+    let cap = [(0.005, 1), (0.015, 4), (0.035, 5), (0.135, 6), (1.0, 7)]
+        .iter()
+        .find(|(c, _)| u < *c)
+        .map_or(7, |c| c.1);
     let (mut units, wall_items) = draw_units(rooms, rng);
     // Semantic regularity: a unit moves to a room drawn ∝ floor area with p 1 − ρ (§2.5).
     let areas: Vec<f32> = rooms.iter().map(|r| polygon_area(&r.polygon)).collect();
@@ -651,7 +1143,10 @@ pub fn furnish(structure: &Structure, knobs: PlacementKnobs, first_id: u32, rng:
             }
         }
     }
-    let mut spaces: Vec<RoomSpace> = rooms.iter().map(|r| RoomSpace::new(r, rooms, structure)).collect();
+    let mut spaces: Vec<RoomSpace> = rooms
+        .iter()
+        .map(|r| RoomSpace::new(r, rooms, structure))
+        .collect();
     // Priority types first, each group shuffled (§2.1).
     units.shuffle(rng);
     units.sort_by_key(|u| !u.priority);
@@ -671,8 +1166,12 @@ pub fn furnish(structure: &Structure, knobs: PlacementKnobs, first_id: u32, rng:
             let front = Vec2::new(tv.yaw.sin(), tv.yaw.cos());
             let dist = rng.random_range(2.0..3.0);
             let centre = tv.centre + front * (0.5 * depth + dist + unit.half.y);
-            let p = Pose2 { centre, yaw: yaw_facing(-front), anchor: Anchor::Middle };
-            if fits(unit, &spaces[r], p) {
+            let p = Pose2 {
+                centre,
+                yaw: yaw_facing(-front),
+                anchor: Anchor::Middle,
+            };
+            if fits(unit, &spaces[r], p) && spaces[r].stays_connected(agent_shadow(unit, p)) {
                 pose = Some(p);
             }
         }
@@ -691,18 +1190,25 @@ pub fn furnish(structure: &Structure, knobs: PlacementKnobs, first_id: u32, rng:
                     .fold(0.0, f32::max);
                 let on_longest = |p: &Pose2| {
                     spaces[r].edges.iter().any(|e| {
-                        e.3 && ((e.1 - e.0).length() - longest).abs() < 1e-3 && (p.yaw - yaw_facing(e.2)).abs() < 1e-3
+                        e.3 && ((e.1 - e.0).length() - longest).abs() < 1e-3
+                            && (p.yaw - yaw_facing(e.2)).abs() < 1e-3
                     })
                 };
                 cands.retain(on_longest);
             }
             cands.retain(|&p| fits(unit, &spaces[r], p));
-            if !cands.is_empty() {
-                pose = Some(cands[rng.random_range(0..cands.len())]);
-            }
+            cands.shuffle(rng);
+            pose = cands
+                .into_iter()
+                .take(CONNECTIVITY_TRIES)
+                .find(|&p| spaces[r].stays_connected(agent_shadow(unit, p)));
         }
         let Some(pose) = pose else {
-            tracing::debug!(room = r, category = unit.members[0].category.name(), "no room for object; dropped");
+            tracing::debug!(
+                room = r,
+                category = unit.members[0].category.name(),
+                "no room for object; dropped"
+            );
             continue;
         };
         commit(unit, &mut spaces[r], pose);
@@ -731,11 +1237,19 @@ fn on_opening(p: Vec2, half_width: f32, structure: &Structure) -> bool {
             return false;
         }
         run.removed && t > -half_width && t < run.length_m(structure.cell_m) + half_width
-            || run.openings.iter().any(|o| t + half_width > o.offset - 0.1 && t - half_width < o.offset + o.width + 0.1)
+            || run.openings.iter().any(|o| {
+                t + half_width > o.offset - 0.1 && t - half_width < o.offset + o.width + 0.1
+            })
     })
 }
 
-fn place_wall_items(items: &[WallItem], structure: &Structure, spaces: &[RoomSpace], objects: &mut Vec<ObjectInstance>, rng: &mut ChaCha8Rng) {
+fn place_wall_items(
+    items: &[WallItem],
+    structure: &Structure,
+    spaces: &[RoomSpace],
+    objects: &mut Vec<ObjectInstance>,
+    rng: &mut ChaCha8Rng,
+) {
     let mut taken: Vec<(usize, Vec2, f32)> = Vec::new();
     for item in items {
         let r = item.room;
@@ -744,9 +1258,13 @@ fn place_wall_items(items: &[WallItem], structure: &Structure, spaces: &[RoomSpa
         let mut spots: Vec<(Vec2, Vec2)> = Vec::new();
         // Above a named object: centred on it, on the wall behind it.
         if let Some(cat) = item.above {
-            for o in objects.iter().filter(|o| o.category == cat && o.room == Some(room.id)) {
+            for o in objects
+                .iter()
+                .filter(|o| o.category == cat && o.room == Some(room.id))
+            {
                 let front = Vec2::new(o.bounds.yaw.sin(), o.bounds.yaw.cos());
-                let back = Vec2::new(o.bounds.centre.x, o.bounds.centre.z) - front * (o.bounds.half_extents.z + WALL_GAP_M);
+                let back = Vec2::new(o.bounds.centre.x, o.bounds.centre.z)
+                    - front * (o.bounds.half_extents.z + WALL_GAP_M);
                 spots.push((back, front));
             }
         }
@@ -767,13 +1285,29 @@ fn place_wall_items(items: &[WallItem], structure: &Structure, spaces: &[RoomSpa
             objects.iter().any(|o| {
                 let top = o.bounds.centre.y + o.bounds.half_extents.y;
                 let probe = p + n * 0.3;
-                top > 1.15 && o.bounds.distance_to_point(Vec3::new(probe.x, o.bounds.centre.y, probe.y)) < hw.max(0.3)
+                top > 1.15
+                    && o.bounds
+                        .distance_to_point(Vec3::new(probe.x, o.bounds.centre.y, probe.y))
+                        < hw.max(0.3)
+            })
+        };
+        // A goal on the wall (a TV) must be approachable: no floor object right in front of it.
+        let blocked_in_front = |p: Vec2, n: Vec2| {
+            objects.iter().any(|o| {
+                let probe = p + n * 0.5;
+                o.bounds.centre.y - o.bounds.half_extents.y < 0.3
+                    && o.bounds
+                        .distance_to_point(Vec3::new(probe.x, o.bounds.centre.y, probe.y))
+                        < hw + 0.4
             })
         };
         let spot = spots.into_iter().find(|&(p, n)| {
             !on_opening(p, hw, structure)
-                && !taken.iter().any(|&(tr, tp, th)| tr == r && (tp - p).length() < th + hw + 0.1)
+                && !taken
+                    .iter()
+                    .any(|&(tr, tp, th)| tr == r && (tp - p).length() < th + hw + 0.1)
                 && !(item.category == Category::Picture && tall_in_front(p, n))
+                && !(item.category.goal_id().is_some() && blocked_in_front(p, n))
         });
         let Some((p, n)) = spot else { continue };
         let wall_face = p + n * (0.5 * WALL_GAP_M + 0.5 * item.size.z);
@@ -782,7 +1316,11 @@ fn place_wall_items(items: &[WallItem], structure: &Structure, spaces: &[RoomSpa
             id: InstanceId::NONE,
             category: item.category,
             room: Some(room.id),
-            bounds: Obb { centre: Vec3::new(wall_face.x, item.centre_y, wall_face.y), half_extents: item.size * 0.5, yaw: yaw_facing(n) },
+            bounds: Obb {
+                centre: Vec3::new(wall_face.x, item.centre_y, wall_face.y),
+                half_extents: item.size * 0.5,
+                yaw: yaw_facing(n),
+            },
             parts: Vec::new(),
         });
     }
@@ -792,7 +1330,12 @@ fn place_wall_items(items: &[WallItem], structure: &Structure, spaces: &[RoomSpa
 fn place_small_plants(objects: &mut Vec<ObjectInstance>, rng: &mut ChaCha8Rng) {
     let b_house = -0.3 + 0.4 * Beta::new(3.5, 1.9).expect("valid Beta").sample(rng);
     let receptacles: Vec<usize> = (0..objects.len())
-        .filter(|&k| matches!(objects[k].category, Category::Table | Category::ChestOfDrawers | Category::Counter))
+        .filter(|&k| {
+            matches!(
+                objects[k].category,
+                Category::Table | Category::ChestOfDrawers | Category::Counter
+            )
+        })
         .collect();
     for k in receptacles {
         let host = objects[k].clone();
@@ -800,15 +1343,32 @@ fn place_small_plants(objects: &mut Vec<ObjectInstance>, rng: &mut ChaCha8Rng) {
             continue;
         }
         let h = host.bounds.half_extents;
-        let w = rng.random_range(0.15..0.3_f32).min(1.6 * h.x).min(1.6 * h.z);
+        let w = rng
+            .random_range(0.15..0.3_f32)
+            .min(1.6 * h.x)
+            .min(1.6 * h.z);
         let size = Vec3::new(w, rng.random_range(0.25..0.6), w);
         let (mx, mz) = ((h.x - 0.5 * w).max(0.0), (h.z - 0.5 * w).max(0.0));
-        let local = Vec3::new(rng.random_range(-mx..=mx), h.y + 0.5 * size.y, rng.random_range(-mz..=mz));
+        // Within reach of a standing agent: at a short end of a table (chairs line its long
+        // sides), towards the front of anything against a wall.
+        let (x, z) = if host.category == Category::Table && host.bounds.half_extents.z > 0.4 {
+            (
+                if rng.random_bool(0.5) { mx } else { -mx },
+                rng.random_range(-0.3 * mz..=0.3 * mz),
+            )
+        } else {
+            (rng.random_range(-mx..=mx), rng.random_range(0.0..=mz))
+        };
+        let local = Vec3::new(x, h.y + 0.5 * size.y, z);
         objects.push(ObjectInstance {
             id: InstanceId::NONE,
             category: Category::Plant,
             room: host.room,
-            bounds: Obb { centre: host.bounds.local_to_world(local), half_extents: size * 0.5, yaw: host.bounds.yaw },
+            bounds: Obb {
+                centre: host.bounds.local_to_world(local),
+                half_extents: size * 0.5,
+                yaw: host.bounds.yaw,
+            },
             parts: Vec::new(),
         });
     }

@@ -61,7 +61,11 @@ impl RoomSpec {
 }
 
 fn leaf(room: RoomType, ratio: f32) -> SpecNode {
-    SpecNode::Leaf { room, ratio, avoid_doors_from_meta: room == RoomType::Bathroom }
+    SpecNode::Leaf {
+        room,
+        ratio,
+        avoid_doors_from_meta: room == RoomType::Bathroom,
+    }
 }
 
 fn meta(ratio: f32, children: Vec<SpecNode>) -> SpecNode {
@@ -71,14 +75,25 @@ fn meta(ratio: f32, children: Vec<SpecNode>) -> SpecNode {
 /// The sampler's specs; the four single-room ones only with `include_single_room`.
 pub fn room_specs(include_single_room: bool) -> Vec<RoomSpec> {
     use RoomType::{Bathroom as Ba, Bedroom as Be, Kitchen as K, LivingRoom as L};
-    let spec = |name, weight, root, dims| RoomSpec { name, weight, root, dims };
+    let spec = |name, weight, root, dims| RoomSpec {
+        name,
+        weight,
+        root,
+        dims,
+    };
     let be_ba = || meta(1.0, vec![leaf(Be, 2.0), leaf(Ba, 1.0)]);
     let mut specs = vec![
         spec(
             "8-room-3-bed",
             1.0,
             vec![
-                meta(4.0, vec![meta(2.0, vec![leaf(K, 3.0), leaf(L, 3.0)]), meta(1.0, vec![leaf(L, 2.0), leaf(Ba, 1.0)])]),
+                meta(
+                    4.0,
+                    vec![
+                        meta(2.0, vec![leaf(K, 3.0), leaf(L, 3.0)]),
+                        meta(1.0, vec![leaf(L, 2.0), leaf(Ba, 1.0)]),
+                    ],
+                ),
                 leaf(Be, 1.0),
                 leaf(Be, 1.0),
                 meta(2.0, vec![leaf(Be, 1.0), leaf(Ba, 1.0)]),
@@ -89,7 +104,13 @@ pub fn room_specs(include_single_room: bool) -> Vec<RoomSpec> {
             "7-room-3-bed",
             1.0,
             vec![
-                meta(3.0, vec![meta(2.0, vec![leaf(K, 3.0), leaf(L, 3.0)]), meta(1.0, vec![leaf(L, 2.0), leaf(Ba, 1.0)])]),
+                meta(
+                    3.0,
+                    vec![
+                        meta(2.0, vec![leaf(K, 3.0), leaf(L, 3.0)]),
+                        meta(1.0, vec![leaf(L, 2.0), leaf(Ba, 1.0)]),
+                    ],
+                ),
                 meta(2.0, vec![leaf(Be, 2.0), leaf(Be, 2.0), leaf(Be, 2.0)]),
             ],
             None,
@@ -98,7 +119,13 @@ pub fn room_specs(include_single_room: bool) -> Vec<RoomSpec> {
             "12-room-3-bed",
             1.0,
             vec![
-                meta(1.0, vec![meta(1.0, vec![leaf(K, 3.0), leaf(L, 3.0)]), meta(1.0, vec![leaf(L, 1.0), leaf(L, 1.0)])]),
+                meta(
+                    1.0,
+                    vec![
+                        meta(1.0, vec![leaf(K, 3.0), leaf(L, 3.0)]),
+                        meta(1.0, vec![leaf(L, 1.0), leaf(L, 1.0)]),
+                    ],
+                ),
                 meta(1.0, vec![be_ba(), be_ba(), be_ba()]),
             ],
             None,
@@ -107,7 +134,10 @@ pub fn room_specs(include_single_room: bool) -> Vec<RoomSpec> {
             "12-room",
             1.0,
             vec![
-                meta(2.0, vec![meta(1.0, vec![leaf(K, 3.0), leaf(L, 3.0)]), be_ba()]),
+                meta(
+                    2.0,
+                    vec![meta(1.0, vec![leaf(K, 3.0), leaf(L, 3.0)]), be_ba()],
+                ),
                 meta(3.0, vec![be_ba(), be_ba(), be_ba()]),
             ],
             None,
@@ -115,13 +145,20 @@ pub fn room_specs(include_single_room: bool) -> Vec<RoomSpec> {
         spec(
             "4-room",
             5.0,
-            vec![meta(2.0, vec![leaf(Be, 2.0), leaf(Ba, 1.0)]), meta(2.0, vec![leaf(K, 3.0), leaf(L, 2.0)])],
+            vec![
+                meta(2.0, vec![leaf(Be, 2.0), leaf(Ba, 1.0)]),
+                meta(2.0, vec![leaf(K, 3.0), leaf(L, 2.0)]),
+            ],
             None,
         ),
         spec(
             "2-bed-1-bath",
             1.0,
-            vec![meta(2.0, vec![leaf(K, 3.0), leaf(Ba, 2.0), leaf(L, 3.0)]), leaf(Be, 1.0), leaf(Be, 1.0)],
+            vec![
+                meta(2.0, vec![leaf(K, 3.0), leaf(Ba, 2.0), leaf(L, 3.0)]),
+                leaf(Be, 1.0),
+                leaf(Be, 1.0),
+            ],
             None,
         ),
         spec(
@@ -144,13 +181,38 @@ pub fn room_specs(include_single_room: bool) -> Vec<RoomSpec> {
             ],
             None,
         ),
-        spec("bedroom-bathroom", 2.0, vec![leaf(Be, 2.0), leaf(Ba, 1.0)], None),
-        spec("kitchen-living-bedroom", 1.0, vec![meta(2.0, vec![leaf(K, 3.0), leaf(L, 2.0)]), leaf(Be, 1.0)], None),
-        spec("kitchen-living-bedroom-b", 1.0, vec![meta(2.0, vec![leaf(K, 1.0), leaf(L, 1.0)]), leaf(Be, 1.0)], None),
-        spec("kitchen-living", 2.0, vec![leaf(K, 1.0), leaf(L, 1.0)], None),
+        spec(
+            "bedroom-bathroom",
+            2.0,
+            vec![leaf(Be, 2.0), leaf(Ba, 1.0)],
+            None,
+        ),
+        spec(
+            "kitchen-living-bedroom",
+            1.0,
+            vec![meta(2.0, vec![leaf(K, 3.0), leaf(L, 2.0)]), leaf(Be, 1.0)],
+            None,
+        ),
+        spec(
+            "kitchen-living-bedroom-b",
+            1.0,
+            vec![meta(2.0, vec![leaf(K, 1.0), leaf(L, 1.0)]), leaf(Be, 1.0)],
+            None,
+        ),
+        spec(
+            "kitchen-living",
+            2.0,
+            vec![leaf(K, 1.0), leaf(L, 1.0)],
+            None,
+        ),
     ];
     if include_single_room {
-        for (name, room) in [("kitchen", K), ("living-room", L), ("bedroom", Be), ("bathroom", Ba)] {
+        for (name, room) in [
+            ("kitchen", K),
+            ("living-room", L),
+            ("bedroom", Be),
+            ("bathroom", Ba),
+        ] {
             specs.push(spec(name, 1.0, vec![leaf(room, 1.0)], None));
         }
     }

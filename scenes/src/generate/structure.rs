@@ -10,7 +10,9 @@ use rand_distr::{Beta, Distribution};
 
 use super::floorplan::{OUTSIDE, Plan};
 use super::sample_median;
-use crate::model::{InstanceId, Opening, OpeningKind, Room, RoomType, Wall, default_wall_thickness};
+use crate::model::{
+    InstanceId, Opening, OpeningKind, Room, RoomType, Wall, default_wall_thickness,
+};
 
 /// Door height (m), SCENES.md §1.5.
 pub const DOOR_HEIGHT_M: f32 = 2.10;
@@ -48,8 +50,16 @@ impl WallRun {
 
     /// Start and end on the floor plane (m).
     pub fn endpoints(&self, cell_m: f32) -> (Vec2, Vec2) {
-        let (l, f, t) = (self.line as f32 * cell_m, self.from as f32 * cell_m, self.to as f32 * cell_m);
-        if self.along_x { (Vec2::new(f, l), Vec2::new(t, l)) } else { (Vec2::new(l, f), Vec2::new(l, t)) }
+        let (l, f, t) = (
+            self.line as f32 * cell_m,
+            self.from as f32 * cell_m,
+            self.to as f32 * cell_m,
+        );
+        if self.along_x {
+            (Vec2::new(f, l), Vec2::new(t, l))
+        } else {
+            (Vec2::new(l, f), Vec2::new(l, t))
+        }
     }
 
     /// Free intervals along the run where a hole of `width` fits with clearance on both sides.
@@ -57,7 +67,11 @@ impl WallRun {
         let len = self.length_m(cell_m);
         // Runs end at corners where perpendicular walls stand: keep their half thickness too.
         let edge = OPENING_CLEARANCE_M + 0.5 * default_wall_thickness();
-        let mut taken: Vec<(f32, f32)> = self.openings.iter().map(|o| (o.offset, o.offset + o.width)).collect();
+        let mut taken: Vec<(f32, f32)> = self
+            .openings
+            .iter()
+            .map(|o| (o.offset, o.offset + o.width))
+            .collect();
         taken.sort_by(|x, y| x.0.total_cmp(&y.0));
         let mut out = Vec::new();
         let mut cursor = edge;
@@ -76,7 +90,15 @@ impl WallRun {
     }
 
     /// Cuts a hole of `width` at a uniform free offset; false when none fits.
-    fn cut(&mut self, cell_m: f32, kind: OpeningKind, width: f32, sill: f32, height: f32, rng: &mut ChaCha8Rng) -> bool {
+    fn cut(
+        &mut self,
+        cell_m: f32,
+        kind: OpeningKind,
+        width: f32,
+        sill: f32,
+        height: f32,
+        rng: &mut ChaCha8Rng,
+    ) -> bool {
         let free = self.free_offsets(cell_m, width);
         let total: f32 = free.iter().map(|(a, b)| b - a).sum();
         if free.is_empty() {
@@ -86,7 +108,13 @@ impl WallRun {
         for &(a, b) in &free {
             if u <= b - a || (a, b) == *free.last().unwrap() {
                 let offset = a + u.min(b - a);
-                self.openings.push(Opening { kind, offset, width, sill, height });
+                self.openings.push(Opening {
+                    kind,
+                    offset,
+                    width,
+                    sill,
+                    height,
+                });
                 return true;
             }
             u -= b - a;
@@ -101,12 +129,25 @@ pub fn wall_runs(plan: &Plan) -> Vec<WallRun> {
     let mut push = |a: i32, b: i32, along_x: bool, line: i64, pos: i64| {
         let (a, b) = (a.max(b), a.min(b));
         if let Some(r) = runs.last_mut()
-            && r.a == a && r.b == b && r.along_x == along_x && r.line == line && r.to == pos
+            && r.a == a
+            && r.b == b
+            && r.along_x == along_x
+            && r.line == line
+            && r.to == pos
         {
             r.to = pos + 1;
             return;
         }
-        runs.push(WallRun { a, b, along_x, line, from: pos, to: pos + 1, openings: Vec::new(), removed: false });
+        runs.push(WallRun {
+            a,
+            b,
+            along_x,
+            line,
+            from: pos,
+            to: pos + 1,
+            openings: Vec::new(),
+            removed: false,
+        });
     };
     let (nx, nz) = (plan.nx as i64, plan.nz as i64);
     // Edges along x at z = line, between cells (x, line − 1) and (x, line).
@@ -171,7 +212,11 @@ pub fn room_outline(plan: &Plan, label: i32) -> Option<Vec<(i64, i64)>> {
     let n = loop_pts.len();
     let corners: Vec<(i64, i64)> = (0..n)
         .filter(|&i| {
-            let (a, b, c) = (loop_pts[(i + n - 1) % n], loop_pts[i], loop_pts[(i + 1) % n]);
+            let (a, b, c) = (
+                loop_pts[(i + n - 1) % n],
+                loop_pts[i],
+                loop_pts[(i + 1) % n],
+            );
             (b.0 - a.0) * (c.1 - b.1) != (b.1 - a.1) * (c.0 - b.0)
         })
         .map(|i| loop_pts[i])
@@ -215,7 +260,12 @@ impl Structure {
     }
 }
 
-fn pick_by_length<'a>(runs: &[usize], all: &'a [WallRun], cell_m: f32, rng: &mut ChaCha8Rng) -> Option<usize> {
+fn pick_by_length<'a>(
+    runs: &[usize],
+    all: &'a [WallRun],
+    cell_m: f32,
+    rng: &mut ChaCha8Rng,
+) -> Option<usize> {
     let total: f32 = runs.iter().map(|&i| all[i].length_m(cell_m)).sum();
     let mut u = rng.random::<f32>() * total;
     for &i in runs {
@@ -228,7 +278,13 @@ fn pick_by_length<'a>(runs: &[usize], all: &'a [WallRun], cell_m: f32, rng: &mut
 }
 
 /// Cuts a door of a random fitting width into one of `candidates` (∝ length).
-fn cut_door(runs: &mut [WallRun], candidates: &[usize], kind: OpeningKind, cell_m: f32, rng: &mut ChaCha8Rng) -> bool {
+fn cut_door(
+    runs: &mut [WallRun],
+    candidates: &[usize],
+    kind: OpeningKind,
+    cell_m: f32,
+    rng: &mut ChaCha8Rng,
+) -> bool {
     let mut left: Vec<usize> = candidates.to_vec();
     while let Some(i) = pick_by_length(&left, runs, cell_m, rng) {
         let fits: Vec<f32> = DOOR_WIDTHS_M
@@ -256,13 +312,18 @@ pub fn build_structure(plan: &Plan, cell_m: f32, rng: &mut ChaCha8Rng) -> Option
             id: InstanceId(k as u32 + 1),
             room_type: r.room,
             storey: 0,
-            polygon: outline.iter().map(|&(x, z)| Vec2::new(x as f32, z as f32) * cell_m).collect(),
+            polygon: outline
+                .iter()
+                .map(|&(x, z)| Vec2::new(x as f32, z as f32) * cell_m)
+                .collect(),
         });
     }
     let mut runs = wall_runs(plan);
     let type_of = |l: i32| plan.rooms[l as usize - 1].room;
     let pair_runs = |runs: &[WallRun], a: i32, b: i32| -> Vec<usize> {
-        (0..runs.len()).filter(|&i| (runs[i].a, runs[i].b) == (a.max(b), a.min(b))).collect()
+        (0..runs.len())
+            .filter(|&i| (runs[i].a, runs[i].b) == (a.max(b), a.min(b)))
+            .collect()
     };
     let mut joined: Vec<(i32, i32)> = Vec::new();
     for group in &plan.groups {
@@ -271,12 +332,23 @@ pub fn build_structure(plan: &Plan, cell_m: f32, rng: &mut ChaCha8Rng) -> Option
         while connected.iter().any(|c| !c) {
             // Candidate room pairs (unconnected member, connected member) that share a wall.
             let mut pairs: Vec<(i32, i32, bool)> = Vec::new();
-            for (_, mu) in group.members.iter().enumerate().filter(|(u, _)| !connected[*u]) {
-                for (_, mv) in group.members.iter().enumerate().filter(|(v, _)| connected[*v]) {
+            for (_, mu) in group
+                .members
+                .iter()
+                .enumerate()
+                .filter(|(u, _)| !connected[*u])
+            {
+                for (_, mv) in group
+                    .members
+                    .iter()
+                    .enumerate()
+                    .filter(|(v, _)| connected[*v])
+                {
                     for &a in mu {
                         for &b in mv {
                             if !pair_runs(&runs, a, b).is_empty() {
-                                let avoid = plan.rooms[a as usize - 1].avoid_doors || plan.rooms[b as usize - 1].avoid_doors;
+                                let avoid = plan.rooms[a as usize - 1].avoid_doors
+                                    || plan.rooms[b as usize - 1].avoid_doors;
                                 pairs.push((a, b, avoid));
                             }
                         }
@@ -284,13 +356,18 @@ pub fn build_structure(plan: &Plan, cell_m: f32, rng: &mut ChaCha8Rng) -> Option
                 }
             }
             let preferred: Vec<(i32, i32, bool)> = pairs.iter().copied().filter(|p| !p.2).collect();
-            let &(a, b, _) = if preferred.is_empty() { pairs.choose(rng)? } else { preferred.choose(rng)? };
+            let &(a, b, _) = if preferred.is_empty() {
+                pairs.choose(rng)?
+            } else {
+                preferred.choose(rng)?
+            };
             let key = (a.max(b), a.min(b));
             if !joined.contains(&key) {
                 let candidates = pair_runs(&runs, a, b);
                 let open_plan = matches!(
                     (type_of(a), type_of(b)),
-                    (RoomType::Kitchen, RoomType::LivingRoom) | (RoomType::LivingRoom, RoomType::Kitchen)
+                    (RoomType::Kitchen, RoomType::LivingRoom)
+                        | (RoomType::LivingRoom, RoomType::Kitchen)
                 );
                 if open_plan && rng.random_bool(0.75) {
                     if rng.random_bool(0.5) {
@@ -335,12 +412,25 @@ pub fn build_structure(plan: &Plan, cell_m: f32, rng: &mut ChaCha8Rng) -> Option
     let ceiling_m: f32 = 2.5 + 4.5 * Beta::new(1.25, 5.5).expect("valid Beta").sample(rng);
     // Windows: bedrooms, kitchens, living rooms, exterior walls (§1.7).
     for (k, room) in rooms.iter().enumerate() {
-        if !matches!(room.room_type, RoomType::Bedroom | RoomType::Kitchen | RoomType::LivingRoom) {
+        if !matches!(
+            room.room_type,
+            RoomType::Bedroom | RoomType::Kitchen | RoomType::LivingRoom
+        ) {
             continue;
         }
         let u: f32 = rng.random();
-        let count = if u < 0.125 { 0 } else if u < 0.5 { 1 } else { 2 };
-        let own: Vec<usize> = exterior.iter().copied().filter(|&i| runs[i].a == k as i32 + 1).collect();
+        let count = if u < 0.125 {
+            0
+        } else if u < 0.5 {
+            1
+        } else {
+            2
+        };
+        let own: Vec<usize> = exterior
+            .iter()
+            .copied()
+            .filter(|&i| runs[i].a == k as i32 + 1)
+            .collect();
         for _ in 0..count {
             let width = sample_median(rng, 0.87, 1.29, 2.44);
             let height = sample_median(rng, 0.61, 1.22, 1.83);
@@ -351,14 +441,22 @@ pub fn build_structure(plan: &Plan, cell_m: f32, rng: &mut ChaCha8Rng) -> Option
             }
             let jitter = Beta::new(12.0, 12.0).expect("valid Beta").sample(rng);
             let sill = lo + (hi - lo) * jitter;
-            let fitting: Vec<usize> =
-                own.iter().copied().filter(|&i| !runs[i].free_offsets(cell_m, width).is_empty()).collect();
+            let fitting: Vec<usize> = own
+                .iter()
+                .copied()
+                .filter(|&i| !runs[i].free_offsets(cell_m, width).is_empty())
+                .collect();
             if let Some(i) = pick_by_length(&fitting, &runs, cell_m, rng) {
                 runs[i].cut(cell_m, OpeningKind::Window, width, sill, height, rng);
             }
         }
     }
-    Some(Structure { cell_m, ceiling_m, rooms, runs })
+    Some(Structure {
+        cell_m,
+        ceiling_m,
+        rooms,
+        runs,
+    })
 }
 
 #[cfg(test)]
@@ -374,10 +472,16 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         for spec in room_specs(false) {
             let plan = sample_plan(&spec, 20, &mut rng).unwrap();
-            let Some(s) = build_structure(&plan, 2.0, &mut rng) else { continue };
+            let Some(s) = build_structure(&plan, 2.0, &mut rng) else {
+                continue;
+            };
             for (k, room) in s.rooms.iter().enumerate() {
                 let cells = plan.labels.iter().filter(|&&l| l == k as i32 + 1).count();
-                assert!((polygon_area(&room.polygon) - 4.0 * cells as f32).abs() < 1e-3, "{}", spec.name);
+                assert!(
+                    (polygon_area(&room.polygon) - 4.0 * cells as f32).abs() < 1e-3,
+                    "{}",
+                    spec.name
+                );
             }
             let exterior_doors = s
                 .runs

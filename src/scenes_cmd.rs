@@ -1,0 +1,132 @@
+//! `ferret scenes …`: generate houses in parallel, render, validate.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use rayon::prelude::*;
+
+use ferret_scenes::generate::{GenerateError, GeneratedHouse, HouseConfig, generate_house};
+use ferret_scenes::solid::CompileOptions;
+use ferret_scenes::validate::validate_house;
+use ferret_scenes::{SceneGeometry, assets, load_scene, render, save_scene};
+
+use crate::cli::{GenerateArgs, RenderArgs};
+
+/// Reads a `HouseConfig` RON file, naming file, line and field on error.
+pub fn load_house_config(path: &Path) -> Result<HouseConfig> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let mut de = ron::Deserializer::from_str(&text)
+        .map_err(|e| anyhow::anyhow!("{}:{}: {}", path.display(), e.span.start, e.code))?;
+    let config: HouseConfig = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let field = e.path().to_string();
+        let spanned = de.span_error(e.into_inner());
+        anyhow::anyhow!(
+            "{}:{}: {field}: {}",
+            path.display(),
+            spanned.span.start,
+            spanned.code
+        )
+    })?;
+    Ok(config)
+}
+
+/// Generates houses `0..count` of a seed in parallel; results in index order.
+pub fn generate_batch(
+    config: &HouseConfig,
+    seed: u64,
+    count: u64,
+) -> Vec<Result<GeneratedHouse, GenerateError>> {
+    (0..count)
+        .into_par_iter()
+        .map(|i| generate_house(config, seed, i))
+        .collect()
+}
+
+/// `ferret scenes generate`.
+pub fn generate(args: &GenerateArgs) -> Result<()> {
+    let config = match &args.config {
+        Some(p) => load_house_config(p)?,
+        None => HouseConfig::default(),
+    };
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("{}: cannot create", args.out.display()))?;
+    let results = generate_batch(&config, args.seed, args.count);
+    let (mut written, mut attempts) = (0u64, 0u64);
+    for result in results {
+        match result {
+            Ok(house) => {
+                let path = args.out.join(format!("{}.ron", house.scene.id));
+                save_scene(&house.scene, &path)?;
+                if args.render {
+                    let geometry = SceneGeometry::build_for_validation(
+                        &house.scene,
+                        CompileOptions::default(),
+                        config.body,
+                    );
+                    render::write_top_down_png(
+                        &house.scene,
+                        &geometry,
+                        40.0,
+                        &path.with_extension("png"),
+                    )
+                    .with_context(|| format!("{}: cannot write PNG", path.display()))?;
+                }
+                written += 1;
+                attempts += house.attempts as u64;
+            }
+            // One house that cannot be made is reported; the rest of the batch is kept.
+            Err(e) => eprintln!("error: {e}"),
+        }
+    }
+    let pass = if attempts > 0 {
+        written as f64 / attempts as f64
+    } else {
+        0.0
+    };
+    println!(
+        "wrote {written} of {} houses to {} ({attempts} drawn, {:.1}% passed validation first time)",
+        args.count,
+        args.out.display(),
+        100.0 * pass
+    );
+    if written < args.count {
+        bail!("{} houses could not be generated", args.count - written);
+    }
+    Ok(())
+}
+
+/// Loads a scene file, or a hand-made scene by name.
+pub fn load_scene_arg(name: &str) -> Result<ferret_scenes::Scene> {
+    if let Some(scene) = assets::hand_made(name) {
+        return Ok(scene?);
+    }
+    Ok(load_scene(Path::new(name))?)
+}
+
+/// `ferret scenes render`.
+pub fn render(args: &RenderArgs) -> Result<()> {
+    let scene = load_scene_arg(&args.scene)?;
+    let geometry =
+        SceneGeometry::build_for_validation(&scene, CompileOptions::default(), Default::default());
+    render::write_top_down_png(&scene, &geometry, args.scale, &args.out)
+        .with_context(|| format!("{}: cannot write PNG", args.out.display()))?;
+    println!("wrote {}", args.out.display());
+    Ok(())
+}
+
+/// `ferret scenes validate`.
+pub fn validate(path: &Path) -> Result<()> {
+    let scene = load_scene(path)?;
+    let geometry =
+        SceneGeometry::build_for_validation(&scene, CompileOptions::default(), Default::default());
+    validate_house(&scene, &geometry).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    println!(
+        "{}: valid ({} rooms, {} objects, {:.1} m² navigable in the largest component)",
+        path.display(),
+        scene.rooms.len(),
+        scene.objects.len(),
+        geometry.nav.component_area_m2(1)
+    );
+    Ok(())
+}

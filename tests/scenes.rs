@@ -1,0 +1,380 @@
+//! Scenes end to end: hand-made scenes, generation, validation, geometry, CLI.
+
+use std::path::Path;
+use std::process::Command;
+
+use ferret::scenes::generate::{HouseConfig, first_draw, generate_house};
+use ferret::scenes::solid::CompileOptions;
+use ferret::scenes::validate::validate_house;
+use ferret::scenes::{Category, InstanceId, RoomType, SceneGeometry, assets, scene_to_ron};
+use glam::Vec3;
+
+fn compiled(name: &str) -> (ferret::scenes::Scene, SceneGeometry) {
+    let scene = assets::hand_made(name)
+        .expect("known scene")
+        .expect("parses");
+    let geometry = SceneGeometry::build(&scene, CompileOptions::default(), Default::default());
+    (scene, geometry)
+}
+
+fn ferret() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ferret"))
+}
+
+#[test]
+fn ray_hits_known_walls_and_the_chair_with_their_ids() {
+    let (_, g) = compiled("one_room_chair");
+    let eye = Vec3::new(2.0, 0.88, 2.0);
+    // Wall 2 runs along z = 0, 0.10 m thick: its face is at z = 0.05.
+    let hit = g
+        .rays
+        .cast_ray(eye + Vec3::X * 1.0, Vec3::NEG_Z, 10.0)
+        .unwrap();
+    assert_eq!(hit.instance, InstanceId(2));
+    assert!((hit.distance_m - 1.95).abs() < 1e-4, "{hit:?}");
+    assert!((hit.normal - Vec3::Z).length() < 1e-4);
+    let hit = g.rays.cast_ray(eye, Vec3::X, 10.0).unwrap();
+    assert_eq!(hit.instance, InstanceId(3));
+    assert!((hit.distance_m - 1.95).abs() < 1e-4);
+    // The chair (id 6) stands 1 m towards −Z; its back rises to 0.88 m, so aim at its seat.
+    let seat = Vec3::new(2.0, 0.43, 1.0);
+    let d = (seat - eye).normalize();
+    assert_eq!(
+        g.rays.cast_ray(eye, d, 10.0).unwrap().instance,
+        InstanceId(6)
+    );
+    // The floor and ceiling belong to the room (id 1).
+    assert_eq!(
+        g.rays.cast_ray(eye, Vec3::NEG_Y, 10.0).unwrap().instance,
+        InstanceId(1)
+    );
+    assert!((g.rays.cast_ray(eye, Vec3::Y, 10.0).unwrap().distance_m - (2.5 - 0.88)).abs() < 1e-4);
+}
+
+#[test]
+fn a_table_is_seen_through_between_its_legs() {
+    let mut scene = assets::hand_made("one_room_chair").unwrap().unwrap();
+    scene.objects.push(ferret::scenes::ObjectInstance {
+        id: InstanceId(99),
+        category: Category::Table,
+        room: None,
+        bounds: ferret::scenes::Obb {
+            centre: Vec3::new(2.0, 0.38, 2.5),
+            half_extents: Vec3::new(0.7, 0.38, 0.45),
+            yaw: 0.0,
+        },
+        parts: Vec::new(),
+    });
+    let g = SceneGeometry::build(&scene, CompileOptions::default(), Default::default());
+    // At 0.3 m a ray passes under the top between the legs; at 0.74 m it meets the top.
+    let low = g
+        .rays
+        .cast_ray(Vec3::new(0.5, 0.3, 2.5), Vec3::X, 10.0)
+        .unwrap();
+    assert_eq!(low.instance, InstanceId(3), "{low:?}");
+    let top = g
+        .rays
+        .cast_ray(Vec3::new(0.5, 0.74, 2.5), Vec3::X, 10.0)
+        .unwrap();
+    assert_eq!(top.instance, InstanceId(99));
+}
+
+#[test]
+fn rapier_colliders_stop_the_body_at_walls() {
+    let (_, g) = compiled("one_room_chair");
+    let colliders = g.colliders.as_ref().unwrap();
+    // From the room centre towards +X: the wall face is at 3.95, the body radius 0.18.
+    let t = colliders.sweep_cylinder(
+        Vec3::new(2.0, 0.0, 2.0),
+        0.18,
+        0.88,
+        Vec3::new(3.0, 0.0, 0.0),
+    );
+    assert!((t * 3.0 - 1.77).abs() < 1e-3, "{}", t * 3.0);
+    // Towards the chair (at z 0.74–1.26) the body stops at its front: 2 − 1.26 − 0.18 = 0.56.
+    let t = colliders.sweep_cylinder(
+        Vec3::new(2.0, 0.0, 2.0),
+        0.18,
+        0.88,
+        Vec3::new(0.0, 0.0, -1.0),
+    );
+    assert!((t - 0.56).abs() < 0.02, "{t}");
+}
+
+#[test]
+fn hand_made_scenes_are_navigable_as_designed() {
+    // One room: a single component; eroded floor ≈ (4 − 0.1 − 0.36)² minus the chair's shadow.
+    let (scene, g) = compiled("one_room_chair");
+    assert_eq!(g.nav.component_cells.len(), 1);
+    let area = g.nav.component_area_m2(1);
+    assert!(area > 11.0 && area < 12.6, "{area}");
+    assert!(
+        !g.nav.is_navigable(Vec3::new(2.0, 0.0, 1.0)),
+        "the chair blocks its cell"
+    );
+    assert!(validate_house(&scene, &g).is_ok());
+
+    // Two rooms joined by a doorway: one component reaching both rooms, not through walls.
+    let (scene, g) = compiled("two_room_apartment");
+    assert_eq!(g.nav.component_at(Vec3::new(2.5, 0.0, 3.0)), 1);
+    assert_eq!(g.nav.component_at(Vec3::new(6.5, 0.0, 2.0)), 1);
+    assert!(
+        g.nav.is_navigable(Vec3::new(4.0, 0.0, 2.0)),
+        "the doorway is passable"
+    );
+    assert!(
+        !g.nav.is_navigable(Vec3::new(4.0, 0.0, 0.8)),
+        "the wall beside it is not"
+    );
+    assert!(
+        !g.nav.is_navigable(Vec3::new(9.0, 0.0, 2.0)),
+        "the exterior door is closed"
+    );
+    validate_house(&scene, &g).unwrap();
+
+    // Corridor 1.2 m wide: wall faces at z 0.05 and 1.15, so centres 0.18 m clear of both lie in
+    // [0.23, 0.97]: the 14 cell centres 0.275 … 0.925. The dead ends are reached.
+    let (_, g) = compiled("corridor_dead_ends");
+    assert_eq!(g.nav.component_cells.len(), 1);
+    let across = (0..40)
+        .filter(|k| {
+            g.nav
+                .is_navigable(Vec3::new(8.0, 0.0, 0.025 + 0.05 * *k as f32 - 0.4))
+        })
+        .count();
+    assert_eq!(across, 14);
+    for end in [
+        Vec3::new(0.3, 0.0, 0.6),
+        Vec3::new(9.7, 0.0, 0.6),
+        Vec3::new(4.6, 0.0, 4.2),
+    ] {
+        assert_eq!(g.nav.component_at(end), 1, "{end}");
+    }
+}
+
+#[test]
+fn generation_is_deterministic_and_validates() {
+    let config = HouseConfig::default();
+    let mut drawn = 0;
+    let n = 40;
+    for i in 0..n {
+        let a = generate_house(&config, 11, i).unwrap();
+        let b = generate_house(&config, 11, i).unwrap();
+        assert_eq!(
+            scene_to_ron(&a.scene).unwrap(),
+            scene_to_ron(&b.scene).unwrap(),
+            "house {i}"
+        );
+        let g =
+            SceneGeometry::build_for_validation(&a.scene, CompileOptions::default(), config.body);
+        validate_house(&a.scene, &g).unwrap_or_else(|e| panic!("house {i} written broken: {e}"));
+        drawn += a.attempts;
+    }
+    // At least 95 % of drawn houses pass validation the first time.
+    assert!(n as f64 / drawn as f64 >= 0.95, "{n} of {drawn} passed");
+}
+
+#[test]
+fn rejected_draws_are_resampled_not_returned() {
+    let config = HouseConfig::default();
+    let mut found = false;
+    for i in 0..60 {
+        let house = generate_house(&config, 3, i).unwrap();
+        if house.attempts > 1 {
+            let first = first_draw(&config, 3, i).unwrap();
+            let g =
+                SceneGeometry::build_for_validation(&first, CompileOptions::default(), config.body);
+            assert!(
+                validate_house(&first, &g).is_err(),
+                "the first draw was rejected for a reason"
+            );
+            assert_ne!(
+                scene_to_ron(&first).unwrap(),
+                scene_to_ron(&house.scene).unwrap()
+            );
+            found = true;
+        }
+    }
+    assert!(
+        found,
+        "no house needed a second draw in 60; pick another seed for this test"
+    );
+}
+
+#[test]
+fn houses_have_the_spec_categories_rooms_and_structure() {
+    let config = HouseConfig::default();
+    let houses: Vec<_> = (0..30)
+        .map(|i| generate_house(&config, 5, i).unwrap().scene)
+        .collect();
+    let required = [
+        Category::Chair,
+        Category::Sofa,
+        Category::Bed,
+        Category::Toilet,
+        Category::TvMonitor,
+        Category::Plant,
+        Category::Table,
+        Category::Sink,
+        Category::Bathtub,
+        Category::Shower,
+        Category::Fireplace,
+        Category::ChestOfDrawers,
+        Category::Refrigerator,
+        Category::Oven,
+        Category::Towel,
+        Category::Cabinet,
+        Category::Counter,
+    ];
+    for c in required {
+        assert!(
+            houses.iter().any(|h| h.objects_of(c).next().is_some()),
+            "no {c:?} in 30 houses"
+        );
+    }
+    for h in &houses {
+        let closed = h
+            .walls
+            .iter()
+            .flat_map(|w| &w.openings)
+            .filter(|o| o.kind == ferret::scenes::model::OpeningKind::ClosedDoor);
+        assert_eq!(closed.count(), 1, "{}: one closed exterior door", h.id);
+        let ceiling = h.storeys[0].ceiling_height;
+        assert!((2.5..=7.0).contains(&ceiling), "{ceiling}");
+        // Every bathroom has a toilet; beds stand in bedrooms (semantic regularity 1).
+        for o in h.objects_of(Category::Bed) {
+            assert_eq!(
+                h.room(o.room.unwrap()).unwrap().room_type,
+                RoomType::Bedroom
+            );
+        }
+    }
+    let bathrooms = houses
+        .iter()
+        .flat_map(|h| &h.rooms)
+        .filter(|r| r.room_type == RoomType::Bathroom)
+        .count();
+    assert!(bathrooms > 10);
+}
+
+#[test]
+fn semantic_regularity_zero_moves_objects_out_of_their_rooms() {
+    let share_in_prior = |rho: f32| {
+        let config = HouseConfig {
+            semantic_regularity: rho,
+            ..HouseConfig::default()
+        };
+        let (mut total, mut home) = (0, 0);
+        for i in 0..25 {
+            let h = generate_house(&config, 9, i).unwrap().scene;
+            for o in h
+                .objects
+                .iter()
+                .filter(|o| matches!(o.category, Category::Bed | Category::Toilet))
+            {
+                total += 1;
+                let t = h.room(o.room.unwrap()).unwrap().room_type;
+                home += (t
+                    == if o.category == Category::Bed {
+                        RoomType::Bedroom
+                    } else {
+                        RoomType::Bathroom
+                    }) as usize;
+            }
+        }
+        home as f64 / total as f64
+    };
+    assert_eq!(share_in_prior(1.0), 1.0);
+    assert!(share_in_prior(0.0) < 0.75, "{}", share_in_prior(0.0));
+}
+
+#[test]
+fn cli_generate_writes_byte_identical_files_and_renders() {
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    for dir in [a.path(), b.path()] {
+        let out = ferret()
+            .args([
+                "scenes", "generate", "--count", "3", "--seed", "42", "--out",
+            ])
+            .arg(dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let mut names: Vec<_> = std::fs::read_dir(a.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 3);
+    for n in &names {
+        assert_eq!(
+            std::fs::read(a.path().join(n)).unwrap(),
+            std::fs::read(b.path().join(n)).unwrap(),
+            "{n:?}"
+        );
+    }
+    // Render one generated house and a hand-made one.
+    let scene = a.path().join(&names[0]);
+    let png = a.path().join("top.png");
+    let out = ferret()
+        .args(["scenes", "render"])
+        .arg(&scene)
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let img = image::open(&png).unwrap().to_rgb8();
+    assert!(img.width() > 200 && img.height() > 200);
+    // Bedroom tint (navigable, lightened) or raw appears somewhere: rooms are tinted by type.
+    let (_, g) = compiled("two_room_apartment");
+    let s = assets::hand_made("two_room_apartment").unwrap().unwrap();
+    let pic = ferret::scenes::render::render_top_down(&s, &g, 40.0);
+    let sofa = ferret::scenes::render::category_colour(Category::Sofa);
+    assert!(
+        pic.pixels().any(|p| p.0 == sofa),
+        "the sofa is drawn in its category colour"
+    );
+    let wall = ferret::scenes::render::surface_colour(ferret::scenes::solid::Surface::Wall);
+    assert!(
+        pic.pixels().filter(|p| p.0 == wall).count() > 500,
+        "walls are drawn"
+    );
+}
+
+#[test]
+fn cli_reports_a_broken_scene_with_file_line_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("broken.ron");
+    let text = assets::HAND_MADE[0]
+        .1
+        .replace("category: chair", "category: armchiar");
+    std::fs::write(&path, text).unwrap();
+    let out = ferret()
+        .args(["scenes", "render"])
+        .arg(&path)
+        .arg("--out")
+        .arg(dir.path().join("x.png"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    let line = err.lines().next().unwrap_or_default();
+    assert!(
+        line.contains("broken.ron:15:")
+            && line.contains("objects[0].category")
+            && line.contains("armchiar"),
+        "{err}"
+    );
+    assert!(!Path::new(&dir.path().join("x.png")).exists());
+}
