@@ -20,6 +20,11 @@ pub struct Cli {
 /// Top-level commands.
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Run a suite of episodes (default: the embedded `default` suite).
+    Run(RunArgs),
+    /// Generate episode datasets.
+    #[command(subcommand)]
+    Episodes(EpisodesCommand),
     /// Generate, check and draw scenes.
     #[command(subcommand)]
     Scenes(ScenesCommand),
@@ -39,6 +44,56 @@ pub enum ScenesCommand {
     Validate {
         /// Scene RON file.
         scene: PathBuf,
+    },
+    /// Write the navigability grid as PNG (one pixel per 5 cm cell) with a JSON sidecar.
+    Navmap {
+        /// Scene RON file, or the name of a hand-made scene.
+        scene: String,
+        /// Output PNG; the sidecar is the same path with `.json`.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// Arguments of `ferret run`.
+#[derive(Args, Debug, Clone, Default)]
+pub struct RunArgs {
+    /// Suite: `default`, `smoke` or a RON file.
+    #[arg(default_value = "default")]
+    pub suite: String,
+    /// Output folder (default `runs/<suite>/`); rerunning into it resumes.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Run only these strategies (comma-separated), with their suite parameters if listed.
+    #[arg(long, value_delimiter = ',')]
+    pub strategies: Option<Vec<String>>,
+    /// Number of scenes (generated houses, or the first N files).
+    #[arg(long)]
+    pub scenes: Option<u64>,
+    /// Episodes per scene.
+    #[arg(long)]
+    pub episodes_per_scene: Option<u32>,
+    /// Episodes alive at once.
+    #[arg(long)]
+    pub parallel: Option<usize>,
+    /// Worker threads.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Suite seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+/// `ferret episodes …`
+#[derive(Subcommand, Debug)]
+pub enum EpisodesCommand {
+    /// Write a suite's episodes as a Habitat ObjectNav-v1 dataset.
+    Generate {
+        /// Suite: `default`, `smoke` or a RON file.
+        suite: String,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -107,6 +162,24 @@ pub fn init_logging(verbose: u8) {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Run(args) => crate::cli::run_command(&args),
+        Command::Episodes(EpisodesCommand::Generate { suite, out }) => {
+            let suite = crate::suite::Suite::load(&suite)?;
+            let prepared = crate::episodes::prepare(&suite);
+            for p in &prepared.problems {
+                eprintln!("warning: {p}");
+            }
+            let n = crate::episodes::write_habitat_dataset(&suite, &prepared, &out)?;
+            println!(
+                "wrote {n} episodes of {} scenes to {}",
+                prepared.library.scenes.len(),
+                out.display()
+            );
+            Ok(())
+        }
+        Command::Scenes(ScenesCommand::Navmap { scene, out }) => {
+            crate::scenes_cmd::navmap(&scene, &out)
+        }
         Command::Scenes(ScenesCommand::Generate(args)) => crate::scenes_cmd::generate(&args),
         Command::Scenes(ScenesCommand::Render(args)) => crate::scenes_cmd::render(&args),
         Command::Scenes(ScenesCommand::Validate { scene }) => crate::scenes_cmd::validate(&scene),
@@ -114,4 +187,66 @@ pub fn run(cli: Cli) -> Result<()> {
             crate::bench::scenes(houses, threads)
         }
     }
+}
+
+/// Applies the command-line overrides to a suite.
+pub fn apply_overrides(suite: &mut crate::suite::Suite, args: &RunArgs) {
+    use crate::suite::{SceneSource, StrategySpec};
+    if let Some(names) = &args.strategies {
+        suite.strategies = names
+            .iter()
+            .map(|n| {
+                suite
+                    .strategies
+                    .iter()
+                    .find(|s| s.label() == n || s.name == *n)
+                    .cloned()
+                    .unwrap_or(StrategySpec {
+                        name: n.clone(),
+                        label: None,
+                        params: ron::Value::Unit,
+                    })
+            })
+            .collect();
+    }
+    if let Some(n) = args.scenes {
+        match &mut suite.scenes {
+            SceneSource::Generated { count, .. } => *count = n,
+            SceneSource::Files(files) => files.truncate(n as usize),
+            SceneSource::HandMade(names) => names.truncate(n as usize),
+        }
+    }
+    if let Some(n) = args.episodes_per_scene {
+        suite.episodes_per_scene = n;
+    }
+    if let Some(s) = args.seed {
+        suite.seed = s;
+    }
+}
+
+/// `ferret run`.
+pub fn run_command(args: &RunArgs) -> Result<()> {
+    crate::runner::init_thread_pools(args.threads);
+    let mut suite = crate::suite::Suite::load(&args.suite)?;
+    apply_overrides(&mut suite, args);
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(&suite.name));
+    let options = crate::runner::RunOptions {
+        parallel: args.parallel,
+        progress: true,
+    };
+    let t = std::time::Instant::now();
+    let report = crate::runner::run_suite(&suite, &out, &options, |_| {})?;
+    println!("{}", report.table);
+    println!(
+        "{} episodes run now, {} resumed, {} agent-steps in {:.1} s; results in {}",
+        report.finished_now,
+        report.resumed,
+        report.agent_steps,
+        t.elapsed().as_secs_f64(),
+        out.display()
+    );
+    Ok(())
 }

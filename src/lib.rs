@@ -1,10 +1,17 @@
 //! ferret — a headless simulator and evaluation harness for zero-shot object-goal navigation.
 //!
-//! This crate is the application: the command line, scene batches and benchmarks. The static
-//! world lives in [`ferret_scenes`].
+//! This crate is the application: the command line, suites, episode preparation, the batch
+//! runner, results and benchmarks. The static world is [`ferret_scenes`], the ECS data
+//! [`ferret_components`], the behaviour [`ferret_systems`].
 
 pub mod bench;
 pub mod cli;
+pub mod episodes;
+pub mod results;
+pub mod runner;
 pub mod scenes_cmd;
+pub mod suite;
 
+pub use ferret_components as components;
 pub use ferret_scenes as scenes;
+pub use ferret_systems as systems;

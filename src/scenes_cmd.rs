@@ -130,3 +130,44 @@ pub fn validate(path: &Path) -> Result<()> {
     );
     Ok(())
 }
+
+/// `ferret scenes navmap`: the navigability grid as PNG (white navigable, grey walkable floor
+/// eroded away, black elsewhere; +x right, +z down) and a JSON sidecar with the frame.
+pub fn navmap(name: &str, out: &Path) -> Result<()> {
+    let scene = load_scene_arg(name)?;
+    let geometry =
+        SceneGeometry::build_for_validation(&scene, CompileOptions::default(), Default::default());
+    let nav = &geometry.nav;
+    let mut img = image::GrayImage::new(nav.width as u32, nav.depth as u32);
+    for j in 0..nav.depth {
+        for i in 0..nav.width {
+            let k = nav.index(i, j);
+            let v = if nav.navigable[k] {
+                255
+            } else if nav.floor_y[k].is_finite() {
+                96
+            } else {
+                0
+            };
+            img.put_pixel(i as u32, j as u32, image::Luma([v]));
+        }
+    }
+    img.save(out)
+        .with_context(|| format!("{}: cannot write PNG", out.display()))?;
+    let sidecar = serde_json::json!({
+        "scene_id": scene.id,
+        "origin_xz_m": [nav.origin.x, nav.origin.y],
+        "cell_m": nav.cell_m,
+        "width_cells": nav.width,
+        "depth_cells": nav.depth,
+        "pixel": "column i = x cell, row j = z cell; world x = origin_x + (i + 0.5) cell_m, z = origin_z + (j + 0.5) cell_m",
+        "values": {"255": "navigable", "96": "floor, not navigable", "0": "no floor"},
+        "components": nav.component_cells.len(),
+        "largest_component_m2": nav.component_area_m2(1),
+    });
+    let json_path = out.with_extension("json");
+    std::fs::write(&json_path, serde_json::to_string_pretty(&sidecar)?)
+        .with_context(|| format!("{}: cannot write", json_path.display()))?;
+    println!("wrote {} and {}", out.display(), json_path.display());
+    Ok(())
+}

@@ -1,1 +1,14 @@
-//! placeholder
+//! ferret_components — the data of the simulation: components, resources and messages.
+//! No behaviour lives here; systems are in `ferret_systems`.
+//!
+//! - [`agent`]: the body, its pose, the chosen action, odometry and trajectory.
+//! - [`episode`]: what an episode is, its RNG, the task rules and the result it ends with.
+//! - [`sensors`]: camera rigs and the frame buffers they fill.
+//! - [`scene_library`]: scenes shared by every episode in them, with cached goal fields.
+//! - [`strategy`]: the registry strategies add themselves to.
+
+pub mod agent;
+pub mod episode;
+pub mod scene_library;
+pub mod sensors;
+pub mod strategy;

@@ -43,11 +43,19 @@ impl StaticColliders {
 
     /// How far an upright cylinder body (base at `base`, radius and height in m) can move
     /// along the floor-plane vector `motion` before touching a collider: a fraction in [0, 1].
-    pub fn sweep_cylinder(&self, base: Vec3, radius_m: f32, height_m: f32, motion: Vec3) -> f32 {
-        // The body is lifted 2 cm so it does not rest on the floor slab's top face.
-        let half = 0.5 * (height_m - 0.02);
+    /// The cylinder starts `step_m` above the base: lower things are stepped over, as on the
+    /// navigability grid.
+    pub fn sweep_cylinder(
+        &self,
+        base: Vec3,
+        radius_m: f32,
+        height_m: f32,
+        step_m: f32,
+        motion: Vec3,
+    ) -> f32 {
+        let half = 0.5 * (height_m - step_m);
         let shape = Cylinder::new(half, radius_m);
-        let pose = Pose::from_translation(base + Vec3::Y * (0.02 + half));
+        let pose = Pose::from_translation(base + Vec3::Y * (step_m + half));
         let options = ShapeCastOptions {
             max_time_of_impact: 1.0,
             stop_at_penetration: true,
@@ -79,10 +87,10 @@ mod tests {
         let c = StaticColliders::new(&[wall]);
         assert_eq!(c.len(), 1);
         // Body front starts 0.77 m from the wall face (1 − 0.05 − 0.18): a 1 m move is cut at 0.77.
-        let t = c.sweep_cylinder(Vec3::ZERO, 0.18, 0.88, Vec3::new(0.0, 0.0, -1.0));
+        let t = c.sweep_cylinder(Vec3::ZERO, 0.18, 0.88, 0.2, Vec3::new(0.0, 0.0, -1.0));
         assert!((t - 0.77).abs() < 1e-3, "{t}");
         assert_eq!(
-            c.sweep_cylinder(Vec3::ZERO, 0.18, 0.88, Vec3::new(0.0, 0.0, 0.5)),
+            c.sweep_cylinder(Vec3::ZERO, 0.18, 0.88, 0.2, Vec3::new(0.0, 0.0, 0.5)),
             1.0
         );
     }

@@ -103,6 +103,11 @@ impl RayCaster {
         self.prims.is_empty()
     }
 
+    /// Instance id of a box returned by [`RayCaster::cast_distance`].
+    pub fn instance_of(&self, leaf: u32) -> InstanceId {
+        self.prims[leaf as usize].id
+    }
+
     /// Distance to the first hit along a unit direction, within `max_m` (m).
     pub fn cast_distance(&self, origin: Vec3, dir: Vec3, max_m: f32) -> Option<(u32, f32)> {
         let ray = Ray::new(origin, dir);

@@ -1,1 +1,43 @@
-//! placeholder
+//! ferret_systems — behaviour: the step schedule and the systems that run in it, one plugin
+//! per domain.
+//!
+//! | plugin | set | systems |
+//! |---|---|---|
+//! | [`StepPlugin`] | — | the `Step` schedule with its eight ordered sets |
+//! | [`sense::SensePlugin`] | Sense | `render_camera_frames`, `update_gps_compass`, `probe_gt_semantics` |
+//! | [`physics::PhysicsPlugin`] | Act | `apply_actions` |
+//! | [`measure::MeasurePlugin`] | Measure | `end_episodes` |
+//! | [`strategies::RandomPlugin`] | Decide | `decide_random` |
+//! | [`strategies::OraclePlugin`] | Decide | `decide_oracle` |
+
+pub mod measure;
+pub mod physics;
+pub mod schedule;
+pub mod sense;
+pub mod strategies;
+
+use bevy_app::{App, Plugin, PluginGroup, PluginGroupBuilder};
+
+pub use schedule::{Step, StepPlugin, StepSet};
+
+/// The simulation without strategies: schedule, sensing, physics, measurement.
+pub struct SimPlugins;
+
+impl PluginGroup for SimPlugins {
+    fn build(self) -> PluginGroupBuilder {
+        PluginGroupBuilder::start::<Self>()
+            .add(StepPlugin)
+            .add(sense::SensePlugin)
+            .add(physics::PhysicsPlugin)
+            .add(measure::MeasurePlugin)
+    }
+}
+
+/// The built-in strategies.
+pub struct BuiltinStrategies;
+
+impl Plugin for BuiltinStrategies {
+    fn build(&self, app: &mut App) {
+        app.add_plugins((strategies::RandomPlugin, strategies::OraclePlugin));
+    }
+}

@@ -1,0 +1,293 @@
+//! The batch runner: one headless App, one world, episodes streamed through it with at most
+//! `max_live_episodes` alive; results written as each episode finishes.
+
+use std::collections::VecDeque;
+use std::io::IsTerminal;
+use std::path::Path;
+
+use anyhow::{Result, anyhow};
+use bevy_app::App;
+use bevy_ecs::prelude::*;
+use ferret_components::agent::{AgentPose, Body, CameraPitch, NextAction, Odometry, Trajectory};
+use ferret_components::episode::{
+    Episode, EpisodeEnded, EpisodeResult, EpisodeRng, EpisodeSpec, Measures,
+};
+use ferret_components::scene_library::SceneLibrary;
+use ferret_components::sensors::{GpsCompass, SuiteCamera};
+use ferret_components::strategy::{StrategyError, StrategyRegistry};
+use ferret_systems::measure::Outcome;
+use ferret_systems::{BuiltinStrategies, SimPlugins, Step};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+use crate::episodes::{PreparedSuite, prepare};
+use crate::results::{ResultsWriter, finished_keys, format_table, read_finished, summarise};
+use crate::suite::{StrategySpec, Suite};
+
+/// Sizes rayon's global pool and bevy's compute pool (the one `par_iter_mut` uses) once per
+/// process; later calls keep the first sizes.
+pub fn init_thread_pools(threads: Option<usize>) {
+    let n = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build_global();
+    bevy_tasks::ComputeTaskPool::get_or_init(|| {
+        bevy_tasks::TaskPoolBuilder::new().num_threads(n).build()
+    });
+}
+
+/// A stable 64-bit hash (FNV-1a) for seeds: the same on every platform and toolchain.
+pub fn stable_hash(parts: &[&[u8]]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for part in parts {
+        for &b in *part {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        h ^= 0xff;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// Builds the headless app: simulation plugins, built-in strategies, the suite's resources,
+/// then whatever `extra` adds (outside strategy plugins).
+pub fn build_app(
+    suite: &Suite,
+    library: SceneLibrary,
+    extra: impl FnOnce(&mut App),
+) -> Result<App> {
+    let mut app = App::empty();
+    app.add_plugins((SimPlugins, BuiltinStrategies));
+    extra(&mut app);
+    app.insert_resource(library);
+    app.insert_resource(suite.task.clone());
+    app.insert_resource(SuiteCamera(suite.camera()?));
+    Ok(app)
+}
+
+/// One (episode, strategy) pair to run.
+#[derive(Clone, Debug)]
+struct Job {
+    episode: EpisodeSpec,
+    strategy: StrategySpec,
+}
+
+/// Spawns the agent of a job; `Err` names the episode when it cannot start.
+fn spawn_job(world: &mut World, suite: &Suite, job: &Job) -> Result<(), String> {
+    let spawn = world
+        .resource::<StrategyRegistry>()
+        .get(&job.strategy.name)
+        .map_err(|e| e.to_string())?;
+    let library = world.resource::<SceneLibrary>().clone();
+    let scene = library.get(job.episode.scene);
+    let d0 = scene
+        .goals(job.episode.category)
+        .distance_m(&scene.geometry, job.episode.start_position);
+    if !d0.is_finite() || d0 < 1e-6 {
+        return Err(format!(
+            "episode {}: start geodesic distance {d0} (unreachable or already there); rejected",
+            job.episode.key.id()
+        ));
+    }
+    let label = job.strategy.label().to_string();
+    let seed = stable_hash(&[
+        &suite.seed.to_le_bytes(),
+        job.episode.key.id().as_bytes(),
+        label.as_bytes(),
+    ]);
+    let start = job.episode.start_position;
+    let mut agent = world.spawn((
+        Episode {
+            spec: job.episode.clone(),
+            strategy: job.strategy.name.clone(),
+            strategy_label: label,
+            seed,
+            d0_m: d0,
+        },
+        EpisodeRng(ChaCha8Rng::seed_from_u64(seed)),
+        Body::default(),
+        AgentPose {
+            position: start,
+            yaw: job.episode.start_yaw,
+        },
+        CameraPitch(0.0),
+        NextAction(None),
+        Odometry::default(),
+        Trajectory(vec![start]),
+        Measures::default(),
+        GpsCompass::default(),
+    ));
+    if let Err(message) = spawn(&mut agent, &job.strategy.params) {
+        agent.despawn();
+        return Err(StrategyError::Params {
+            name: job.strategy.name.clone(),
+            message,
+        }
+        .to_string());
+    }
+    Ok(())
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    /// Episodes finished in this run (not counting resumed ones).
+    pub finished_now: usize,
+    /// Episodes found already finished in the output folder.
+    pub resumed: usize,
+    /// Simulation steps run (schedule runs).
+    pub ticks: u64,
+    /// Agent-steps taken (actions applied).
+    pub agent_steps: u64,
+    /// Problems reported and skipped.
+    pub problems: Vec<String>,
+    /// The printed table.
+    pub table: String,
+}
+
+/// Options of a run beyond the suite.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Overrides the suite's `max_live_episodes`.
+    pub parallel: Option<usize>,
+    /// Print a progress bar on a terminal / log lines otherwise.
+    pub progress: bool,
+}
+
+/// Runs a suite into `out`, resuming what is already there.
+pub fn run_suite(
+    suite: &Suite,
+    out: &Path,
+    options: &RunOptions,
+    extra: impl FnOnce(&mut App),
+) -> Result<RunReport> {
+    let prepared = prepare(suite);
+    run_prepared(suite, prepared, out, options, extra)
+}
+
+/// Runs already-prepared episodes of a suite.
+pub fn run_prepared(
+    suite: &Suite,
+    prepared: PreparedSuite,
+    out: &Path,
+    options: &RunOptions,
+    extra: impl FnOnce(&mut App),
+) -> Result<RunReport> {
+    let PreparedSuite {
+        library,
+        episodes,
+        mut problems,
+    } = prepared;
+    for p in &problems {
+        eprintln!("warning: {p}");
+    }
+    let mut app = build_app(suite, library, extra)?;
+    // Unknown strategies are an error before anything runs.
+    {
+        let registry = app.world().resource::<StrategyRegistry>();
+        for s in &suite.strategies {
+            registry
+                .get(&s.name)
+                .map_err(|e| anyhow!("suite {}: {e}", suite.name))?;
+        }
+    }
+    let previous = read_finished(&out.join(crate::results::EPISODES_FILE))?;
+    let done = finished_keys(&previous);
+    let mut queue: VecDeque<Job> = episodes
+        .iter()
+        .flat_map(|e| {
+            suite.strategies.iter().map(move |s| Job {
+                episode: e.clone(),
+                strategy: s.clone(),
+            })
+        })
+        .filter(|j| !done.contains(&(j.episode.key.id(), j.strategy.label().to_string())))
+        .collect();
+    let total = queue.len();
+    let mut writer = ResultsWriter::open(out)?;
+    let max_live = options.parallel.unwrap_or(suite.max_live_episodes).max(1);
+    let bar = (options.progress && std::io::stderr().is_terminal()).then(|| {
+        let b = indicatif::ProgressBar::new(total as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} episodes {elapsed_precise} eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    });
+    let (mut live, mut finished_now, mut ticks, mut agent_steps) = (0usize, 0usize, 0u64, 0u64);
+    let mut last_logged = 0;
+    let mut ended = app
+        .world_mut()
+        .query_filtered::<(Entity, &Outcome), With<EpisodeEnded>>();
+    loop {
+        while live < max_live {
+            let Some(job) = queue.pop_front() else { break };
+            match spawn_job(app.world_mut(), suite, &job) {
+                Ok(()) => live += 1,
+                Err(e) => {
+                    eprintln!("warning: {e}");
+                    problems.push(e);
+                }
+            }
+        }
+        if live == 0 {
+            break;
+        }
+        app.world_mut().run_schedule(Step);
+        ticks += 1;
+        let world = app.world_mut();
+        let mut batch: Vec<(Entity, EpisodeResult)> =
+            ended.iter(world).map(|(e, o)| (e, o.0.clone())).collect();
+        if batch.is_empty() {
+            continue;
+        }
+        batch.sort_by(|a, b| {
+            (&a.1.episode_id, &a.1.strategy).cmp(&(&b.1.episode_id, &b.1.strategy))
+        });
+        let results: Vec<EpisodeResult> = batch.iter().map(|(_, r)| r.clone()).collect();
+        writer.write(&results)?;
+        for (e, r) in &batch {
+            agent_steps += r.num_steps as u64;
+            world.despawn(*e);
+        }
+        live -= batch.len();
+        finished_now += batch.len();
+        if let Some(b) = &bar {
+            b.inc(batch.len() as u64);
+        } else if options.progress && finished_now * 10 / total.max(1) > last_logged {
+            last_logged = finished_now * 10 / total.max(1);
+            eprintln!("{finished_now}/{total} episodes");
+        }
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let all = read_finished(&out.join(crate::results::EPISODES_FILE))?;
+    let summaries = summarise(&all, suite.seed);
+    let table = format_table(&summaries);
+    let summary = json!({
+        "suite": suite.name,
+        "seed": suite.seed,
+        "success_rule": suite.task.success.name(),
+        "episodes": all.len(),
+        "strategies": summaries,
+        "vlm_calls": summaries.values().map(|s| s.vlm_calls).sum::<u64>(),
+        "vlm_latency_s": summaries.values().map(|s| s.vlm_latency_s).sum::<f64>(),
+        "problems": problems,
+    });
+    let path = out.join("summary.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&summary)?)
+        .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    Ok(RunReport {
+        finished_now,
+        resumed: previous.len(),
+        ticks,
+        agent_steps,
+        problems,
+        table,
+    })
+}

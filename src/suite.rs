@@ -1,0 +1,201 @@
+//! Suites: which scenes, episodes, strategies, task rules and camera a run uses (RON in
+//! `config/suites/`). `default` and `smoke` are embedded, so `ferret run` works anywhere.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, anyhow};
+use ferret_components::episode::TaskConfig;
+use ferret_components::sensors::CameraRig;
+use ferret_scenes::Category;
+use ferret_scenes::generate::HouseConfig;
+use serde::Deserialize;
+
+/// Where a suite's scenes come from.
+#[derive(Deserialize, Clone, Debug, PartialEq)]
+pub enum SceneSource {
+    /// Procedural houses `0..count` of the batch seeded `seed`.
+    Generated {
+        /// Number of houses.
+        count: u64,
+        /// Batch seed.
+        seed: u64,
+    },
+    /// Scene RON files (relative paths are resolved against the suite file's folder).
+    Files(Vec<PathBuf>),
+    /// Hand-made scenes by name.
+    HandMade(Vec<String>),
+}
+
+/// One strategy entry of a suite.
+#[derive(Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StrategySpec {
+    /// Registered strategy name.
+    pub name: String,
+    /// Label in results; defaults to the name (give one per variant of the same strategy).
+    #[serde(default)]
+    pub label: Option<String>,
+    /// The strategy's own parameters (RON); `()` means its defaults.
+    #[serde(default = "unit")]
+    pub params: ron::Value,
+}
+
+fn unit() -> ron::Value {
+    ron::Value::Unit
+}
+
+impl StrategySpec {
+    /// The label results carry.
+    pub fn label(&self) -> &str {
+        self.label.as_deref().unwrap_or(&self.name)
+    }
+}
+
+/// A camera preset by name (`fast`, `habitat`) or written out.
+#[derive(Deserialize, Clone, Debug, PartialEq)]
+#[serde(untagged)]
+pub enum SensorSpec {
+    /// A preset in `config/sensors/`.
+    Preset(String),
+    /// An explicit rig.
+    Rig(CameraRig),
+}
+
+/// A suite.
+#[derive(Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Suite {
+    /// Name; the default output folder is `runs/<name>/`.
+    pub name: String,
+    /// Seed of episode sampling and of every episode RNG.
+    pub seed: u64,
+    /// Scenes.
+    pub scenes: SceneSource,
+    /// House generator settings for generated scenes.
+    #[serde(default)]
+    pub house: HouseConfig,
+    /// Episodes sampled per scene.
+    pub episodes_per_scene: u32,
+    /// Goal categories to draw from; empty means the six HM3D goals.
+    #[serde(default)]
+    pub categories: Vec<Category>,
+    /// Strategies, each run on every episode.
+    pub strategies: Vec<StrategySpec>,
+    /// Task rules.
+    #[serde(default)]
+    pub task: TaskConfig,
+    /// Camera of strategies that use one.
+    pub sensor: SensorSpec,
+    /// Episodes alive in the world at once.
+    pub max_live_episodes: usize,
+    /// Folder of the suite file, for relative paths (set when loading).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+/// Suites shipped inside the binary.
+pub const EMBEDDED_SUITES: [(&str, &str); 2] = [
+    ("default", include_str!("../config/suites/default.ron")),
+    ("smoke", include_str!("../config/suites/smoke.ron")),
+];
+
+/// Camera presets shipped inside the binary.
+pub const EMBEDDED_SENSORS: [(&str, &str); 2] = [
+    ("habitat", include_str!("../config/sensors/habitat.ron")),
+    ("fast", include_str!("../config/sensors/fast.ron")),
+];
+
+/// Parses RON into `T`, naming file, line, column and field on error.
+pub fn parse_ron<T: serde::de::DeserializeOwned>(text: &str, origin: &Path) -> Result<T> {
+    let mut de = ron::Deserializer::from_str(text)
+        .map_err(|e| anyhow!("{}:{}: {}", origin.display(), e.span.start, e.code))?;
+    let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let field = e.path().to_string();
+        let spanned = de.span_error(e.into_inner());
+        anyhow!(
+            "{}:{}: {field}: {}",
+            origin.display(),
+            spanned.span.start,
+            spanned.code
+        )
+    })?;
+    de.end().map_err(|e| {
+        anyhow!(
+            "{}:{}: trailing characters",
+            origin.display(),
+            de.span_error(e).span.start
+        )
+    })?;
+    Ok(value)
+}
+
+impl Suite {
+    /// Loads a suite by embedded name (`default`, `smoke`) or by path.
+    pub fn load(name_or_path: &str) -> Result<Suite> {
+        if let Some((name, text)) = EMBEDDED_SUITES.iter().find(|(n, _)| *n == name_or_path) {
+            let mut suite: Suite =
+                parse_ron(text, Path::new(&format!("config/suites/{name}.ron")))?;
+            suite.base_dir = PathBuf::from(".");
+            return suite.checked();
+        }
+        let path = Path::new(name_or_path);
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read suite", path.display()))?;
+        let mut suite: Suite = parse_ron(&text, path)?;
+        suite.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        suite.checked()
+    }
+
+    fn checked(self) -> Result<Suite> {
+        if self.strategies.is_empty() {
+            return Err(anyhow!(
+                "suite {}: strategies: at least one is needed",
+                self.name
+            ));
+        }
+        if self.max_live_episodes == 0 {
+            return Err(anyhow!(
+                "suite {}: max_live_episodes must be at least 1",
+                self.name
+            ));
+        }
+        let mut labels: Vec<&str> = self.strategies.iter().map(StrategySpec::label).collect();
+        labels.sort();
+        if let Some(w) = labels.windows(2).find(|w| w[0] == w[1]) {
+            return Err(anyhow!(
+                "suite {}: strategies: label `{}` is used twice; give variants a `label`",
+                self.name,
+                w[0]
+            ));
+        }
+        Ok(self)
+    }
+
+    /// Goal categories episodes are drawn from.
+    pub fn goal_categories(&self) -> Vec<Category> {
+        if self.categories.is_empty() {
+            Category::GOALS.to_vec()
+        } else {
+            self.categories.clone()
+        }
+    }
+
+    /// The camera rig of the suite.
+    pub fn camera(&self) -> Result<CameraRig> {
+        match &self.sensor {
+            SensorSpec::Rig(rig) => Ok(*rig),
+            SensorSpec::Preset(name) => {
+                let (_, text) = EMBEDDED_SENSORS
+                    .iter()
+                    .find(|(n, _)| n == name)
+                    .ok_or_else(|| {
+                        anyhow!(
+                            "suite {}: sensor: unknown preset `{name}` (known: habitat, fast)",
+                            self.name
+                        )
+                    })?;
+                parse_ron(text, Path::new(&format!("config/sensors/{name}.ron")))
+            }
+        }
+    }
+}
