@@ -163,6 +163,7 @@ pub fn navmap(name: &str, out: &Path) -> Result<()> {
         "pixel": "column i = x cell, row j = z cell; world x = origin_x + (i + 0.5) cell_m, z = origin_z + (j + 0.5) cell_m",
         "values": {"255": "navigable", "96": "floor, not navigable", "0": "no floor"},
         "components": nav.component_cells.len(),
+        "navigable_m2": nav.navigable.iter().filter(|&&n| n).count() as f32 * nav.cell_m * nav.cell_m,
         "largest_component_m2": nav.component_area_m2(1),
     });
     let json_path = out.with_extension("json");

@@ -1,0 +1,266 @@
+//! Runs end to end through the CLI and the library: determinism, resume, bad input,
+//! the Habitat dataset, the navigability map, and the oracle check on the default suite.
+
+use std::io::Read;
+use std::path::Path;
+use std::process::Command;
+
+use ferret::components::episode::EpisodeResult;
+use ferret::runner::{RunOptions, run_suite};
+use ferret::suite::Suite;
+
+fn ferret() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ferret"))
+}
+
+fn sorted_lines(path: &Path) -> Vec<String> {
+    let mut lines: Vec<String> = std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    lines.sort();
+    lines
+}
+
+fn results(path: &Path) -> Vec<EpisodeResult> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn same_suite_and_seed_give_identical_results_whatever_the_batch_or_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut outputs = Vec::new();
+    for (parallel, threads) in [("1", "1"), ("64", "2"), ("3", "2")] {
+        let out = dir.path().join(format!("p{parallel}t{threads}"));
+        let status = ferret()
+            .args([
+                "run",
+                "smoke",
+                "--parallel",
+                parallel,
+                "--threads",
+                threads,
+                "--out",
+            ])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            status.status.success(),
+            "{}",
+            String::from_utf8_lossy(&status.stderr)
+        );
+        outputs.push(sorted_lines(&out.join("episodes.jsonl")));
+    }
+    assert_eq!(outputs[0].len(), 8);
+    assert_eq!(outputs[0], outputs[1]);
+    assert_eq!(outputs[0], outputs[2]);
+}
+
+#[test]
+fn a_rerun_resumes_and_a_torn_line_is_not_lost_work() {
+    ferret::runner::init_thread_pools(None);
+    let dir = tempfile::tempdir().unwrap();
+    let suite = Suite::load("smoke").unwrap();
+    let full = dir.path().join("full");
+    run_suite(&suite, &full, &RunOptions::default(), |_| {}).unwrap();
+    let reference = sorted_lines(&full.join("episodes.jsonl"));
+
+    // A run killed after three episodes, in the middle of writing the fourth.
+    let part = dir.path().join("part");
+    std::fs::create_dir_all(&part).unwrap();
+    let text = std::fs::read_to_string(full.join("episodes.jsonl")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let torn = format!(
+        "{}\n{}\n{}\n{}",
+        lines[0],
+        lines[1],
+        lines[2],
+        &lines[3][..lines[3].len() / 2]
+    );
+    std::fs::write(part.join("episodes.jsonl"), torn).unwrap();
+    let report = run_suite(&suite, &part, &RunOptions::default(), |_| {}).unwrap();
+    assert_eq!(report.resumed, 3, "three complete lines were kept");
+    assert_eq!(report.finished_now, 5, "only the missing episodes ran");
+    assert_eq!(sorted_lines(&part.join("episodes.jsonl")), reference);
+    // Nothing left to do on a third run.
+    let again = run_suite(&suite, &part, &RunOptions::default(), |_| {}).unwrap();
+    assert_eq!(again.finished_now, 0);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(part.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["episodes"], 8);
+    assert!(
+        summary["strategies"]["oracle"]["sr"]["mean"]
+            .as_f64()
+            .unwrap()
+            > 0.99
+    );
+}
+
+#[test]
+fn unknown_strategies_and_broken_suites_are_one_line_errors_with_exit_code_2() {
+    let out = ferret()
+        .args(["run", "smoke", "--strategies", "oracle,teleporter"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("teleporter") && err.contains("known: oracle, random"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let suite = dir.path().join("bad.ron");
+    std::fs::write(&suite, "(\n  name: \"bad\",\n  seed: \"zero\",\n)").unwrap();
+    let out = ferret().args(["run"]).arg(&suite).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.ron:3:") && err.contains("seed"), "{err}");
+}
+
+#[test]
+fn the_object_distance_rule_is_selectable_and_recorded() {
+    ferret::runner::init_thread_pools(None);
+    let dir = tempfile::tempdir().unwrap();
+    let mut suite = Suite::load("smoke").unwrap();
+    suite.task.success = ferret::components::episode::SuccessRule::ObjectDistance { radius: 1.0 };
+    suite.strategies.retain(|s| s.name == "oracle");
+    run_suite(&suite, dir.path(), &RunOptions::default(), |_| {}).unwrap();
+    let rs = results(&dir.path().join("episodes.jsonl"));
+    assert!(rs.iter().all(|r| r.success_rule == "object_distance_1"
+        && r.success == 1.0
+        && r.distance_to_object <= 1.0));
+}
+
+#[test]
+fn episodes_generate_writes_a_habitat_objectnav_v1_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = ferret()
+        .args(["episodes", "generate", "smoke", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let gunzip = |p: &Path| -> serde_json::Value {
+        let mut s = String::new();
+        flate2::read::GzDecoder::new(std::fs::File::open(p).unwrap())
+            .read_to_string(&mut s)
+            .unwrap();
+        serde_json::from_str(&s).unwrap()
+    };
+    let split = gunzip(&dir.path().join("smoke.json.gz"));
+    assert_eq!(split["episodes"], serde_json::json!([]));
+    assert_eq!(split["category_to_task_category_id"]["tv_monitor"], 4);
+    let contents: Vec<_> = std::fs::read_dir(dir.path().join("content"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(contents.len(), 2);
+    let mut total = 0;
+    for c in contents {
+        let content = gunzip(&c);
+        for e in content["episodes"].as_array().unwrap() {
+            total += 1;
+            let scene_id = e["scene_id"].as_str().unwrap();
+            assert!(
+                dir.path().join(scene_id).exists(),
+                "{scene_id} resolves against the dataset root"
+            );
+            let base = Path::new(scene_id).file_name().unwrap().to_str().unwrap();
+            let key = format!("{base}_{}", e["object_category"].as_str().unwrap());
+            let goals = content["goals_by_category"][&key]
+                .as_array()
+                .unwrap_or_else(|| panic!("no {key}"));
+            assert!(!goals.is_empty());
+            let vp = &goals[0]["view_points"][0];
+            assert_eq!(vp["agent_state"]["position"].as_array().unwrap().len(), 3);
+            assert_eq!(vp["agent_state"]["rotation"].as_array().unwrap().len(), 4);
+            let d = e["info"]["geodesic_distance"].as_f64().unwrap();
+            let euclid = e["info"]["euclidean_distance"].as_f64().unwrap();
+            assert!(
+                (1.0..=30.0).contains(&d) && d / euclid >= 1.05 - 1e-6,
+                "{d} {euclid}"
+            );
+            let q = e["start_rotation"].as_array().unwrap();
+            assert!(q[0].as_f64().unwrap() == 0.0 && q[2].as_f64().unwrap() == 0.0);
+        }
+    }
+    assert_eq!(total, 4);
+}
+
+#[test]
+fn navmap_has_one_pixel_per_cell_and_a_sidecar() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("nav.png");
+    let out = ferret()
+        .args(["scenes", "navmap", "two_room_apartment", "--out"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let side: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(png.with_extension("json")).unwrap())
+            .unwrap();
+    let img = image::open(&png).unwrap().to_luma8();
+    assert_eq!(img.width() as u64, side["width_cells"].as_u64().unwrap());
+    assert_eq!(img.height() as u64, side["depth_cells"].as_u64().unwrap());
+    assert_eq!(side["cell_m"].as_f64().unwrap(), 0.05f32 as f64);
+    // The doorway cell at (4.0, 2.0) is white: navigable.
+    let (ox, oz) = (
+        side["origin_xz_m"][0].as_f64().unwrap(),
+        side["origin_xz_m"][1].as_f64().unwrap(),
+    );
+    let (i, j) = (((4.0 - ox) / 0.05) as u32, ((2.0 - oz) / 0.05) as u32);
+    assert_eq!(img.get_pixel(i, j).0[0], 255);
+    let white = img.pixels().filter(|p| p.0[0] == 255).count() as f64 * 0.0025;
+    assert!(
+        (white - side["navigable_m2"].as_f64().unwrap()).abs() < 1e-3,
+        "{white} m² white"
+    );
+    assert!(side["largest_component_m2"].as_f64().unwrap() > 0.8 * white);
+}
+
+#[test]
+fn oracle_and_random_on_the_default_suite_bound_the_chain() {
+    ferret::runner::init_thread_pools(None);
+    let dir = tempfile::tempdir().unwrap();
+    let suite = Suite::load("default").unwrap();
+    run_suite(&suite, dir.path(), &RunOptions::default(), |_| {}).unwrap();
+    let rs = results(&dir.path().join("episodes.jsonl"));
+    let mean = |label: &str, f: fn(&EpisodeResult) -> f64| {
+        let v: Vec<f64> = rs.iter().filter(|r| r.strategy == label).map(f).collect();
+        assert!(v.len() >= 60, "{label}: {} episodes", v.len());
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let (sr, spl) = (mean("oracle", |r| r.success), mean("oracle", |r| r.spl));
+    assert!(sr >= 0.98 && spl >= 0.95, "oracle SR {sr} SPL {spl}");
+    assert!(mean("random", |r| r.success) <= 0.03);
+    // Every oracle success has SPL = d0 / max(d0, path); random never stops.
+    for r in rs
+        .iter()
+        .filter(|r| r.strategy == "oracle" && r.success == 1.0)
+    {
+        let expect = r.start_geodesic_distance / r.start_geodesic_distance.max(r.path_length);
+        assert!((r.spl - expect).abs() < 1e-9);
+    }
+    assert!(
+        rs.iter()
+            .filter(|r| r.strategy == "random")
+            .all(|r| !r.stop_called && r.num_steps == 500)
+    );
+}
