@@ -91,3 +91,85 @@ pub fn scenes(houses: u64, threads: Option<usize>) -> Result<()> {
         Ok(())
     })
 }
+
+/// Resident set size of this process (bytes), from /proc/self/statm; 0 where unavailable.
+pub fn resident_bytes() -> u64 {
+    let pages = std::fs::read_to_string("/proc/self/statm")
+        .ok()
+        .and_then(|s| s.split_whitespace().nth(1).and_then(|v| v.parse::<u64>().ok()))
+        .unwrap_or(0);
+    pages * 4096
+}
+
+static PEAK_LIVE: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+static PEAK_RSS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+fn record_peak(live: usize) {
+    use std::sync::atomic::Ordering::Relaxed;
+    if live >= PEAK_LIVE.load(Relaxed) {
+        PEAK_LIVE.store(live, Relaxed);
+        PEAK_RSS.fetch_max(resident_bytes(), Relaxed);
+    }
+}
+
+/// `ferret bench run`: throughput of the step loop and memory per live episode. Scenes and
+/// episodes are prepared once; each configuration runs one episode per live slot (8 for a
+/// single slot, run one after another), `steps` actions each (a tenth of that when every agent
+/// renders full Habitat frames).
+pub fn run(threads: Option<usize>, steps: u32) -> Result<()> {
+    use crate::episodes::PreparedSuite;
+    use crate::runner::{RunOptions, init_thread_pools, run_prepared};
+    use crate::suite::{SceneSource, SensorSpec, StrategySpec, Suite};
+    use std::sync::atomic::Ordering::Relaxed;
+    init_thread_pools(threads);
+    let out = std::env::temp_dir().join(format!("ferret-bench-{}", std::process::id()));
+    let mut suite = Suite::load("smoke")?;
+    suite.name = "bench".into();
+    suite.scenes = SceneSource::Generated { count: 8, seed: 1 };
+    suite.episodes_per_scene = 32;
+    let t = Instant::now();
+    let prepared = crate::episodes::prepare(&suite);
+    println!(
+        "prepared {} scenes, {} episodes in {:.1} s on {} threads",
+        prepared.library.scenes.len(),
+        prepared.episodes.len(),
+        t.elapsed().as_secs_f64(),
+        rayon::current_num_threads()
+    );
+    println!("strategy  camera   frames  live  steps/ep  agent-steps/s  MB/live");
+    for preset in ["fast", "habitat"] {
+        for frames in [false, true] {
+            for live in [1usize, 64, 256] {
+                for strategy in ["oracle", "random"] {
+                    let mut suite = suite.clone();
+                    suite.strategies = vec![StrategySpec { name: strategy.into(), label: None, params: ron::Value::Unit }];
+                    suite.sensor = SensorSpec::Preset(preset.into());
+                    suite.task.step_limit = if frames && preset == "habitat" { (steps / 10).max(1) } else { steps };
+                    let jobs = live.max(8);
+                    let run_set = PreparedSuite {
+                        library: prepared.library.clone(),
+                        episodes: prepared.episodes.iter().take(jobs).cloned().collect(),
+                        problems: Vec::new(),
+                    };
+                    let _ = std::fs::remove_dir_all(&out);
+                    PEAK_LIVE.store(0, Relaxed);
+                    PEAK_RSS.store(0, Relaxed);
+                    let base = resident_bytes();
+                    let options = RunOptions { parallel: Some(live), progress: false, render_frames: frames, on_step: Some(record_peak) };
+                    let report = run_prepared(&suite, run_set, &out, &options, |_| {})?;
+                    let peak_live = PEAK_LIVE.load(Relaxed).max(1);
+                    let per_live = PEAK_RSS.load(Relaxed).saturating_sub(base) as f64 / peak_live as f64 / 1e6;
+                    println!(
+                        "{strategy:<9} {preset:<8} {:<7} {live:>4}  {:>8}  {:>13.0}  {:>7.2}",
+                        if frames { "yes" } else { "no" },
+                        suite.task.step_limit,
+                        report.agent_steps as f64 / report.step_seconds,
+                        per_live
+                    );
+                }
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&out);
+    Ok(())
+}

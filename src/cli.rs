@@ -142,6 +142,16 @@ pub enum BenchCommand {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Agent-steps per second of oracle and random at the `fast` and `habitat` cameras with
+    /// 1, 64 and 256 live episodes, and resident memory per live episode.
+    Run {
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Step limit of the benchmark episodes.
+        #[arg(long, default_value_t = 100)]
+        steps: u32,
+    },
 }
 
 /// Installs the log subscriber: warnings by default, `RUST_LOG` overrides.
@@ -186,6 +196,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench(BenchCommand::Scenes { houses, threads }) => {
             crate::bench::scenes(houses, threads)
         }
+        Command::Bench(BenchCommand::Run { threads, steps }) => crate::bench::run(threads, steps),
     }
 }
 
@@ -236,6 +247,7 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
     let options = crate::runner::RunOptions {
         parallel: args.parallel,
         progress: true,
+        ..Default::default()
     };
     let t = std::time::Instant::now();
     let report = crate::runner::run_suite(&suite, &out, &options, |_| {})?;

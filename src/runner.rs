@@ -13,7 +13,7 @@ use ferret_components::episode::{
     Episode, EpisodeEnded, EpisodeResult, EpisodeRng, EpisodeSpec, Measures,
 };
 use ferret_components::scene_library::SceneLibrary;
-use ferret_components::sensors::{GpsCompass, SuiteCamera};
+use ferret_components::sensors::{DepthFrame, GpsCompass, SemanticFrame, SuiteCamera};
 use ferret_components::strategy::{StrategyError, StrategyRegistry};
 use ferret_systems::measure::Outcome;
 use ferret_systems::{BuiltinStrategies, SimPlugins, Step};
@@ -74,8 +74,10 @@ struct Job {
     strategy: StrategySpec,
 }
 
-/// Spawns the agent of a job; `Err` names the episode when it cannot start.
-fn spawn_job(world: &mut World, suite: &Suite, job: &Job) -> Result<(), String> {
+/// Spawns the agent of a job; `Err` names the episode when it cannot start. With
+/// `render_frames` every agent also gets the suite camera's depth and semantic frames, as a
+/// mapping strategy would (benchmarks use it to price the sensors).
+fn spawn_job(world: &mut World, suite: &Suite, job: &Job, render_frames: bool) -> Result<(), String> {
     let spawn = world
         .resource::<StrategyRegistry>()
         .get(&job.strategy.name)
@@ -127,6 +129,10 @@ fn spawn_job(world: &mut World, suite: &Suite, job: &Job) -> Result<(), String> 
         }
         .to_string());
     }
+    if render_frames {
+        let rig = agent.world().resource::<SuiteCamera>().0;
+        agent.insert((rig, DepthFrame::default(), SemanticFrame::default()));
+    }
     Ok(())
 }
 
@@ -141,6 +147,8 @@ pub struct RunReport {
     pub ticks: u64,
     /// Agent-steps taken (actions applied).
     pub agent_steps: u64,
+    /// Seconds spent stepping the world (preparation excluded).
+    pub step_seconds: f64,
     /// Problems reported and skipped.
     pub problems: Vec<String>,
     /// The printed table.
@@ -154,6 +162,10 @@ pub struct RunOptions {
     pub parallel: Option<usize>,
     /// Print a progress bar on a terminal / log lines otherwise.
     pub progress: bool,
+    /// Give every agent depth and semantic frames from the suite camera.
+    pub render_frames: bool,
+    /// Called after every step with the number of live episodes (for benchmarks).
+    pub on_step: Option<fn(usize)>,
 }
 
 /// Runs a suite into `out`, resuming what is already there.
@@ -223,10 +235,11 @@ pub fn run_prepared(
     let mut ended = app
         .world_mut()
         .query_filtered::<(Entity, &Outcome), With<EpisodeEnded>>();
+    let stepping = std::time::Instant::now();
     loop {
         while live < max_live {
             let Some(job) = queue.pop_front() else { break };
-            match spawn_job(app.world_mut(), suite, &job) {
+            match spawn_job(app.world_mut(), suite, &job, options.render_frames) {
                 Ok(()) => live += 1,
                 Err(e) => {
                     eprintln!("warning: {e}");
@@ -239,6 +252,9 @@ pub fn run_prepared(
         }
         app.world_mut().run_schedule(Step);
         ticks += 1;
+        if let Some(f) = options.on_step {
+            f(live);
+        }
         let world = app.world_mut();
         let mut batch: Vec<(Entity, EpisodeResult)> =
             ended.iter(world).map(|(e, o)| (e, o.0.clone())).collect();
@@ -263,6 +279,7 @@ pub fn run_prepared(
             eprintln!("{finished_now}/{total} episodes");
         }
     }
+    let step_seconds = stepping.elapsed().as_secs_f64();
     if let Some(b) = bar {
         b.finish_and_clear();
     }
@@ -287,6 +304,7 @@ pub fn run_prepared(
         resumed: previous.len(),
         ticks,
         agent_steps,
+        step_seconds,
         problems,
         table,
     })
