@@ -8,11 +8,10 @@ use rayon::prelude::*;
 
 use ferret_scenes::generate::{HouseConfig, generate_house};
 use ferret_scenes::solid::CompileOptions;
-use ferret_scenes::viewpoints::camera_basis;
 use ferret_scenes::{Scene, SceneGeometry};
 
-/// Primary camera rays of a pinhole camera at `eye` (W × H, HFOV in degrees), cast once each;
-/// returns how many hit something (so the work cannot be optimised away).
+/// Renders one depth frame (W × H, HFOV in degrees) with the simulator's renderer; returns
+/// how many pixels have a return (so the work cannot be optimised away).
 pub fn cast_frame(
     geometry: &SceneGeometry,
     eye: Vec3,
@@ -21,18 +20,24 @@ pub fn cast_frame(
     height: usize,
     hfov_deg: f32,
 ) -> usize {
-    let (r, u, f) = camera_basis(yaw, 0.0);
-    let fx = (width as f32 * 0.5) / (0.5 * hfov_deg.to_radians()).tan();
-    let mut hits = 0;
-    for v in 0..height {
-        for c in 0..width {
-            let x = (c as f32 + 0.5 - 0.5 * width as f32) / fx;
-            let y = (0.5 * height as f32 - (v as f32 + 0.5)) / fx;
-            let d = (f + r * x + u * y).normalize();
-            hits += geometry.rays.cast_distance(eye, d, 10.0).is_some() as usize;
-        }
-    }
-    hits
+    let rig = ferret_components::sensors::CameraRig {
+        width: width as u32,
+        height: height as u32,
+        hfov_deg,
+        ..ferret_components::sensors::CameraRig::HABITAT
+    };
+    let mut depth = vec![0.0f32; width * height];
+    ferret_systems::sense::render_frame(
+        &geometry.rays,
+        &rig,
+        eye,
+        yaw,
+        0.0,
+        Some(&mut depth),
+        None,
+        None,
+    );
+    depth.iter().filter(|&&d| d > 0.0).count()
 }
 
 fn camera_poses(scene: &Scene, geometry: &SceneGeometry, n: usize) -> Vec<(Vec3, f32)> {
@@ -96,7 +101,11 @@ pub fn scenes(houses: u64, threads: Option<usize>) -> Result<()> {
 pub fn resident_bytes() -> u64 {
     let pages = std::fs::read_to_string("/proc/self/statm")
         .ok()
-        .and_then(|s| s.split_whitespace().nth(1).and_then(|v| v.parse::<u64>().ok()))
+        .and_then(|s| {
+            s.split_whitespace()
+                .nth(1)
+                .and_then(|v| v.parse::<u64>().ok())
+        })
         .unwrap_or(0);
     pages * 4096
 }
@@ -142,9 +151,17 @@ pub fn run(threads: Option<usize>, steps: u32) -> Result<()> {
             for live in [1usize, 64, 256] {
                 for strategy in ["oracle", "random"] {
                     let mut suite = suite.clone();
-                    suite.strategies = vec![StrategySpec { name: strategy.into(), label: None, params: ron::Value::Unit }];
+                    suite.strategies = vec![StrategySpec {
+                        name: strategy.into(),
+                        label: None,
+                        params: ron::Value::Unit,
+                    }];
                     suite.sensor = SensorSpec::Preset(preset.into());
-                    suite.task.step_limit = if frames && preset == "habitat" { (steps / 10).max(1) } else { steps };
+                    suite.task.step_limit = if frames && preset == "habitat" {
+                        (steps / 10).max(1)
+                    } else {
+                        steps
+                    };
                     let jobs = live.max(8);
                     let run_set = PreparedSuite {
                         library: prepared.library.clone(),
@@ -155,10 +172,16 @@ pub fn run(threads: Option<usize>, steps: u32) -> Result<()> {
                     PEAK_LIVE.store(0, Relaxed);
                     PEAK_RSS.store(0, Relaxed);
                     let base = resident_bytes();
-                    let options = RunOptions { parallel: Some(live), progress: false, render_frames: frames, on_step: Some(record_peak) };
+                    let options = RunOptions {
+                        parallel: Some(live),
+                        progress: false,
+                        render_frames: frames,
+                        on_step: Some(record_peak),
+                    };
                     let report = run_prepared(&suite, run_set, &out, &options, |_| {})?;
                     let peak_live = PEAK_LIVE.load(Relaxed).max(1);
-                    let per_live = PEAK_RSS.load(Relaxed).saturating_sub(base) as f64 / peak_live as f64 / 1e6;
+                    let per_live =
+                        PEAK_RSS.load(Relaxed).saturating_sub(base) as f64 / peak_live as f64 / 1e6;
                     println!(
                         "{strategy:<9} {preset:<8} {:<7} {live:>4}  {:>8}  {:>13.0}  {:>7.2}",
                         if frames { "yes" } else { "no" },

@@ -77,7 +77,12 @@ struct Job {
 /// Spawns the agent of a job; `Err` names the episode when it cannot start. With
 /// `render_frames` every agent also gets the suite camera's depth and semantic frames, as a
 /// mapping strategy would (benchmarks use it to price the sensors).
-fn spawn_job(world: &mut World, suite: &Suite, job: &Job, render_frames: bool) -> Result<(), String> {
+fn spawn_job(
+    world: &mut World,
+    suite: &Suite,
+    job: &Job,
+    render_frames: bool,
+) -> Result<(), String> {
     let spawn = world
         .resource::<StrategyRegistry>()
         .get(&job.strategy.name)

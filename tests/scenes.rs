@@ -88,6 +88,7 @@ fn rapier_colliders_stop_the_body_at_walls() {
         Vec3::new(2.0, 0.0, 2.0),
         0.18,
         0.88,
+        0.2,
         Vec3::new(3.0, 0.0, 0.0),
     );
     assert!((t * 3.0 - 1.77).abs() < 1e-3, "{}", t * 3.0);
@@ -96,6 +97,7 @@ fn rapier_colliders_stop_the_body_at_walls() {
         Vec3::new(2.0, 0.0, 2.0),
         0.18,
         0.88,
+        0.2,
         Vec3::new(0.0, 0.0, -1.0),
     );
     assert!((t - 0.56).abs() < 0.02, "{t}");
@@ -377,4 +379,35 @@ fn cli_reports_a_broken_scene_with_file_line_and_field() {
         "{err}"
     );
     assert!(!Path::new(&dir.path().join("x.png")).exists());
+}
+
+#[test]
+fn view_points_are_navigable_near_the_object_and_see_it() {
+    use ferret::scenes::viewpoints::{ViewPointSettings, view_points};
+    let (scene, g) = compiled("two_room_apartment");
+    let settings = ViewPointSettings::default();
+    for o in scene
+        .objects
+        .iter()
+        .filter(|o| o.category.goal_id().is_some())
+    {
+        let vps = view_points(o, &g.nav, &g.rays, &settings, None, false);
+        assert!(vps.len() >= 10, "{}: {} view points", o.name(), vps.len());
+        for v in &vps {
+            let at_centre = Vec3::new(v.position.x, o.bounds.centre.y, v.position.z);
+            assert!(
+                o.bounds.distance_to_point(at_centre) <= 1.0 + 1e-4,
+                "{}",
+                o.name()
+            );
+            assert!(g.nav.is_navigable(v.position));
+            assert!(v.iou > 0.0 && v.iou <= 3.0);
+            // On the 0.1 m lattice.
+            assert!(((v.position.x * 10.0).round() - v.position.x * 10.0).abs() < 1e-3);
+        }
+        // The bed (by the west wall) is never "seen" from the living room through the wall.
+        if o.category == Category::Bed {
+            assert!(vps.iter().all(|v| v.position.x < 4.0));
+        }
+    }
 }

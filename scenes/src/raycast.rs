@@ -118,6 +118,15 @@ impl RayCaster {
         })
     }
 
+    /// The normal (world frame) and surface of box `leaf` where the ray meets it at `toi`.
+    pub fn surface_at(&self, leaf: u32, origin: Vec3, dir: Vec3, toi: f32) -> (Vec3, Surface) {
+        let p = &self.prims[leaf as usize];
+        let hit =
+            p.local
+                .cast_local_ray_and_get_normal(&p.local_ray(origin, dir), toi + 1e-4, true);
+        (hit.map_or(-dir, |h| p.normal_to_world(h.normal)), p.surface)
+    }
+
     /// The first surface hit from `origin` along the unit direction `dir`, within `max_m` (m).
     pub fn cast_ray(&self, origin: Vec3, dir: Vec3, max_m: f32) -> Option<RayHit> {
         let (leaf, toi) = self.cast_distance(origin, dir, max_m)?;

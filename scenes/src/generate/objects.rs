@@ -123,6 +123,28 @@ fn armchair_size(rng: &mut ChaCha8Rng) -> Vec3 {
     size(rng, about(0.97), about(0.88), about(0.86))
 }
 
+fn chest_size(rng: &mut ChaCha8Rng) -> Vec3 {
+    size(rng, (0.8, 1.2, 1.6), about(0.97), about(0.51))
+}
+
+fn fireplace_size(rng: &mut ChaCha8Rng) -> Vec3 {
+    size(rng, (1.2, 1.4, 1.6), (1.0, 1.15, 1.3), (0.4, 0.6, 0.85))
+}
+
+fn cabinet_size(rng: &mut ChaCha8Rng) -> Vec3 {
+    size(rng, (0.6, 0.8, 1.2), (0.8, 0.9, 1.9), about(0.45))
+}
+
+fn side_table_size(rng: &mut ChaCha8Rng) -> Vec3 {
+    size(rng, (0.45, 0.62, 0.8), about(0.66), (0.35, 0.38, 0.5))
+}
+
+/// Marks a unit as one of its room's priority types, placed before the others (§2.1).
+fn first(mut unit: Unit) -> Unit {
+    unit.priority = true;
+    unit
+}
+
 fn plant_size(rng: &mut ChaCha8Rng) -> Vec3 {
     let w = sample_median(rng, 0.3, 0.41, 0.6);
     Vec3::new(w, sample_median(rng, 0.4, 0.65, 1.1), w * 0.8)
@@ -398,14 +420,12 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                 };
                 units.push(kitchen_run(rng, true, oven, microwave, cabinet, r));
                 if fridge {
-                    let mut u = single(
+                    units.push(first(single(
                         Category::Refrigerator,
                         size(rng, (0.7, 1.0, 1.1), about(1.84), (0.65, 0.72, 0.8)),
                         EDGE,
                         r,
-                    );
-                    u.priority = true;
-                    units.push(u);
+                    )));
                 }
                 if table {
                     units.push(dining_group(rng, chair, r));
@@ -438,14 +458,12 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                     tv(rng, &mut units, &mut walls);
                 }
                 if sofa {
-                    let mut u = single(
+                    units.push(first(single(
                         Category::Sofa,
                         size(rng, (1.55, 2.4, 2.86), about(0.92), (0.85, 0.93, 1.0)),
                         EDGE,
                         r,
-                    );
-                    u.priority = true;
-                    units.push(u);
+                    )));
                 }
                 if table {
                     units.push(dining_group(rng, chair, r));
@@ -456,30 +474,18 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                     units.push(single(Category::Plant, plant_size(rng), CORNER, r));
                 }
                 if chest {
-                    units.push(single(
-                        Category::ChestOfDrawers,
-                        size(rng, (0.8, 1.2, 1.6), about(0.97), about(0.51)),
-                        EDGE,
-                        r,
-                    ));
+                    units.push(single(Category::ChestOfDrawers, chest_size(rng), EDGE, r));
                 }
                 if fireplace {
-                    let mut u = single(
+                    units.push(first(single(
                         Category::Fireplace,
-                        size(rng, (1.2, 1.4, 1.6), (1.0, 1.15, 1.3), (0.4, 0.6, 0.85)),
+                        fireplace_size(rng),
                         &[Anchor::Edge],
                         r,
-                    );
-                    u.priority = true;
-                    units.push(u);
+                    )));
                 }
                 if cabinet {
-                    units.push(single(
-                        Category::Cabinet,
-                        size(rng, (0.6, 0.8, 1.2), (0.8, 0.9, 1.9), about(0.45)),
-                        EDGE,
-                        r,
-                    ));
+                    units.push(single(Category::Cabinet, cabinet_size(rng), EDGE, r));
                 }
                 if has_mirror {
                     walls.push(mirror(rng, None));
@@ -502,24 +508,20 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                     unreachable!()
                 };
                 if bed {
-                    let mut u = single(
+                    units.push(first(single(
                         Category::Bed,
                         size(rng, (0.9, 1.37, 2.07), about(0.91), (1.9, 2.1, 2.3)),
                         EDGE,
                         r,
-                    );
-                    u.priority = true;
-                    units.push(u);
+                    )));
                 }
                 if chest {
-                    let mut u = single(
+                    units.push(first(single(
                         Category::ChestOfDrawers,
-                        size(rng, (0.8, 1.2, 1.6), about(0.97), about(0.51)),
+                        chest_size(rng),
                         EDGE,
                         r,
-                    );
-                    u.priority = true;
-                    units.push(u);
+                    )));
                 }
                 if table && rng.random_bool(0.6) {
                     units.push(desk_group(rng, r));
@@ -528,12 +530,7 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                     }
                 } else {
                     if table {
-                        units.push(single(
-                            Category::Table,
-                            size(rng, (0.45, 0.62, 0.8), about(0.66), (0.35, 0.38, 0.5)),
-                            CORNER,
-                            r,
-                        ));
+                        units.push(single(Category::Table, side_table_size(rng), CORNER, r));
                     }
                     if chair {
                         units.push(single(Category::Chair, armchair_size(rng), ANY, r));
@@ -556,18 +553,13 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                 if fireplace {
                     units.push(single(
                         Category::Fireplace,
-                        size(rng, (1.2, 1.4, 1.6), (1.0, 1.15, 1.3), (0.4, 0.6, 0.85)),
+                        fireplace_size(rng),
                         &[Anchor::Edge],
                         r,
                     ));
                 }
                 if cabinet {
-                    units.push(single(
-                        Category::Cabinet,
-                        size(rng, (0.6, 0.8, 1.2), (0.8, 0.9, 1.9), about(0.45)),
-                        EDGE,
-                        r,
-                    ));
+                    units.push(single(Category::Cabinet, cabinet_size(rng), EDGE, r));
                 }
                 if has_mirror {
                     walls.push(mirror(rng, Some(Category::ChestOfDrawers)));
@@ -587,22 +579,18 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                 else {
                     unreachable!()
                 };
-                let mut toilet = single(
+                units.push(first(single(
                     Category::Toilet,
                     size(rng, about(0.53), about(0.79), (0.65, 0.72, 0.92)),
                     EDGE,
                     r,
-                );
-                toilet.priority = true;
-                units.push(toilet);
-                let mut sink = single(
+                )));
+                units.push(first(single(
                     Category::Sink,
                     size(rng, (0.55, 0.66, 0.8), (0.85, 0.9, 0.97), about(0.46)),
                     EDGE,
                     r,
-                );
-                sink.priority = true;
-                units.push(sink);
+                )));
                 // A bathroom with neither bathtub nor shower gets a shower with p 0.75 (§2.2).
                 let shower = shower || (!bathtub && rng.random_bool(0.75));
                 if bathtub {
@@ -611,20 +599,16 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         rng.random_range(0.55..0.6),
                         rng.random_range(0.7..0.8),
                     );
-                    let mut u = single(Category::Bathtub, s, CORNER, r);
-                    u.priority = true;
-                    units.push(u);
+                    units.push(first(single(Category::Bathtub, s, CORNER, r)));
                 }
                 if shower {
                     let w = rng.random_range(0.8..1.0);
-                    let mut u = single(
+                    units.push(first(single(
                         Category::Shower,
                         Vec3::new(w, rng.random_range(2.0..2.1), w),
                         CORNER,
                         r,
-                    );
-                    u.priority = true;
-                    units.push(u);
+                    )));
                 }
                 if washer {
                     units.push(single(
@@ -638,12 +622,7 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                     units.push(single(Category::Plant, plant_size(rng), CORNER, r));
                 }
                 if table {
-                    units.push(single(
-                        Category::Table,
-                        size(rng, (0.45, 0.62, 0.8), about(0.66), (0.35, 0.38, 0.5)),
-                        CORNER,
-                        r,
-                    ));
+                    units.push(single(Category::Table, side_table_size(rng), CORNER, r));
                 }
                 if chest {
                     units.push(single(

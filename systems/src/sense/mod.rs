@@ -58,28 +58,28 @@ pub fn render_frame(
             let x = (u as f32 + 0.5 - cx) / f;
             let dir = (forward + right * x + up * y).normalize();
             let k = v * rig.width as usize + u;
-            let hit = rays.cast_ray(eye, dir, FAR_M);
+            // Normals are only worked out for the RGB frame.
+            let hit = rays.cast_distance(eye, dir, FAR_M);
             if let Some(d) = depth.as_deref_mut() {
                 d[k] = match hit {
                     None => 0.0,
-                    Some(h) => {
-                        (h.distance_m * dir.dot(forward)).clamp(rig.min_depth_m, rig.max_depth_m)
-                    }
+                    Some((_, t)) => (t * dir.dot(forward)).clamp(rig.min_depth_m, rig.max_depth_m),
                 };
             }
             if let Some(s) = semantic.as_deref_mut() {
-                s[k] = hit.map_or(0, |h| h.instance.0);
+                s[k] = hit.map_or(0, |(leaf, _)| rays.instance_of(leaf).0);
             }
             if let Some(c) = rgb.as_deref_mut() {
                 let px = match hit {
                     None => [0, 0, 0],
-                    Some(h) => {
-                        let base = surface_colour(h.surface);
+                    Some((leaf, t)) => {
+                        let (normal, surface) = rays.surface_at(leaf, eye, dir, t);
+                        let base = surface_colour(surface);
+                        let id = rays.instance_of(leaf).0;
                         // Lambert plus ambient, and a per-instance tint so instances differ.
-                        let jitter = 0.9
-                            + 0.2
-                                * ((h.instance.0.wrapping_mul(2_654_435_761) >> 24) as f32 / 255.0);
-                        let shade = (0.45 + 0.55 * h.normal.dot(l).max(0.0)) * jitter;
+                        let jitter =
+                            0.9 + 0.2 * ((id.wrapping_mul(2_654_435_761) >> 24) as f32 / 255.0);
+                        let shade = (0.45 + 0.55 * normal.dot(l).max(0.0)) * jitter;
                         base.map(|b| (b as f32 * shade).clamp(0.0, 255.0) as u8)
                     }
                 };
