@@ -6,9 +6,9 @@ use anyhow::Result;
 use glam::Vec3;
 use rayon::prelude::*;
 
+use ferret_scenes::SceneGeometry;
 use ferret_scenes::generate::{HouseConfig, generate_house};
 use ferret_scenes::solid::CompileOptions;
-use ferret_scenes::{Scene, SceneGeometry};
 
 /// Renders one depth frame (W × H, HFOV in degrees) with the simulator's renderer; returns
 /// how many pixels have a return (so the work cannot be optimised away).
@@ -40,12 +40,11 @@ pub fn cast_frame(
     depth.iter().filter(|&&d| d > 0.0).count()
 }
 
-fn camera_poses(scene: &Scene, geometry: &SceneGeometry, n: usize) -> Vec<(Vec3, f32)> {
+fn camera_poses(geometry: &SceneGeometry, n: usize) -> Vec<(Vec3, f32)> {
     let nav = &geometry.nav;
     let cells: Vec<usize> = (0..nav.component.len())
         .filter(|&k| nav.component[k] == 1)
         .collect();
-    let _ = scene;
     (0..n)
         .map(|k| {
             let cell = cells[(k * 7919) % cells.len()];
@@ -80,7 +79,7 @@ pub fn scenes(houses: u64, threads: Option<usize>) -> Result<()> {
         let house = &ok[0].scene;
         let geometry = SceneGeometry::build(house, CompileOptions::default(), config.body);
         for (w, h) in [(160usize, 120usize), (640, 480)] {
-            let poses = camera_poses(house, &geometry, if w == 160 { 2000 } else { 200 });
+            let poses = camera_poses(&geometry, if w == 160 { 2000 } else { 200 });
             let t = Instant::now();
             let hits: usize = poses.par_iter().map(|&(eye, yaw)| cast_frame(&geometry, eye, yaw, w, h, 79.0)).sum();
             let secs = t.elapsed().as_secs_f64();

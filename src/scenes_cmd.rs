@@ -16,19 +16,7 @@ use crate::cli::{GenerateArgs, RenderArgs};
 pub fn load_house_config(path: &Path) -> Result<HouseConfig> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read", path.display()))?;
-    let mut de = ron::Deserializer::from_str(&text)
-        .map_err(|e| anyhow::anyhow!("{}:{}: {}", path.display(), e.span.start, e.code))?;
-    let config: HouseConfig = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-        let field = e.path().to_string();
-        let spanned = de.span_error(e.into_inner());
-        anyhow::anyhow!(
-            "{}:{}: {field}: {}",
-            path.display(),
-            spanned.span.start,
-            spanned.code
-        )
-    })?;
-    Ok(config)
+    crate::suite::parse_ron(&text, path)
 }
 
 /// Generates houses `0..count` of a seed in parallel; results in index order.

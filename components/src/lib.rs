@@ -3,12 +3,14 @@
 //!
 //! - [`agent`]: the body, its pose, the chosen action, odometry and trajectory.
 //! - [`episode`]: what an episode is, its RNG, the task rules and the result it ends with.
+//! - [`grid`]: the tiled, sparse grid every map layer is stored in, and world ↔ cell frames.
 //! - [`sensors`]: camera rigs and the frame buffers they fill.
 //! - [`scene_library`]: scenes shared by every episode in them, with cached goal fields.
 //! - [`strategy`]: the registry strategies add themselves to.
 
 pub mod agent;
 pub mod episode;
+pub mod grid;
 pub mod scene_library;
 pub mod sensors;
 pub mod strategy;

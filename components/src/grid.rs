@@ -1,0 +1,295 @@
+//! The tiled grid every map layer is stored in: 5 cm cells in 64 × 64 tiles allocated when
+//! first written, so memory grows with the area seen, not with the house bounds.
+//!
+//! Cell `(r, c)`: r = ⌊(z − z₀)/cell⌋, c = ⌊(x − x₀)/cell⌋ on the world floor plane
+//! (METHODS.md §0); `GridFrame` is the one place metres become cells.
+
+use std::collections::HashMap;
+
+use glam::{Vec2, Vec3};
+
+/// Map cell side (m), METHODS.md §0.
+pub const MAP_CELL_M: f32 = 0.05;
+/// Cells per tile side.
+pub const TILE: i32 = 64;
+const TILE_CELLS: usize = (TILE * TILE) as usize;
+
+/// A map cell: row along +z, column along +x (may be negative: maps have no fixed bounds).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
+pub struct Cell {
+    /// Row (z).
+    pub r: i32,
+    /// Column (x).
+    pub c: i32,
+}
+
+impl Cell {
+    /// The cell at row `r`, column `c`.
+    pub const fn new(r: i32, c: i32) -> Cell {
+        Cell { r, c }
+    }
+}
+
+/// World ↔ cell conversion of an agent's maps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridFrame {
+    /// World `(x, z)` of the min corner of cell (0, 0) (m).
+    pub origin: Vec2,
+    /// Cell side (m).
+    pub cell_m: f32,
+}
+
+impl GridFrame {
+    /// A frame whose full map of `full_cells` × `full_cells` is centred on `start` (the SemExp
+    /// convention), with 5 cm cells.
+    pub fn centred_on(start: Vec3, full_cells: i32) -> GridFrame {
+        let half = (full_cells / 2) as f32 * MAP_CELL_M;
+        GridFrame {
+            origin: Vec2::new(start.x - half, start.z - half),
+            cell_m: MAP_CELL_M,
+        }
+    }
+
+    /// The cell containing a world point.
+    pub fn cell_of(&self, p: Vec3) -> Cell {
+        let g = (Vec2::new(p.x, p.z) - self.origin) / self.cell_m;
+        Cell {
+            r: g.y.floor() as i32,
+            c: g.x.floor() as i32,
+        }
+    }
+
+    /// World `(x, z)` of a cell centre (m).
+    pub fn centre_xz(&self, cell: Cell) -> Vec2 {
+        self.origin + (Vec2::new(cell.c as f32, cell.r as f32) + 0.5) * self.cell_m
+    }
+
+    /// World point at a cell centre at height `y` (m).
+    pub fn centre(&self, cell: Cell, y: f32) -> Vec3 {
+        let xz = self.centre_xz(cell);
+        Vec3::new(xz.x, y, xz.y)
+    }
+
+    /// Length in cells of a distance in metres, rounded.
+    pub fn cells(&self, metres: f32) -> i32 {
+        (metres / self.cell_m).round() as i32
+    }
+}
+
+/// How a cell type is stored in a tile.
+pub trait CellValue: Copy + PartialEq + Send + Sync + 'static {
+    /// A tile of 64 × 64 cells.
+    type Tile: Clone + Send + Sync;
+    /// The value of never-written cells.
+    const EMPTY: Self;
+    /// A tile of empty cells.
+    fn new_tile() -> Box<Self::Tile>;
+    /// Reads cell `k` (row-major in the tile).
+    fn read(tile: &Self::Tile, k: usize) -> Self;
+    /// Writes cell `k`.
+    fn write(tile: &mut Self::Tile, k: usize, v: Self);
+}
+
+/// One bit per cell: 64 words of 64 bits per tile (512 bytes).
+impl CellValue for bool {
+    type Tile = [u64; TILE as usize];
+    const EMPTY: bool = false;
+    fn new_tile() -> Box<Self::Tile> {
+        Box::new([0; TILE as usize])
+    }
+    fn read(tile: &Self::Tile, k: usize) -> bool {
+        tile[k / 64] >> (k % 64) & 1 == 1
+    }
+    fn write(tile: &mut Self::Tile, k: usize, v: bool) {
+        let bit = 1u64 << (k % 64);
+        if v {
+            tile[k / 64] |= bit
+        } else {
+            tile[k / 64] &= !bit
+        }
+    }
+}
+
+macro_rules! plain_cells {
+    ($($t:ty = $empty:expr),*) => {$(
+        impl CellValue for $t {
+            type Tile = [$t; TILE_CELLS];
+            const EMPTY: $t = $empty;
+            fn new_tile() -> Box<Self::Tile> {
+                Box::new([$empty; TILE_CELLS])
+            }
+            fn read(tile: &Self::Tile, k: usize) -> $t {
+                tile[k]
+            }
+            fn write(tile: &mut Self::Tile, k: usize, v: $t) {
+                tile[k] = v;
+            }
+        }
+    )*};
+}
+
+plain_cells!(u8 = 0, u16 = 0, f32 = 0.0);
+
+/// A sparse map layer of `T` cells; unwritten cells read `T::EMPTY`.
+#[derive(Clone)]
+pub struct TiledGrid<T: CellValue> {
+    tiles: HashMap<(i32, i32), Box<T::Tile>>,
+}
+
+impl<T: CellValue> Default for TiledGrid<T> {
+    fn default() -> Self {
+        TiledGrid {
+            tiles: HashMap::new(),
+        }
+    }
+}
+
+fn split(cell: Cell) -> ((i32, i32), usize) {
+    let (tr, tc) = (cell.r.div_euclid(TILE), cell.c.div_euclid(TILE));
+    let (lr, lc) = (cell.r.rem_euclid(TILE), cell.c.rem_euclid(TILE));
+    ((tr, tc), (lr * TILE + lc) as usize)
+}
+
+impl<T: CellValue> TiledGrid<T> {
+    /// An empty layer.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The value of a cell.
+    pub fn get(&self, cell: Cell) -> T {
+        let (t, k) = split(cell);
+        self.tiles.get(&t).map_or(T::EMPTY, |tile| T::read(tile, k))
+    }
+
+    /// Sets a cell, allocating its tile on first write of a non-empty value.
+    pub fn set(&mut self, cell: Cell, v: T) {
+        let (t, k) = split(cell);
+        if v == T::EMPTY {
+            if let Some(tile) = self.tiles.get_mut(&t) {
+                T::write(tile, k, v);
+            }
+            return;
+        }
+        T::write(self.tiles.entry(t).or_insert_with(T::new_tile), k, v);
+    }
+
+    /// Applies `f` to a cell's value and stores the result.
+    pub fn update(&mut self, cell: Cell, f: impl FnOnce(T) -> T) {
+        let v = f(self.get(cell));
+        self.set(cell, v);
+    }
+
+    /// Calls `f(cell, value)` for every cell of the window `[r0, r1) × [c0, c1)`, row by row;
+    /// tiles are looked up once per run of cells that share one.
+    pub fn for_each_in(&self, r0: i32, r1: i32, c0: i32, c1: i32, mut f: impl FnMut(Cell, T)) {
+        for r in r0..r1 {
+            let mut c = c0;
+            while c < c1 {
+                let (t, k0) = split(Cell { r, c });
+                let run_end = ((t.1 + 1) * TILE).min(c1);
+                match self.tiles.get(&t) {
+                    Some(tile) => {
+                        for (i, cc) in (c..run_end).enumerate() {
+                            f(Cell { r, c: cc }, T::read(tile, k0 + i));
+                        }
+                    }
+                    None => {
+                        for cc in c..run_end {
+                            f(Cell { r, c: cc }, T::EMPTY);
+                        }
+                    }
+                }
+                c = run_end;
+            }
+        }
+    }
+
+    /// Tiles allocated.
+    pub fn tile_count(&self) -> usize {
+        self.tiles.len()
+    }
+
+    /// Heap bytes held by the tiles (approximate: tile payloads only).
+    pub fn memory_bytes(&self) -> usize {
+        self.tiles.len() * std::mem::size_of::<T::Tile>()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_converts_metres_and_cells_both_ways() {
+        let f = GridFrame::centred_on(Vec3::new(3.0, 0.0, -2.0), 480);
+        let start = f.cell_of(Vec3::new(3.0, 0.0, -2.0));
+        assert_eq!(start, Cell::new(240, 240));
+        let p = Vec3::new(4.03, 0.0, -1.01);
+        let cell = f.cell_of(p);
+        assert_eq!(cell, Cell::new(240 + 19, 240 + 20));
+        let back = f.centre_xz(cell);
+        assert!(
+            (back.x - 4.025).abs() < 1e-4 && (back.y + 1.025).abs() < 1e-4,
+            "{back}"
+        );
+        assert_eq!(f.cells(1.0), 20);
+    }
+
+    #[test]
+    fn tiles_are_allocated_on_first_write_and_values_round_trip() {
+        let mut bits = TiledGrid::<bool>::new();
+        let mut bytes = TiledGrid::<u8>::new();
+        let mut floats = TiledGrid::<f32>::new();
+        assert!(!bits.get(Cell::new(-5, 7)));
+        bits.set(Cell::new(-5, 7), false);
+        assert_eq!(
+            bits.tile_count(),
+            0,
+            "writing the empty value allocates nothing"
+        );
+        for (k, cell) in [
+            Cell::new(-5, 7),
+            Cell::new(0, 0),
+            Cell::new(63, 64),
+            Cell::new(-64, -65),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            bits.set(cell, true);
+            bytes.set(cell, k as u8 + 1);
+            floats.update(cell, |v| v + 0.5 * k as f32 + 0.25);
+        }
+        assert_eq!(bits.tile_count(), 4);
+        assert!(bits.get(Cell::new(63, 64)) && !bits.get(Cell::new(63, 63)));
+        assert_eq!(bytes.get(Cell::new(-64, -65)), 4);
+        assert_eq!(floats.get(Cell::new(0, 0)), 0.75);
+        assert_eq!(bits.memory_bytes(), 4 * 512);
+        bits.set(Cell::new(0, 0), false);
+        assert!(!bits.get(Cell::new(0, 0)));
+    }
+
+    #[test]
+    fn window_iteration_visits_every_cell_once_across_tiles() {
+        let mut g = TiledGrid::<u16>::new();
+        for r in -70..70 {
+            for c in -70..70 {
+                if (r + c) % 3 == 0 {
+                    g.set(Cell::new(r, c), (r * 1000 + c).unsigned_abs() as u16 + 1);
+                }
+            }
+        }
+        let mut seen = 0;
+        g.for_each_in(-66, 66, -130, 3, |cell, v| {
+            seen += 1;
+            let expect = if (cell.r + cell.c) % 3 == 0 && cell.c >= -70 {
+                (cell.r * 1000 + cell.c).unsigned_abs() as u16 + 1
+            } else {
+                0
+            };
+            assert_eq!(v, expect, "{cell:?}");
+        });
+        assert_eq!(seen, 132 * 133);
+    }
+}
