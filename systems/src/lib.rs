@@ -5,11 +5,13 @@
 //! |---|---|---|
 //! | [`StepPlugin`] | — | the `Step` schedule with its eight ordered sets |
 //! | [`sense::SensePlugin`] | Sense | `render_camera_frames`, `update_gps_compass`, `probe_gt_semantics` |
+//! | [`mapping::MappingPlugin`] | Map | `project_depth` |
 //! | [`physics::PhysicsPlugin`] | Act | `apply_actions` |
 //! | [`measure::MeasurePlugin`] | Measure | `end_episodes` |
 //! | [`strategies::RandomPlugin`] | Decide | `decide_random` |
 //! | [`strategies::OraclePlugin`] | Decide | `decide_oracle` |
 
+pub mod mapping;
 pub mod measure;
 pub mod physics;
 pub mod schedule;
@@ -28,6 +30,7 @@ impl PluginGroup for SimPlugins {
         PluginGroupBuilder::start::<Self>()
             .add(StepPlugin)
             .add(sense::SensePlugin)
+            .add(mapping::MappingPlugin)
             .add(physics::PhysicsPlugin)
             .add(measure::MeasurePlugin)
     }

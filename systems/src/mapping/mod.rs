@@ -1,0 +1,260 @@
+//! Map: project each depth frame into the agent's obstacle and explored layers (METHODS.md
+//! §1.1, §1.3): exact rays of the sampled pixels straight into the allocentric map, per-frame
+//! thresholds, max-fusion (cells are never cleared).
+
+use bevy_app::{App, Plugin};
+use bevy_ecs::prelude::*;
+use ferret_components::agent::{AgentPose, CameraPitch};
+use ferret_components::episode::EpisodeEnded;
+use ferret_components::grid::{Cell, GridFrame};
+use ferret_components::maps::{
+    ExploredMap, ExploredMode, MapChanges, MapFrame, MapScratch, MappingConfig, ObstacleMap,
+};
+use ferret_components::sensors::{CameraRig, DepthFrame};
+use ferret_scenes::viewpoints::camera_basis;
+use glam::Vec3;
+
+use crate::schedule::{Step, StepSet};
+
+/// Adds the Map systems.
+pub struct MappingPlugin;
+
+impl Plugin for MappingPlugin {
+    fn build(&self, app: &mut App) {
+        app.add_systems(Step, project_depth.in_set(StepSet::Map));
+    }
+}
+
+/// The components a mapping strategy inserts on its agent (frame centred on `start`).
+pub fn map_components(start: Vec3, config: MappingConfig) -> impl Bundle {
+    (
+        config,
+        MapFrame(GridFrame::centred_on(start, config.full_map_cells)),
+        ObstacleMap::default(),
+        ExploredMap::default(),
+        MapScratch::default(),
+        MapChanges::default(),
+    )
+}
+
+/// Projects one depth frame into the layers; returns nothing, records what changed.
+#[allow(clippy::too_many_arguments)]
+pub fn project_frame(
+    rig: &CameraRig,
+    depth: &[f32],
+    pose: &AgentPose,
+    pitch: f32,
+    config: &MappingConfig,
+    frame: &GridFrame,
+    obstacle: &mut ObstacleMap,
+    explored: &mut ExploredMap,
+    scratch: &mut MapScratch,
+    changes: &mut MapChanges,
+) {
+    let stride = (rig.width / config.target_width.max(1)).max(1);
+    let (right, up, forward) = camera_basis(pose.yaw, pitch);
+    let f = rig.focal_px();
+    let (cx, cy) = (0.5 * rig.width as f32, 0.5 * rig.height as f32);
+    let eye = pose.position + Vec3::Y * rig.height_m;
+    let floor = pose.position.y;
+    let (ob, eb) = (config.obstacle_band_m, config.explored_band_m);
+    scratch.counts.clear();
+    for j in 0..rig.height / stride {
+        let v = j * stride + stride / 2;
+        let y = (cy - (v as f32 + 0.5)) / f;
+        for i in 0..rig.width / stride {
+            let u = i * stride + stride / 2;
+            let d = depth[(v * rig.width + u) as usize];
+            if d <= 0.0 || d >= config.max_reading_m {
+                continue;
+            }
+            let x = (u as f32 + 0.5 - cx) / f;
+            // Planar depth: the point is d along the optical axis.
+            let p = eye + (forward + right * x + up * y) * d;
+            let h = p.y - floor;
+            let in_obstacle = h >= ob.0 && h < ob.1;
+            let in_explored = h >= eb.0 && h < eb.1;
+            if in_obstacle || in_explored {
+                scratch
+                    .counts
+                    .push((frame.cell_of(p), in_obstacle as u16, in_explored as u16));
+            }
+        }
+    }
+    // Per-frame counts per cell, then thresholds, then max-fusion.
+    scratch.counts.sort_unstable_by_key(|e| e.0);
+    let mut k = 0;
+    while k < scratch.counts.len() {
+        let cell = scratch.counts[k].0;
+        let (mut o, mut e) = (0u16, 0u16);
+        while k < scratch.counts.len() && scratch.counts[k].0 == cell {
+            o += scratch.counts[k].1;
+            e += scratch.counts[k].2;
+            k += 1;
+        }
+        if o >= config.obstacle_threshold && !obstacle.0.get(cell) {
+            obstacle.0.set(cell, true);
+            changes.add(cell);
+        }
+        if config.explored == ExploredMode::PointSplat
+            && e >= config.explored_threshold
+            && !explored.0.get(cell)
+        {
+            explored.0.set(cell, true);
+            changes.add(cell);
+        }
+    }
+    if config.explored == ExploredMode::PointSplat {
+        // The floor within ~1.4 m is below the lowest camera ray: mark a disk around the agent.
+        let at = frame.cell_of(pose.position);
+        let k = config.agent_disk_cells;
+        for dr in -k..=k {
+            for dc in -k..=k {
+                let cell = Cell::new(at.r + dr, at.c + dc);
+                if dr * dr + dc * dc <= k * k && !explored.0.get(cell) {
+                    explored.0.set(cell, true);
+                    changes.add(cell);
+                }
+            }
+        }
+    }
+}
+
+/// Projects every mapping agent's depth frame (Map set).
+#[allow(clippy::type_complexity)]
+pub fn project_depth(
+    mut agents: Query<
+        (
+            &CameraRig,
+            &DepthFrame,
+            &AgentPose,
+            &CameraPitch,
+            &MappingConfig,
+            &MapFrame,
+            &mut ObstacleMap,
+            &mut ExploredMap,
+            &mut MapScratch,
+            &mut MapChanges,
+        ),
+        Without<EpisodeEnded>,
+    >,
+) {
+    agents.par_iter_mut().for_each(
+        |(
+            rig,
+            depth,
+            pose,
+            pitch,
+            config,
+            frame,
+            mut obstacle,
+            mut explored,
+            mut scratch,
+            mut changes,
+        )| {
+            *changes = MapChanges::default();
+            if depth.0.len() != rig.pixels() {
+                return;
+            }
+            project_frame(
+                rig,
+                &depth.0,
+                pose,
+                pitch.0,
+                config,
+                &frame.0,
+                &mut obstacle,
+                &mut explored,
+                &mut scratch,
+                &mut changes,
+            );
+        },
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_known_depth_frame_lands_on_known_cells() {
+        // A wall 2 m ahead of a camera at the origin facing −Z: planar depth 2.0 everywhere.
+        let rig = CameraRig::FAST;
+        let depth = vec![2.0f32; rig.pixels()];
+        let pose = AgentPose {
+            position: Vec3::ZERO,
+            yaw: 0.0,
+        };
+        let config = MappingConfig::default();
+        let frame = GridFrame::centred_on(Vec3::ZERO, 480);
+        let (mut ob, mut ex, mut sc, mut ch) = Default::default();
+        project_frame(
+            &rig, &depth, &pose, 0.0, &config, &frame, &mut ob, &mut ex, &mut sc, &mut ch,
+        );
+        let wall_row = frame.cell_of(Vec3::new(0.0, 0.0, -2.0)).r;
+        // Half width of the wall in view: 2 · tan(39.5°) ≈ 1.65 m → columns for x in (−1.65, 1.65).
+        let half = 2.0 * 39.5f32.to_radians().tan();
+        let mut cells = Vec::new();
+        ob.0.for_each_in(wall_row - 40, wall_row + 40, 200, 280, |c, v| {
+            if v {
+                cells.push(c);
+            }
+        });
+        assert!(
+            cells.iter().all(|c| c.r == wall_row),
+            "all obstacle points on the wall row"
+        );
+        let (lo, hi) = (
+            frame.cell_of(Vec3::new(-half + 0.03, 0.0, -2.0)).c,
+            frame.cell_of(Vec3::new(half - 0.03, 0.0, -2.0)).c,
+        );
+        assert_eq!(
+            cells.len() as i32,
+            hi - lo + 1,
+            "every wall column from {lo} to {hi}"
+        );
+        // The wall's points below 0.25 m or at 0.85 m and above are not obstacles but explored.
+        assert!(ex.0.get(Cell::new(wall_row, 240)));
+        // The disk around the agent is explored; the floor between it and the wall is not seen.
+        assert!(ex.0.get(frame.cell_of(Vec3::new(0.2, 0.0, 0.1))));
+        assert!(!ex.0.get(frame.cell_of(Vec3::new(0.0, 0.0, -1.0))));
+        assert!(ch.cells > 0);
+    }
+
+    #[test]
+    fn pitch_moves_the_points_up_the_wall() {
+        // Tilted 30° down, the same planar depth lands closer: the centre ray meets the floor.
+        let rig = CameraRig::FAST;
+        let pose = AgentPose {
+            position: Vec3::ZERO,
+            yaw: 0.0,
+        };
+        let frame = GridFrame::centred_on(Vec3::ZERO, 480);
+        let config = MappingConfig::default();
+        // Centre pixel: optical axis 30° down hits the floor at 0.88 / sin 30° = 1.76 m range,
+        // planar depth 1.76 m, at z = −1.76 · cos 30° ≈ −1.524.
+        let mut depth = vec![0.0f32; rig.pixels()];
+        let centre = (60 * rig.width + 80) as usize;
+        depth[centre] = 1.76;
+        let (mut ob, mut ex, mut sc, mut ch) = Default::default();
+        project_frame(
+            &rig,
+            &depth,
+            &pose,
+            -30f32.to_radians(),
+            &config,
+            &frame,
+            &mut ob,
+            &mut ex,
+            &mut sc,
+            &mut ch,
+        );
+        let hit = frame.cell_of(Vec3::new(0.0, 0.0, -1.524));
+        let mut found = false;
+        ex.0.for_each_in(hit.r - 1, hit.r + 2, hit.c - 1, hit.c + 2, |_, v| {
+            found |= v
+        });
+        assert!(found, "floor point explored near {hit:?}");
+        assert!(!ob.0.get(hit), "the floor is not an obstacle");
+    }
+}
