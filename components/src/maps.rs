@@ -63,9 +63,34 @@ pub struct MapFrame(pub GridFrame);
 #[derive(Component, Clone, Default)]
 pub struct ObstacleMap(pub TiledGrid<bool>);
 
-/// Explored layer.
+/// Explored layer, with the bounds of what was ever marked.
 #[derive(Component, Clone, Default)]
-pub struct ExploredMap(pub TiledGrid<bool>);
+pub struct ExploredMap(pub TiledGrid<bool>, pub Option<(i32, i32, i32, i32)>);
+
+impl ExploredMap {
+    /// Marks a cell explored; returns whether it was new.
+    pub fn mark(&mut self, cell: Cell) -> bool {
+        if self.0.get(cell) {
+            return false;
+        }
+        self.0.set(cell, true);
+        self.1 = Some(match self.1 {
+            None => (cell.r, cell.r, cell.c, cell.c),
+            Some(b) => (
+                b.0.min(cell.r),
+                b.1.max(cell.r),
+                b.2.min(cell.c),
+                b.3.max(cell.c),
+            ),
+        });
+        true
+    }
+
+    /// Bounds (r0, r1, c0, c1) inclusive of the explored cells, if any.
+    pub fn bounds(&self) -> Option<(i32, i32, i32, i32)> {
+        self.1
+    }
+}
 
 /// Per-frame point counts, kept between frames so no step allocates.
 #[derive(Component, Clone, Default)]
@@ -99,5 +124,49 @@ impl MapChanges {
             )
         };
         self.cells += 1;
+    }
+}
+
+/// One frontier cluster (METHODS.md §1.4).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrontierCluster {
+    /// Frontier cells in the cluster.
+    pub cells: u32,
+    /// Mean of its cell centres, world `(x, z)` (m).
+    pub centroid: glam::Vec2,
+    /// The cluster's cell nearest to its centroid (the centroid itself may be off-frontier).
+    pub waypoint: Cell,
+    /// The arc-length midpoint: the cell halfway along the cluster between its two ends.
+    pub midpoint: Cell,
+}
+
+/// The agent's current frontier clusters, largest first.
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct Frontiers {
+    /// Clusters.
+    pub clusters: Vec<FrontierCluster>,
+    /// Times the clusters were recomputed (they are only when the maps changed).
+    pub recomputed: u32,
+}
+
+/// Frontier extraction settings (METHODS.md §1.4, ferret default).
+#[derive(Component, Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct FrontierConfig {
+    /// Closing of the explored layer before outlining (cells, odd).
+    pub close_explored: i32,
+    /// Obstacle dilation removed from free space (cells, odd).
+    pub dilate_obstacle: i32,
+    /// Smallest cluster kept (cells).
+    pub min_cells: u32,
+}
+
+impl Default for FrontierConfig {
+    fn default() -> Self {
+        FrontierConfig {
+            close_explored: 5,
+            dilate_obstacle: 3,
+            min_cells: 5,
+        }
     }
 }

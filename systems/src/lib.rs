@@ -6,11 +6,13 @@
 //! | [`StepPlugin`] | — | the `Step` schedule with its eight ordered sets |
 //! | [`sense::SensePlugin`] | Sense | `render_camera_frames`, `update_gps_compass`, `probe_gt_semantics` |
 //! | [`mapping::MappingPlugin`] | Map | `project_depth` |
+//! | [`frontiers::FrontierPlugin`] | Map | `extract_frontiers` (after `project_depth`) |
 //! | [`physics::PhysicsPlugin`] | Act | `apply_actions` |
 //! | [`measure::MeasurePlugin`] | Measure | `end_episodes` |
 //! | [`strategies::RandomPlugin`] | Decide | `decide_random` |
 //! | [`strategies::OraclePlugin`] | Decide | `decide_oracle` |
 
+pub mod frontiers;
 pub mod mapping;
 pub mod measure;
 pub mod physics;
@@ -31,6 +33,7 @@ impl PluginGroup for SimPlugins {
             .add(StepPlugin)
             .add(sense::SensePlugin)
             .add(mapping::MappingPlugin)
+            .add(frontiers::FrontierPlugin)
             .add(physics::PhysicsPlugin)
             .add(measure::MeasurePlugin)
     }

@@ -8,7 +8,8 @@ use ferret_components::agent::{AgentPose, CameraPitch};
 use ferret_components::episode::EpisodeEnded;
 use ferret_components::grid::{Cell, GridFrame};
 use ferret_components::maps::{
-    ExploredMap, ExploredMode, MapChanges, MapFrame, MapScratch, MappingConfig, ObstacleMap,
+    ExploredMap, ExploredMode, FrontierConfig, Frontiers, MapChanges, MapFrame, MapScratch,
+    MappingConfig, ObstacleMap,
 };
 use ferret_components::sensors::{CameraRig, DepthFrame};
 use ferret_scenes::viewpoints::camera_basis;
@@ -34,6 +35,8 @@ pub fn map_components(start: Vec3, config: MappingConfig) -> impl Bundle {
         ExploredMap::default(),
         MapScratch::default(),
         MapChanges::default(),
+        FrontierConfig::default(),
+        Frontiers::default(),
     )
 }
 
@@ -111,8 +114,7 @@ pub fn project_frame(
         for dr in -k..=k {
             for dc in -k..=k {
                 let cell = Cell::new(at.r + dr, at.c + dc);
-                if dr * dr + dc * dc <= k * k && !explored.0.get(cell) {
-                    explored.0.set(cell, true);
+                if dr * dr + dc * dc <= k * k && explored.mark(cell) {
                     changes.add(cell);
                 }
             }
