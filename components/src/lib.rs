@@ -5,6 +5,7 @@
 //! - [`episode`]: what an episode is, its RNG, the task rules and the result it ends with.
 //! - [`grid`]: the tiled, sparse grid every map layer is stored in, and world ↔ cell frames.
 //! - [`maps`]: an agent's own map layers and mapping settings.
+//! - [`perception`]: detector profiles and each frame's detections.
 //! - [`sensors`]: camera rigs and the frame buffers they fill.
 //! - [`scene_library`]: scenes shared by every episode in them, with cached goal fields.
 //! - [`strategy`]: the registry strategies add themselves to.
@@ -13,6 +14,7 @@ pub mod agent;
 pub mod episode;
 pub mod grid;
 pub mod maps;
+pub mod perception;
 pub mod scene_library;
 pub mod sensors;
 pub mod strategy;

@@ -5,6 +5,7 @@
 //! |---|---|---|
 //! | [`StepPlugin`] | — | the `Step` schedule with its eight ordered sets |
 //! | [`sense::SensePlugin`] | Sense | `render_camera_frames`, `update_gps_compass`, `probe_gt_semantics` |
+//! | [`perception::PerceptionPlugin`] | Perceive | `detect_objects` |
 //! | [`mapping::MappingPlugin`] | Map | `project_depth` |
 //! | [`frontiers::FrontierPlugin`] | Map | `extract_frontiers` (after `project_depth`) |
 //! | [`physics::PhysicsPlugin`] | Act | `apply_actions` |
@@ -15,6 +16,7 @@
 pub mod frontiers;
 pub mod mapping;
 pub mod measure;
+pub mod perception;
 pub mod physics;
 pub mod schedule;
 pub mod sense;
@@ -32,6 +34,7 @@ impl PluginGroup for SimPlugins {
         PluginGroupBuilder::start::<Self>()
             .add(StepPlugin)
             .add(sense::SensePlugin)
+            .add(perception::PerceptionPlugin)
             .add(mapping::MappingPlugin)
             .add(frontiers::FrontierPlugin)
             .add(physics::PhysicsPlugin)
