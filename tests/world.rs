@@ -243,3 +243,36 @@ fn stop_ends_the_episode_with_metrics() {
     assert!(r.gt_explored, "the chair filled the view");
     assert!(r.failure_mode.is_none());
 }
+
+#[test]
+fn a_mapping_agent_builds_its_maps_and_frontiers_in_the_schedule() {
+    use ferret::components::grid::Cell;
+    use ferret::components::maps::{ExploredMap, Frontiers, MapFrame, MappingConfig, ObstacleMap};
+    let mut app = app_with(one_room());
+    let start = Vec3::new(2.0, 0.0, 3.0);
+    let agent = spawn(&mut app, start, 0.0, Category::Chair);
+    let maps = ferret::systems::mapping::map_components(start, MappingConfig::default());
+    app.world_mut()
+        .entity_mut(agent)
+        .insert((CameraRig::FAST, DepthFrame::default(), maps));
+    for _ in 0..12 {
+        act(&mut app, agent, Action::TurnLeft);
+    }
+    let world = app.world();
+    let frame = world.get::<MapFrame>(agent).unwrap().0;
+    let obstacle = &world.get::<ObstacleMap>(agent).unwrap().0;
+    // The north wall's face at z = 0.05, beside the chair: an obstacle in its row or the next.
+    let wall = frame.cell_of(Vec3::new(1.0, 0.0, 0.05));
+    assert!(obstacle.get(wall) || obstacle.get(Cell::new(wall.r - 1, wall.c)));
+    // The chair (z 0.74–1.26) is an obstacle too; the open floor in front of the agent is not.
+    let chair = frame.cell_of(Vec3::new(2.0, 0.0, 0.74));
+    assert!((0..12).any(|dr| obstacle.get(Cell::new(chair.r + dr, chair.c))));
+    assert!(!obstacle.get(frame.cell_of(Vec3::new(2.0, 0.0, 2.0))));
+    let explored = world.get::<ExploredMap>(agent).unwrap();
+    let (r0, r1, c0, c1) = explored.bounds().unwrap();
+    assert!(
+        r1 - r0 > 40 && c1 - c0 > 40,
+        "a full turn explores most of the room"
+    );
+    assert!(world.get::<Frontiers>(agent).unwrap().recomputed > 0);
+}

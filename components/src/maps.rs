@@ -37,6 +37,12 @@ pub struct MappingConfig {
     pub explored: ExploredMode,
     /// Side of the full map the frame is centred on (cells; SemExp 480).
     pub full_map_cells: i32,
+    /// Detections below this confidence do not reach the semantic layers (SemExp: 0.9).
+    pub semantic_confidence: f32,
+    /// Points per cell and frame that make a semantic value of 1 (SemExp: 5).
+    pub semantic_points: u16,
+    /// Height band of semantic points, [lo, hi) (m); `None` = all heights (ferret default).
+    pub semantic_band_m: Option<(f32, f32)>,
 }
 
 impl Default for MappingConfig {
@@ -51,6 +57,9 @@ impl Default for MappingConfig {
             agent_disk_cells: 5,
             explored: ExploredMode::PointSplat,
             full_map_cells: 480,
+            semantic_confidence: 0.9,
+            semantic_points: 5,
+            semantic_band_m: None,
         }
     }
 }
@@ -92,11 +101,40 @@ impl ExploredMap {
     }
 }
 
+/// Per-category semantic layers: value = 255 · min(1, points / semantic_points), max-fused.
+#[derive(Component, Clone, Default)]
+pub struct SemanticMaps {
+    /// The categories mapped, one layer each.
+    pub classes: Vec<ferret_scenes::Category>,
+    /// Layers, in `classes` order.
+    pub layers: Vec<TiledGrid<u8>>,
+}
+
+impl SemanticMaps {
+    /// Empty layers for these categories.
+    pub fn new(classes: &[ferret_scenes::Category]) -> SemanticMaps {
+        SemanticMaps {
+            classes: classes.to_vec(),
+            layers: classes.iter().map(|_| TiledGrid::new()).collect(),
+        }
+    }
+
+    /// The layer of a category, if mapped.
+    pub fn layer(&self, category: ferret_scenes::Category) -> Option<&TiledGrid<u8>> {
+        self.classes
+            .iter()
+            .position(|&c| c == category)
+            .map(|i| &self.layers[i])
+    }
+}
+
 /// Per-frame point counts, kept between frames so no step allocates.
 #[derive(Component, Clone, Default)]
 pub struct MapScratch {
     /// (cell, obstacle points, explored points) of this frame.
     pub counts: Vec<(Cell, u16, u16)>,
+    /// (cell, semantic layer index) of this frame's labelled points.
+    pub semantic: Vec<(Cell, u8)>,
 }
 
 /// Whether the maps changed in the last Map phase, and where (cell bounds), so frontier and

@@ -9,8 +9,9 @@ use ferret_components::episode::EpisodeEnded;
 use ferret_components::grid::{Cell, GridFrame};
 use ferret_components::maps::{
     ExploredMap, ExploredMode, FrontierConfig, Frontiers, MapChanges, MapFrame, MapScratch,
-    MappingConfig, ObstacleMap,
+    MappingConfig, ObstacleMap, SemanticMaps,
 };
+use ferret_components::perception::Detections;
 use ferret_components::sensors::{CameraRig, DepthFrame};
 use ferret_scenes::viewpoints::camera_basis;
 use glam::Vec3;
@@ -53,6 +54,7 @@ pub fn project_frame(
     explored: &mut ExploredMap,
     scratch: &mut MapScratch,
     changes: &mut MapChanges,
+    mut semantic: Option<(&Detections, &mut SemanticMaps)>,
 ) {
     let stride = (rig.width / config.target_width.max(1)).max(1);
     let (right, up, forward) = camera_basis(pose.yaw, pitch);
@@ -62,6 +64,7 @@ pub fn project_frame(
     let floor = pose.position.y;
     let (ob, eb) = (config.obstacle_band_m, config.explored_band_m);
     scratch.counts.clear();
+    scratch.semantic.clear();
     for j in 0..rig.height / stride {
         let v = j * stride + stride / 2;
         let y = (cy - (v as f32 + 0.5)) / f;
@@ -82,6 +85,24 @@ pub fn project_frame(
                     .counts
                     .push((frame.cell_of(p), in_obstacle as u16, in_explored as u16));
             }
+            if let Some((detections, maps)) = semantic.as_ref() {
+                let label = detections
+                    .labels
+                    .get((v * rig.width + u) as usize)
+                    .copied()
+                    .unwrap_or(0);
+                let in_band = config
+                    .semantic_band_m
+                    .is_none_or(|(lo, hi)| h >= lo && h < hi);
+                if label > 0 && in_band {
+                    let d = detections.list[label as usize - 1];
+                    if d.confidence >= config.semantic_confidence
+                        && let Some(layer) = maps.classes.iter().position(|&c| c == d.category)
+                    {
+                        scratch.semantic.push((frame.cell_of(p), layer as u8));
+                    }
+                }
+            }
         }
     }
     // Per-frame counts per cell, then thresholds, then max-fusion.
@@ -101,10 +122,22 @@ pub fn project_frame(
         }
         if config.explored == ExploredMode::PointSplat
             && e >= config.explored_threshold
-            && !explored.0.get(cell)
+            && explored.mark(cell)
         {
-            explored.0.set(cell, true);
             changes.add(cell);
+        }
+    }
+    if let Some((_, maps)) = semantic.as_mut() {
+        scratch.semantic.sort_unstable();
+        for run in scratch.semantic.chunk_by(|a, b| a == b) {
+            let (cell, layer) = run[0];
+            let value = ((run.len() as f32 / config.semantic_points.max(1) as f32).min(1.0) * 255.0)
+                .round() as u8;
+            let grid = &mut maps.layers[layer as usize];
+            if value > grid.get(cell) {
+                grid.set(cell, value);
+                changes.add(cell);
+            }
         }
     }
     if config.explored == ExploredMode::PointSplat {
@@ -137,6 +170,8 @@ pub fn project_depth(
             &mut ExploredMap,
             &mut MapScratch,
             &mut MapChanges,
+            Option<&Detections>,
+            Option<&mut SemanticMaps>,
         ),
         Without<EpisodeEnded>,
     >,
@@ -153,6 +188,8 @@ pub fn project_depth(
             mut explored,
             mut scratch,
             mut changes,
+            detections,
+            maps,
         )| {
             *changes = MapChanges::default();
             if depth.0.len() != rig.pixels() {
@@ -169,6 +206,7 @@ pub fn project_depth(
                 &mut explored,
                 &mut scratch,
                 &mut changes,
+                detections.zip(maps.map(|m| m.into_inner())),
             );
         },
     );
@@ -191,7 +229,7 @@ mod tests {
         let frame = GridFrame::centred_on(Vec3::ZERO, 480);
         let (mut ob, mut ex, mut sc, mut ch) = Default::default();
         project_frame(
-            &rig, &depth, &pose, 0.0, &config, &frame, &mut ob, &mut ex, &mut sc, &mut ch,
+            &rig, &depth, &pose, 0.0, &config, &frame, &mut ob, &mut ex, &mut sc, &mut ch, None,
         );
         let wall_row = frame.cell_of(Vec3::new(0.0, 0.0, -2.0)).r;
         // Half width of the wall in view: 2 · tan(39.5°) ≈ 1.65 m → columns for x in (−1.65, 1.65).
@@ -224,6 +262,69 @@ mod tests {
     }
 
     #[test]
+    fn confident_detections_fill_their_category_layer() {
+        use ferret_components::perception::Detection;
+        use ferret_scenes::{Category, InstanceId};
+        let rig = CameraRig::FAST;
+        let depth = vec![2.0f32; rig.pixels()];
+        let pose = AgentPose {
+            position: Vec3::ZERO,
+            yaw: 0.0,
+        };
+        let config = MappingConfig::default();
+        let frame = GridFrame::centred_on(Vec3::ZERO, 480);
+        // The left half of the frame is a confident sofa, the right half a doubtful bed.
+        let mut labels = vec![0u16; rig.pixels()];
+        for (k, l) in labels.iter_mut().enumerate() {
+            *l = if k as u32 % rig.width < 80 { 1 } else { 2 };
+        }
+        let det = |category, confidence| Detection {
+            category,
+            confidence,
+            pixels: 9600,
+            bbox: [0, 0, 80, 120],
+            instance: InstanceId(1),
+        };
+        let detections = Detections {
+            list: vec![det(Category::Sofa, 0.95), det(Category::Bed, 0.5)],
+            labels,
+        };
+        let mut maps = SemanticMaps::new(&[Category::Sofa, Category::Bed]);
+        let (mut ob, mut ex, mut sc, mut ch) = Default::default();
+        project_frame(
+            &rig,
+            &depth,
+            &pose,
+            0.0,
+            &config,
+            &frame,
+            &mut ob,
+            &mut ex,
+            &mut sc,
+            &mut ch,
+            Some((&detections, &mut maps)),
+        );
+        let row = frame.cell_of(Vec3::new(0.0, 0.0, -2.0)).r;
+        let left = frame.cell_of(Vec3::new(-0.8, 0.0, -2.0));
+        assert_eq!(
+            maps.layer(Category::Sofa).unwrap().get(left),
+            255,
+            "many points: value 1"
+        );
+        let mut bed = 0;
+        maps.layer(Category::Bed)
+            .unwrap()
+            .for_each_in(row - 2, row + 3, 0, 480, |_, v| bed += v as u32);
+        assert_eq!(bed, 0, "below the confidence threshold nothing is mapped");
+        assert_eq!(
+            maps.layer(Category::Sofa)
+                .unwrap()
+                .get(frame.cell_of(Vec3::new(0.8, 0.0, -2.0))),
+            0
+        );
+    }
+
+    #[test]
     fn pitch_moves_the_points_up_the_wall() {
         // Tilted 30° down, the same planar depth lands closer: the centre ray meets the floor.
         let rig = CameraRig::FAST;
@@ -250,6 +351,7 @@ mod tests {
             &mut ex,
             &mut sc,
             &mut ch,
+            None,
         );
         let hit = frame.cell_of(Vec3::new(0.0, 0.0, -1.524));
         let mut found = false;
