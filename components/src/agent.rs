@@ -77,6 +77,10 @@ pub struct Odometry {
     pub collided: bool,
     /// Whether STOP was called.
     pub stopped: bool,
+    /// The last action applied.
+    pub last_action: Option<Action>,
+    /// How far the last action moved the base point (m).
+    pub last_moved_m: f32,
 }
 
 /// Base point after every step, the start first (world, m).

@@ -6,6 +6,7 @@
 //! - [`grid`]: the tiled, sparse grid every map layer is stored in, and world ↔ cell frames.
 //! - [`maps`]: an agent's own map layers and mapping settings.
 //! - [`perception`]: detector profiles and each frame's detections.
+//! - [`planning`]: the goal handed to the local planner, collision and visited layers, planner state.
 //! - [`sensors`]: camera rigs and the frame buffers they fill.
 //! - [`scene_library`]: scenes shared by every episode in them, with cached goal fields.
 //! - [`strategy`]: the registry strategies add themselves to.
@@ -15,6 +16,7 @@ pub mod episode;
 pub mod grid;
 pub mod maps;
 pub mod perception;
+pub mod planning;
 pub mod scene_library;
 pub mod sensors;
 pub mod strategy;

@@ -17,6 +17,7 @@ pub struct DistanceField {
     pub nearest_source: Vec<u32>,
 }
 
+/// A heap entry of the marching front: (distance, cell index).
 #[derive(PartialEq)]
 struct Entry(f32, usize);
 
@@ -45,10 +46,10 @@ fn solve(terms: &[(f64, f64, f64)]) -> Option<f64> {
 }
 
 /// Solves the upwind Eikonal update at one cell from its known neighbours (unit speed).
-fn update(nav: &NavGrid, values: &[f32], known: &[bool], k: usize) -> f32 {
-    let h = nav.cell_m as f64;
-    let (w, d) = (nav.width as i64, nav.depth as i64);
-    let (i, j) = ((k % nav.width) as i64, (k / nav.width) as i64);
+fn update(width: usize, depth: usize, h: f32, values: &[f32], known: &[bool], k: usize) -> f32 {
+    let h = h as f64;
+    let (w, d) = (width as i64, depth as i64);
+    let (i, j) = ((k % width) as i64, (k / width) as i64);
     let at = |x: i64, z: i64| -> Option<f64> {
         let inside = x >= 0 && z >= 0 && x < w && z < d;
         let m = (z * w + x) as usize;
@@ -94,12 +95,89 @@ fn update(nav: &NavGrid, values: &[f32], known: &[bool], k: usize) -> f32 {
         .map_or(f32::INFINITY, |t| t as f32)
 }
 
+/// Multi-source fast marching on a `width × depth` grid of cell side `h`: `values` holds the
+/// seeds' distances (+∞ elsewhere) and receives the field; `label` the seed each cell's value
+/// came from. Cells where `passable` is false stay +∞. Shared by the ground-truth goal fields
+/// and the agents' own planners.
+fn march(
+    width: usize,
+    depth: usize,
+    h: f32,
+    passable: impl Fn(usize) -> bool,
+    values: &mut [f32],
+    label: &mut [u32],
+    mut heap: BinaryHeap<Entry>,
+) {
+    let mut known = vec![false; width * depth];
+    while let Some(Entry(t, k)) = heap.pop() {
+        if known[k] || t > values[k] {
+            continue;
+        }
+        known[k] = true;
+        let (i, j) = (k % width, k / width);
+        let mut neighbours = [usize::MAX; 4];
+        if i > 0 {
+            neighbours[0] = k - 1;
+        }
+        if i + 1 < width {
+            neighbours[1] = k + 1;
+        }
+        if j > 0 {
+            neighbours[2] = k - width;
+        }
+        if j + 1 < depth {
+            neighbours[3] = k + width;
+        }
+        for m in neighbours {
+            if m == usize::MAX || known[m] || !passable(m) {
+                continue;
+            }
+            let v = update(width, depth, h, values, &known, m);
+            if v < values[m] {
+                values[m] = v;
+                label[m] = label[k];
+                heap.push(Entry(v, m));
+            }
+        }
+    }
+}
+
+/// Fast marching from seed cells `(index, distance)` over a passable mask (row-major,
+/// `width` wide), cell side `h`: the field, +∞ where unreachable.
+pub fn march_from(
+    width: usize,
+    depth: usize,
+    h: f32,
+    passable: &[bool],
+    seeds: &[(usize, f32)],
+) -> Vec<f32> {
+    let mut values = vec![f32::INFINITY; width * depth];
+    let mut label = vec![u32::MAX; width * depth];
+    let mut heap = BinaryHeap::new();
+    for (s, &(k, d)) in seeds.iter().enumerate() {
+        if passable[k] && d < values[k] {
+            values[k] = d;
+            label[k] = s as u32;
+            heap.push(Entry(d, k));
+        }
+    }
+    march(
+        width,
+        depth,
+        h,
+        |m| passable[m],
+        &mut values,
+        &mut label,
+        heap,
+    );
+    values
+}
+
 impl DistanceField {
     /// Fast marching from world source points (m); each seeds its 3 × 3 cells exactly.
     pub fn from_sources(nav: &NavGrid, sources: &[Vec3]) -> DistanceField {
         let n = nav.width * nav.depth;
         let mut values = vec![f32::INFINITY; n];
-        let mut known = vec![false; n];
         let mut label = vec![u32::MAX; n];
         let mut heap = BinaryHeap::new();
         for (src, p) in sources.iter().enumerate() {
@@ -126,37 +204,15 @@ impl DistanceField {
                 }
             }
         }
-        while let Some(Entry(t, k)) = heap.pop() {
-            if known[k] || t > values[k] {
-                continue;
-            }
-            known[k] = true;
-            let (i, j) = (k % nav.width, k / nav.width);
-            let mut neighbours = [usize::MAX; 4];
-            if i > 0 {
-                neighbours[0] = k - 1;
-            }
-            if i + 1 < nav.width {
-                neighbours[1] = k + 1;
-            }
-            if j > 0 {
-                neighbours[2] = k - nav.width;
-            }
-            if j + 1 < nav.depth {
-                neighbours[3] = k + nav.width;
-            }
-            for m in neighbours {
-                if m == usize::MAX || known[m] || !nav.navigable[m] {
-                    continue;
-                }
-                let v = update(nav, &values, &known, m);
-                if v < values[m] {
-                    values[m] = v;
-                    label[m] = label[k];
-                    heap.push(Entry(v, m));
-                }
-            }
-        }
+        march(
+            nav.width,
+            nav.depth,
+            nav.cell_m,
+            |m| nav.navigable[m],
+            &mut values,
+            &mut label,
+            heap,
+        );
         DistanceField {
             values,
             nearest_source: label,

@@ -113,7 +113,8 @@ pub fn apply_actions(
                         pose.forward(),
                         task.forward_m,
                     );
-                    odo.path_length_m += (end - pose.position).length();
+                    odo.last_moved_m = (end - pose.position).length();
+                    odo.path_length_m += odo.last_moved_m;
                     odo.collided = collided;
                     odo.collisions += collided as u32;
                     pose.position = end;
