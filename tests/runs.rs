@@ -239,7 +239,11 @@ fn navmap_has_one_pixel_per_cell_and_a_sidecar() {
 fn oracle_and_random_on_the_default_suite_bound_the_chain() {
     ferret::runner::init_thread_pools(None);
     let dir = tempfile::tempdir().unwrap();
-    let suite = Suite::load("default").unwrap();
+    let mut suite = Suite::load("default").unwrap();
+    // The bounds concern oracle and random; the map-based strategies are checked elsewhere.
+    suite
+        .strategies
+        .retain(|s| s.name == "oracle" || s.name == "random");
     run_suite(&suite, dir.path(), &RunOptions::default(), |_| {}).unwrap();
     let rs = results(&dir.path().join("episodes.jsonl"));
     let mean = |label: &str, f: fn(&EpisodeResult) -> f64| {
@@ -262,5 +266,42 @@ fn oracle_and_random_on_the_default_suite_bound_the_chain() {
         rs.iter()
             .filter(|r| r.strategy == "random")
             .all(|r| !r.stop_called && r.num_steps == 500)
+    );
+}
+
+#[test]
+fn fbe_explores_its_own_map_and_stops_at_a_ground_truth_detection() {
+    ferret::runner::init_thread_pools(None);
+    let dir = tempfile::tempdir().unwrap();
+    let suite_text = r#"(
+  name: "fbe_check",
+  seed: 3,
+  scenes: HandMade(["two_room_apartment"]),
+  episodes_per_scene: 3,
+  categories: [sofa, bed],
+  strategies: [(name: "fbe", params: (detector: "ground_truth"))],
+  task: (step_limit: 300),
+  sensor: "fast",
+  max_live_episodes: 3,
+)"#;
+    let path = dir.path().join("fbe.ron");
+    std::fs::write(&path, suite_text).unwrap();
+    let suite = Suite::load(path.to_str().unwrap()).unwrap();
+    run_suite(
+        &suite,
+        &dir.path().join("out"),
+        &RunOptions::default(),
+        |_| {},
+    )
+    .unwrap();
+    let rs = results(&dir.path().join("out/episodes.jsonl"));
+    assert_eq!(rs.len(), 3);
+    // With exact detections in a two-room flat every episode ends with a STOP next to the target.
+    for r in &rs {
+        assert!(r.stop_called && r.distance_to_object < 1.0, "{r:?}");
+    }
+    assert!(
+        rs.iter().filter(|r| r.success == 1.0).count() >= 2,
+        "{rs:?}"
     );
 }

@@ -145,9 +145,30 @@ pub struct MapChanges {
     pub cells: u32,
     /// Bounding box of the change: (r0, r1, c0, c1) inclusive, when `cells > 0`.
     pub bounds: (i32, i32, i32, i32),
+    /// Of those, obstacle cells (what changes traversability).
+    pub obstacle_cells: u32,
+    /// Bounding box of the obstacle changes, when `obstacle_cells > 0`.
+    pub obstacle_bounds: (i32, i32, i32, i32),
 }
 
 impl MapChanges {
+    /// Records a new obstacle cell (also counted as a change).
+    pub fn add_obstacle(&mut self, cell: Cell) {
+        self.obstacle_bounds = if self.obstacle_cells == 0 {
+            (cell.r, cell.r, cell.c, cell.c)
+        } else {
+            let b = self.obstacle_bounds;
+            (
+                b.0.min(cell.r),
+                b.1.max(cell.r),
+                b.2.min(cell.c),
+                b.3.max(cell.c),
+            )
+        };
+        self.obstacle_cells += 1;
+        self.add(cell);
+    }
+
     /// Records a changed cell.
     pub fn add(&mut self, cell: Cell) {
         self.bounds = if self.cells == 0 {

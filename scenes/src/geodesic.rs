@@ -107,13 +107,23 @@ fn march(
     values: &mut [f32],
     label: &mut [u32],
     mut heap: BinaryHeap<Entry>,
+    until: Option<(usize, f32)>,
 ) {
     let mut known = vec![false; width * depth];
+    let mut limit = f32::INFINITY;
     while let Some(Entry(t, k)) = heap.pop() {
         if known[k] || t > values[k] {
             continue;
         }
+        if t > limit {
+            break;
+        }
         known[k] = true;
+        if let Some((target, margin)) = until
+            && k == target
+        {
+            limit = t + margin;
+        }
         let (i, j) = (k % width, k / width);
         let mut neighbours = [usize::MAX; 4];
         if i > 0 {
@@ -143,13 +153,16 @@ fn march(
 }
 
 /// Fast marching from seed cells `(index, distance)` over a passable mask (row-major,
-/// `width` wide), cell side `h`: the field, +∞ where unreachable.
+/// `width` wide), cell side `h`: the field, +∞ where unreachable. With `until = (cell, m)` the
+/// march stops once it is `m` beyond `cell`'s distance (cells farther stay +∞): a planner
+/// needs the field only around the agent.
 pub fn march_from(
     width: usize,
     depth: usize,
     h: f32,
     passable: &[bool],
     seeds: &[(usize, f32)],
+    until: Option<(usize, f32)>,
 ) -> Vec<f32> {
     let mut values = vec![f32::INFINITY; width * depth];
     let mut label = vec![u32::MAX; width * depth];
@@ -169,6 +182,7 @@ pub fn march_from(
         &mut values,
         &mut label,
         heap,
+        until,
     );
     values
 }
@@ -212,6 +226,7 @@ impl DistanceField {
             &mut values,
             &mut label,
             heap,
+            None,
         );
         DistanceField {
             values,

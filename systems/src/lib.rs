@@ -13,6 +13,7 @@
 //! | [`measure::MeasurePlugin`] | Measure | `end_episodes` |
 //! | [`strategies::RandomPlugin`] | Decide | `decide_random` |
 //! | [`strategies::OraclePlugin`] | Decide | `decide_oracle` |
+//! | [`strategies::FbePlugin`] | Decide | `decide_fbe` |
 
 pub mod frontiers;
 pub mod mapping;
@@ -50,6 +51,10 @@ pub struct BuiltinStrategies;
 
 impl Plugin for BuiltinStrategies {
     fn build(&self, app: &mut App) {
-        app.add_plugins((strategies::RandomPlugin, strategies::OraclePlugin));
+        app.add_plugins((
+            strategies::RandomPlugin,
+            strategies::OraclePlugin,
+            strategies::FbePlugin,
+        ));
     }
 }

@@ -118,7 +118,7 @@ pub fn project_frame(
         }
         if o >= config.obstacle_threshold && !obstacle.0.get(cell) {
             obstacle.0.set(cell, true);
-            changes.add(cell);
+            changes.add_obstacle(cell);
         }
         if config.explored == ExploredMode::PointSplat
             && e >= config.explored_threshold

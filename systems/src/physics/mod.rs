@@ -102,6 +102,8 @@ pub fn apply_actions(
             let Some(action) = next.0.take() else { return };
             odo.steps += 1;
             odo.collided = false;
+            odo.last_action = Some(action);
+            odo.last_moved_m = 0.0;
             match action {
                 Action::Stop => odo.stopped = true,
                 Action::MoveForward => {

@@ -146,8 +146,15 @@ pub fn traversable(
     trav
 }
 
-/// Distance in cells from the goal (dilated by disk(k)) over the traversable window.
-pub fn goal_field(window: MapWindow, trav: &[bool], goal: &[Cell], goal_disk: i32) -> Vec<f32> {
+/// Distance in cells from the goal (dilated by disk(k)) over the traversable window; with
+/// `until = (cell, margin)` only out to `margin` cells beyond `cell`'s distance.
+pub fn goal_field(
+    window: MapWindow,
+    trav: &[bool],
+    goal: &[Cell],
+    goal_disk: i32,
+    until: Option<(Cell, f32)>,
+) -> Vec<f32> {
     let stamp = disk(goal_disk);
     let mut seeds = Vec::new();
     for g in goal {
@@ -161,7 +168,41 @@ pub fn goal_field(window: MapWindow, trav: &[bool], goal: &[Cell], goal_disk: i3
     }
     seeds.sort_unstable_by_key(|s| s.0);
     seeds.dedup_by_key(|s| s.0);
-    march_from(window.len as usize, window.len as usize, 1.0, trav, &seeds)
+    let until = until.and_then(|(c, m)| window.index(c).map(|k| (k, m)));
+    march_from(
+        window.len as usize,
+        window.len as usize,
+        1.0,
+        trav,
+        &seeds,
+        until,
+    )
+}
+
+/// Recomputes the planner's field for the goal, out to a few look-ahead rings past the agent.
+#[allow(clippy::too_many_arguments)]
+fn march_field(
+    window: MapWindow,
+    obstacle: &ObstacleMap,
+    collision: &CollisionMap,
+    visited: &VisitedMap,
+    config: &PlannerConfig,
+    goal: &NavGoal,
+    agent: Cell,
+    state: &mut PlannerState,
+) {
+    let trav = traversable(window, &obstacle.0, &collision.0, &visited.0, config, agent);
+    let margin = 4.0 * config.step_cells as f32;
+    state.field = goal_field(
+        window,
+        &trav,
+        &goal.cells,
+        config.goal_disk,
+        Some((agent, margin)),
+    );
+    state.field_goal_version = goal.version;
+    state.dirty = false;
+    state.replans += 1;
 }
 
 /// Signed angle from heading `yaw` to the floor-plane vector `d`, left positive (METHODS.md §0).
@@ -324,8 +365,9 @@ pub fn plan_step(
         state.window_origin = (window.r0, window.c0);
         state.dirty = true;
     }
-    if changes.cells > 0 {
-        let (r0, r1, c0, c1) = changes.bounds;
+    // Only obstacles change what is traversable (collisions set `dirty` where they are marked).
+    if changes.obstacle_cells > 0 {
+        let (r0, r1, c0, c1) = changes.obstacle_bounds;
         if r1 >= window.r0
             && r0 < window.r0 + window.len
             && c1 >= window.c0
@@ -334,16 +376,22 @@ pub fn plan_step(
             state.dirty = true;
         }
     }
-    if state.dirty || state.field_goal_version != goal.version {
-        let trav = traversable(window, &obstacle.0, &collision.0, &visited.0, config, agent);
-        state.field = goal_field(window, &trav, &goal.cells, config.goal_disk);
-        state.field_goal_version = goal.version;
-        state.dirty = false;
-        state.replans += 1;
+    let marched = state.dirty || state.field_goal_version != goal.version;
+    if marched {
+        march_field(
+            window, obstacle, collision, visited, config, goal, agent, state,
+        );
     }
     let Some(here_k) = window.index(agent) else {
         return Action::TurnLeft;
     };
+    if !state.field[here_k].is_finite() && !marched {
+        // The cached field stops a few rings past where the agent was: march again before
+        // calling the goal unreachable.
+        march_field(
+            window, obstacle, collision, visited, config, goal, agent, state,
+        );
+    }
     let here = state.field[here_k];
     state.unreachable = !here.is_finite();
     state.at_goal = false;
@@ -430,7 +478,7 @@ mod tests {
             &config,
             Cell::new(45, 10),
         );
-        let field = goal_field(window, &trav, &[Cell::new(10, 10)], 0);
+        let field = goal_field(window, &trav, &[Cell::new(10, 10)], 0, None);
         let d = field[window.index(Cell::new(45, 10)).unwrap()];
         // Around the wall's end at column 51: ≈ |(45,10)→(30,51)| + |(30,51)→(10,10)| cells.
         let around =
