@@ -72,6 +72,19 @@ pub struct MapFrame(pub GridFrame);
 #[derive(Component, Clone, Default)]
 pub struct ObstacleMap(pub TiledGrid<bool>);
 
+/// Inclusive cell bounds (r0, r1, c0, c1) grown to contain `cell`.
+pub fn grow_bounds(bounds: Option<(i32, i32, i32, i32)>, cell: Cell) -> (i32, i32, i32, i32) {
+    match bounds {
+        None => (cell.r, cell.r, cell.c, cell.c),
+        Some(b) => (
+            b.0.min(cell.r),
+            b.1.max(cell.r),
+            b.2.min(cell.c),
+            b.3.max(cell.c),
+        ),
+    }
+}
+
 /// Explored layer, with the bounds of what was ever marked.
 #[derive(Component, Clone, Default)]
 pub struct ExploredMap(pub TiledGrid<bool>, pub Option<(i32, i32, i32, i32)>);
@@ -83,15 +96,7 @@ impl ExploredMap {
             return false;
         }
         self.0.set(cell, true);
-        self.1 = Some(match self.1 {
-            None => (cell.r, cell.r, cell.c, cell.c),
-            Some(b) => (
-                b.0.min(cell.r),
-                b.1.max(cell.r),
-                b.2.min(cell.c),
-                b.3.max(cell.c),
-            ),
-        });
+        self.1 = Some(grow_bounds(self.1, cell));
         true
     }
 
@@ -154,34 +159,17 @@ pub struct MapChanges {
 impl MapChanges {
     /// Records a new obstacle cell (also counted as a change).
     pub fn add_obstacle(&mut self, cell: Cell) {
-        self.obstacle_bounds = if self.obstacle_cells == 0 {
-            (cell.r, cell.r, cell.c, cell.c)
-        } else {
-            let b = self.obstacle_bounds;
-            (
-                b.0.min(cell.r),
-                b.1.max(cell.r),
-                b.2.min(cell.c),
-                b.3.max(cell.c),
-            )
-        };
+        self.obstacle_bounds = grow_bounds(
+            (self.obstacle_cells > 0).then_some(self.obstacle_bounds),
+            cell,
+        );
         self.obstacle_cells += 1;
         self.add(cell);
     }
 
     /// Records a changed cell.
     pub fn add(&mut self, cell: Cell) {
-        self.bounds = if self.cells == 0 {
-            (cell.r, cell.r, cell.c, cell.c)
-        } else {
-            let b = self.bounds;
-            (
-                b.0.min(cell.r),
-                b.1.max(cell.r),
-                b.2.min(cell.c),
-                b.3.max(cell.c),
-            )
-        };
+        self.bounds = grow_bounds((self.cells > 0).then_some(self.bounds), cell);
         self.cells += 1;
     }
 }
