@@ -281,6 +281,22 @@ pub fn format_table(summaries: &BTreeMap<String, StrategySummary>) -> String {
             ));
         }
     }
+    // Why episodes failed, per strategy (TASK.md §3.1 labels).
+    s.push_str("\nfailures");
+    for (label, m) in summaries {
+        let modes: Vec<String> = m
+            .failure_modes
+            .iter()
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect();
+        let list = if modes.is_empty() {
+            "none".to_string()
+        } else {
+            modes.join(", ")
+        };
+        s.push_str(&format!("\n  {label:<16} {list}"));
+    }
+    s.push('\n');
     s
 }
 
@@ -295,6 +311,38 @@ mod tests {
         assert!(((e.hi - e.lo) / 2.0 * 100.0 - 6.9).abs() < 0.05, "{e:?}");
         let e = wilson(400.0, 2000);
         assert!(((e.hi - e.lo) / 2.0 * 100.0 - 1.8).abs() < 0.05, "{e:?}");
+    }
+
+    #[test]
+    fn the_table_breaks_failures_down_per_strategy() {
+        let mut m = summarise(&[], 0);
+        let mut modes = BTreeMap::new();
+        modes.insert("plateau".to_string(), 3);
+        modes.insert("explore".to_string(), 2);
+        m.insert(
+            "fbe".into(),
+            StrategySummary {
+                episodes: 5,
+                failed_run: 0,
+                sr: wilson(0.0, 5),
+                spl: bootstrap(&[0.0; 5], 100, 1),
+                soft_spl: bootstrap(&[0.0; 5], 100, 1),
+                dtg: bootstrap(&[1.0; 5], 100, 1),
+                steps: 500.0,
+                gt_explored: 0.0,
+                plateau: 0.6,
+                wrong_stop: 0.0,
+                failure_modes: modes,
+                vlm_calls: 0,
+                vlm_latency_s: 0.0,
+                vlm_tokens: (0, 0),
+            },
+        );
+        let table = format_table(&m);
+        assert!(
+            table.contains("fbe              explore 2, plateau 3"),
+            "{table}"
+        );
     }
 
     #[test]
