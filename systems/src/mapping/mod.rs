@@ -152,6 +152,64 @@ pub fn project_frame(
                 }
             }
         }
+    } else {
+        fog_of_war(rig, depth, pose, config, frame, obstacle, explored, changes);
+    }
+}
+
+/// VLFM's explored area (METHODS.md §1.3 `FogOfWar`): one 2-D ray per depth column across the
+/// field of view from the agent's cell, out to the column's nearest reading (or the vision
+/// range when it reads nothing) and never past the first obstacle cell; crossed cells and
+/// their 3 × 3 neighbours become explored. (VLFM's pruning of non-navigable cells and of
+/// components away from the agent is not applied.)
+#[allow(clippy::too_many_arguments)]
+fn fog_of_war(
+    rig: &CameraRig,
+    depth: &[f32],
+    pose: &AgentPose,
+    config: &MappingConfig,
+    frame: &GridFrame,
+    obstacle: &ObstacleMap,
+    explored: &mut ExploredMap,
+    changes: &mut MapChanges,
+) {
+    let stride = (rig.width / config.target_width.max(1)).max(1);
+    let f = rig.focal_px();
+    let cx = 0.5 * rig.width as f32;
+    let vision_m = 100.0 * frame.cell_m;
+    let at = frame.centre_xz(frame.cell_of(pose.position));
+    for i in 0..rig.width / stride {
+        let u = i * stride + stride / 2;
+        // The column's nearest valid planar depth, as a floor-plane range along its ray.
+        let x = (u as f32 + 0.5 - cx) / f;
+        let nearest = (0..rig.height)
+            .map(|v| depth[(v * rig.width + u) as usize])
+            .filter(|&d| d > 0.0)
+            .fold(f32::INFINITY, f32::min);
+        let range = if nearest.is_finite() {
+            (nearest * (1.0 + x * x).sqrt()).min(vision_m)
+        } else {
+            vision_m
+        };
+        // Heading of the column: the camera forward turned by atan(x) to the right.
+        let yaw = pose.yaw - x.atan();
+        let dir = glam::Vec2::new(-yaw.sin(), -yaw.cos());
+        let steps = (range / (0.5 * frame.cell_m)).ceil() as i32;
+        for k in 0..=steps {
+            let p = at + dir * (k as f32 * 0.5 * frame.cell_m).min(range);
+            let cell = frame.cell_of(Vec3::new(p.x, 0.0, p.y));
+            if obstacle.0.get(cell) {
+                break;
+            }
+            for dr in -1..=1 {
+                for dc in -1..=1 {
+                    let c = Cell::new(cell.r + dr, cell.c + dc);
+                    if explored.mark(c) {
+                        changes.add(c);
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -322,6 +380,33 @@ mod tests {
                 .get(frame.cell_of(Vec3::new(0.8, 0.0, -2.0))),
             0
         );
+    }
+
+    #[test]
+    fn fog_of_war_explores_the_cone_up_to_the_wall() {
+        let rig = CameraRig::FAST;
+        let depth = vec![2.0f32; rig.pixels()];
+        let pose = AgentPose {
+            position: Vec3::ZERO,
+            yaw: 0.0,
+        };
+        let config = MappingConfig {
+            explored: ExploredMode::FogOfWar,
+            ..MappingConfig::default()
+        };
+        let frame = GridFrame::centred_on(Vec3::ZERO, 480);
+        let (mut ob, mut ex, mut sc, mut ch) = Default::default();
+        project_frame(
+            &rig, &depth, &pose, 0.0, &config, &frame, &mut ob, &mut ex, &mut sc, &mut ch, None,
+        );
+        // The floor between the agent and the wall 2 m ahead is explored (unlike PointSplat)…
+        assert!(ex.0.get(frame.cell_of(Vec3::new(0.0, 0.0, -1.0))));
+        assert!(ex.0.get(frame.cell_of(Vec3::new(0.6, 0.0, -1.5))));
+        // …nothing beyond the wall or behind the agent is.
+        assert!(!ex.0.get(frame.cell_of(Vec3::new(0.0, 0.0, -2.5))));
+        assert!(!ex.0.get(frame.cell_of(Vec3::new(0.0, 0.0, 1.0))));
+        // Outside the 79° cone at 1 m ahead: |x| > tan(39.5°) ≈ 0.82 m is not explored.
+        assert!(!ex.0.get(frame.cell_of(Vec3::new(1.2, 0.0, -1.0))));
     }
 
     #[test]
