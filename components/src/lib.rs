@@ -5,6 +5,7 @@
 //! - [`episode`]: what an episode is, its RNG, the task rules and the result it ends with.
 //! - [`grid`]: the tiled, sparse grid every map layer is stored in, and world ↔ cell frames.
 //! - [`maps`]: an agent's own map layers and mapping settings.
+//! - [`objects`]: object-instance beliefs (entities, children of the agent) with their evidence.
 //! - [`perception`]: detector profiles and each frame's detections.
 //! - [`planning`]: the goal handed to the local planner, collision and visited layers, planner state.
 //! - [`sensors`]: camera rigs and the frame buffers they fill.
@@ -15,6 +16,7 @@ pub mod agent;
 pub mod episode;
 pub mod grid;
 pub mod maps;
+pub mod objects;
 pub mod perception;
 pub mod planning;
 pub mod scene_library;

@@ -140,6 +140,8 @@ pub struct MapScratch {
     pub counts: Vec<(Cell, u16, u16)>,
     /// (cell, semantic layer index) of this frame's labelled points.
     pub semantic: Vec<(Cell, u8)>,
+    /// (detection label, cell) of every detected pixel this frame, any confidence.
+    pub detected: Vec<(u16, Cell)>,
 }
 
 /// Whether the maps changed in the last Map phase, and where (cell bounds), so frontier and

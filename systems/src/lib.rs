@@ -8,6 +8,7 @@
 //! | [`perception::PerceptionPlugin`] | Perceive | `detect_objects` |
 //! | [`mapping::MappingPlugin`] | Map | `project_depth` |
 //! | [`frontiers::FrontierPlugin`] | Map | `extract_frontiers` (after `project_depth`) |
+//! | [`objects::ObjectTrackingPlugin`] | Map | `track_object_instances` (after `project_depth`) |
 //! | [`planning::PlannerPlugin`] | Map, Plan | `mark_visited_and_collisions`, `plan_local_path` |
 //! | [`physics::PhysicsPlugin`] | Act | `apply_actions` |
 //! | [`measure::MeasurePlugin`] | Measure | `end_episodes` |
@@ -18,6 +19,7 @@
 pub mod frontiers;
 pub mod mapping;
 pub mod measure;
+pub mod objects;
 pub mod perception;
 pub mod physics;
 pub mod planning;
@@ -40,6 +42,7 @@ impl PluginGroup for SimPlugins {
             .add(perception::PerceptionPlugin)
             .add(mapping::MappingPlugin)
             .add(frontiers::FrontierPlugin)
+            .add(objects::ObjectTrackingPlugin)
             .add(planning::PlannerPlugin)
             .add(physics::PhysicsPlugin)
             .add(measure::MeasurePlugin)

@@ -65,6 +65,7 @@ pub fn project_frame(
     let (ob, eb) = (config.obstacle_band_m, config.explored_band_m);
     scratch.counts.clear();
     scratch.semantic.clear();
+    scratch.detected.clear();
     for j in 0..rig.height / stride {
         let v = j * stride + stride / 2;
         let y = (cy - (v as f32 + 0.5)) / f;
@@ -94,6 +95,9 @@ pub fn project_frame(
                 let in_band = config
                     .semantic_band_m
                     .is_none_or(|(lo, hi)| h >= lo && h < hi);
+                if label > 0 {
+                    scratch.detected.push((label, frame.cell_of(p)));
+                }
                 if label > 0 && in_band {
                     let d = detections.list[label as usize - 1];
                     if d.confidence >= config.semantic_confidence

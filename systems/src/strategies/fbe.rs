@@ -11,6 +11,7 @@ use ferret_components::agent::{AgentPose, AwaitingVlm, Odometry};
 use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::grid::Cell;
 use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps};
+use ferret_components::objects::KnownObjects;
 use ferret_components::perception::{Detections, Detector, DetectorProfile};
 use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, PlannerState, VisitedMap};
 use ferret_components::sensors::{DepthFrame, SemanticFrame, SuiteCamera};
