@@ -305,3 +305,66 @@ fn fbe_explores_its_own_map_and_stops_at_a_ground_truth_detection() {
         "{rs:?}"
     );
 }
+
+#[test]
+fn fbe_agents_hold_object_beliefs_built_from_their_detections() {
+    use ferret::components::objects::{KnownObjects, ObjectBelief};
+    use rand::SeedableRng;
+    ferret::runner::init_thread_pools(None);
+    let suite = Suite::load("smoke").unwrap();
+    let prepared = ferret::episodes::prepare(&suite);
+    let mut app = ferret::runner::build_app(&suite, prepared.library.clone(), |_| {}).unwrap();
+    let spawn = app
+        .world()
+        .resource::<ferret::components::strategy::StrategyRegistry>()
+        .get("fbe")
+        .unwrap();
+    let e = &prepared.episodes[0];
+    let mut agent = app.world_mut().spawn((
+        ferret::components::episode::Episode {
+            spec: e.clone(),
+            strategy: "fbe".into(),
+            strategy_label: "fbe".into(),
+            seed: 1,
+            d0_m: 1.0,
+        },
+        ferret::components::agent::AgentPose {
+            position: e.start_position,
+            yaw: e.start_yaw,
+        },
+    ));
+    let params: ron::Value = ron::from_str("(detector: \"ground_truth\")").unwrap();
+    spawn(&mut agent, &params).unwrap();
+    assert!(agent.get::<KnownObjects>().is_some());
+    let id = agent.id();
+    drop(agent);
+    // Spawned on its own it lacks the runner's episode components; give it what the schedule needs.
+    app.world_mut().entity_mut(id).insert((
+        ferret::components::agent::Body::default(),
+        ferret::components::agent::CameraPitch(0.0),
+        ferret::components::agent::NextAction(None),
+        ferret::components::agent::Odometry::default(),
+        ferret::components::agent::Trajectory(vec![e.start_position]),
+        ferret::components::episode::Measures::default(),
+        ferret::components::episode::EpisodeRng(rand_chacha::ChaCha8Rng::seed_from_u64(1)),
+        ferret::components::sensors::GpsCompass::default(),
+    ));
+    for _ in 0..12 {
+        app.world_mut()
+            .get_mut::<ferret::components::agent::NextAction>(id)
+            .unwrap()
+            .0 = Some(ferret::components::agent::Action::TurnLeft);
+        app.world_mut().run_schedule(ferret::systems::Step);
+    }
+    let known = app.world().get::<KnownObjects>(id).unwrap().0.clone();
+    assert!(
+        !known.is_empty(),
+        "a full turn in a furnished house detects something"
+    );
+    for b in known
+        .iter()
+        .map(|&k| app.world().get::<ObjectBelief>(k).unwrap())
+    {
+        assert!(b.views >= 1 && b.max_confidence == 1.0 && !b.cells.is_empty());
+    }
+}

@@ -80,6 +80,7 @@ impl Plugin for FbePlugin {
                     SemanticFrame::default(),
                     Detector(Arc::new(profile)),
                     Detections::default(),
+                    KnownObjects::default(),
                     SemanticMaps::new(&[target]),
                 ));
                 agent.insert(map_components(start, MappingConfig::default()));
