@@ -143,18 +143,10 @@ pub fn frontier_clusters(
         while i < members.len() {
             let k = members[i];
             i += 1;
-            let (r, c) = ((k / cols) as i32, (k % cols) as i32);
-            for dr in -1..=1 {
-                for dc in -1..=1 {
-                    let (rr, cc) = (r + dr, c + dc);
-                    if rr < 0 || cc < 0 || rr >= rows as i32 || cc >= cols as i32 {
-                        continue;
-                    }
-                    let m = rr as usize * cols + cc as usize;
-                    if frontier[m] && label[m] == u32::MAX {
-                        label[m] = id;
-                        members.push(m);
-                    }
+            for m in neighbours8(k, rows, cols) {
+                if frontier[m] && label[m] == u32::MAX {
+                    label[m] = id;
+                    members.push(m);
                 }
             }
         }
@@ -188,6 +180,17 @@ pub fn frontier_clusters(
     out
 }
 
+/// The 8-neighbours of cell `k` inside a `rows × cols` window (row-major indices).
+fn neighbours8(k: usize, rows: usize, cols: usize) -> impl Iterator<Item = usize> {
+    let (r, c) = ((k / cols) as i32, (k % cols) as i32);
+    (-1..=1i32)
+        .flat_map(move |dr| (-1..=1i32).map(move |dc| (r + dr, c + dc)))
+        .filter(move |&(rr, cc)| {
+            (rr, cc) != (r, c) && rr >= 0 && cc >= 0 && rr < rows as i32 && cc < cols as i32
+        })
+        .map(move |(rr, cc)| rr as usize * cols + cc as usize)
+}
+
 /// The member halfway along the cluster: BFS to find its two ends, then the member whose
 /// distances to both are most nearly equal.
 fn arc_midpoint(members: &[usize], label: &[u32], cols: usize, rows: usize) -> usize {
@@ -196,18 +199,10 @@ fn arc_midpoint(members: &[usize], label: &[u32], cols: usize, rows: usize) -> u
         let mut dist = std::collections::HashMap::from([(from, 0u32)]);
         let mut queue = VecDeque::from([from]);
         while let Some(k) = queue.pop_front() {
-            let (r, c) = ((k / cols) as i32, (k % cols) as i32);
-            for dr in -1..=1 {
-                for dc in -1..=1 {
-                    let (rr, cc) = (r + dr, c + dc);
-                    if rr < 0 || cc < 0 || rr >= rows as i32 || cc >= cols as i32 {
-                        continue;
-                    }
-                    let m = rr as usize * cols + cc as usize;
-                    if label[m] == id && !dist.contains_key(&m) {
-                        dist.insert(m, dist[&k] + 1);
-                        queue.push_back(m);
-                    }
+            for m in neighbours8(k, rows, cols) {
+                if label[m] == id && !dist.contains_key(&m) {
+                    dist.insert(m, dist[&k] + 1);
+                    queue.push_back(m);
                 }
             }
         }
