@@ -41,6 +41,8 @@ fn same_suite_and_seed_give_identical_results_whatever_the_batch_or_threads() {
             .args([
                 "run",
                 "smoke",
+                "--strategies",
+                "oracle,random,fbe",
                 "--parallel",
                 parallel,
                 "--threads",
@@ -57,7 +59,7 @@ fn same_suite_and_seed_give_identical_results_whatever_the_batch_or_threads() {
         );
         outputs.push(sorted_lines(&out.join("episodes.jsonl")));
     }
-    assert_eq!(outputs[0].len(), 8);
+    assert_eq!(outputs[0].len(), 12, "4 episodes × oracle, random, fbe");
     assert_eq!(outputs[0], outputs[1]);
     assert_eq!(outputs[0], outputs[2]);
 }
