@@ -76,6 +76,62 @@ impl GridFrame {
     }
 }
 
+/// A rectangular window of map cells: rows `[r0, r0 + rows)` × columns `[c0, c0 + cols)`,
+/// indexed row-major for dense per-window arrays (planning fields, morphology).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GridWindow {
+    /// First row.
+    pub r0: i32,
+    /// First column.
+    pub c0: i32,
+    /// Rows.
+    pub rows: i32,
+    /// Columns.
+    pub cols: i32,
+}
+
+impl GridWindow {
+    /// The square window of side `len` centred on `at`.
+    pub fn centred(at: Cell, len: i32) -> GridWindow {
+        GridWindow {
+            r0: at.r - len / 2,
+            c0: at.c - len / 2,
+            rows: len,
+            cols: len,
+        }
+    }
+
+    /// Cells in the window.
+    pub fn area(&self) -> usize {
+        (self.rows.max(0) * self.cols.max(0)) as usize
+    }
+
+    /// Whether a map cell is inside.
+    pub fn contains(&self, cell: Cell) -> bool {
+        self.index(cell).is_some()
+    }
+
+    /// Row-major index of a map cell, if inside.
+    pub fn index(&self, cell: Cell) -> Option<usize> {
+        let (r, c) = (cell.r - self.r0, cell.c - self.c0);
+        (r >= 0 && c >= 0 && r < self.rows && c < self.cols).then(|| (r * self.cols + c) as usize)
+    }
+
+    /// The map cell of a row-major index.
+    pub fn cell(&self, k: usize) -> Cell {
+        Cell::new(
+            self.r0 + k as i32 / self.cols,
+            self.c0 + k as i32 % self.cols,
+        )
+    }
+
+    /// Whether the inclusive cell bounds (r0, r1, c0, c1) overlap the window.
+    pub fn overlaps(&self, bounds: (i32, i32, i32, i32)) -> bool {
+        let (r0, r1, c0, c1) = bounds;
+        r1 >= self.r0 && r0 < self.r0 + self.rows && c1 >= self.c0 && c0 < self.c0 + self.cols
+    }
+}
+
 /// How a cell type is stored in a tile.
 pub trait CellValue: Copy + PartialEq + Send + Sync + 'static {
     /// A tile of 64 × 64 cells.
@@ -203,6 +259,22 @@ impl<T: CellValue> TiledGrid<T> {
                 c = run_end;
             }
         }
+    }
+
+    /// Calls `f(cell, value)` for every cell of a window (see [`TiledGrid::for_each_in`]).
+    pub fn for_each_in_window(&self, w: &GridWindow, f: impl FnMut(Cell, T)) {
+        self.for_each_in(w.r0, w.r0 + w.rows, w.c0, w.c0 + w.cols, f);
+    }
+
+    /// The window's cells as a dense row-major array.
+    pub fn dense(&self, w: &GridWindow) -> Vec<T> {
+        let mut out = vec![T::EMPTY; w.area()];
+        self.for_each_in_window(w, |cell, v| {
+            if let Some(k) = w.index(cell) {
+                out[k] = v;
+            }
+        });
+        out
     }
 
     /// Tiles allocated.

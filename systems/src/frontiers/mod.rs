@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::episode::EpisodeEnded;
-use ferret_components::grid::{Cell, GridFrame, TiledGrid};
+use ferret_components::grid::{GridFrame, GridWindow, TiledGrid};
 use ferret_components::maps::{
     ExploredMap, FrontierCluster, FrontierConfig, Frontiers, MapChanges, MapFrame, ObstacleMap,
 };
@@ -24,37 +24,6 @@ impl Plugin for FrontierPlugin {
             Step,
             extract_frontiers.in_set(StepSet::Map).after(project_depth),
         );
-    }
-}
-
-/// A dense window of a layer: `[r0, r0 + rows) × [c0, c0 + cols)`.
-struct Window {
-    r0: i32,
-    c0: i32,
-    rows: usize,
-    cols: usize,
-}
-
-impl Window {
-    fn dense(&self, layer: &TiledGrid<bool>) -> Vec<bool> {
-        let mut out = vec![false; self.rows * self.cols];
-        layer.for_each_in(
-            self.r0,
-            self.r0 + self.rows as i32,
-            self.c0,
-            self.c0 + self.cols as i32,
-            |cell, v| {
-                out[(cell.r - self.r0) as usize * self.cols + (cell.c - self.c0) as usize] = v;
-            },
-        );
-        out
-    }
-
-    fn cell(&self, k: usize) -> Cell {
-        Cell::new(
-            self.r0 + (k / self.cols) as i32,
-            self.c0 + (k % self.cols) as i32,
-        )
     }
 }
 
@@ -97,17 +66,17 @@ pub fn frontier_clusters(
     config: &FrontierConfig,
 ) -> Vec<FrontierCluster> {
     let (r0, r1, c0, c1) = window;
-    let w = Window {
+    let w = GridWindow {
         r0,
         c0,
-        rows: (r1 - r0).max(0) as usize,
-        cols: (c1 - c0).max(0) as usize,
+        rows: (r1 - r0).max(0),
+        cols: (c1 - c0).max(0),
     };
-    let (rows, cols) = (w.rows, w.cols);
+    let (rows, cols) = (w.rows as usize, w.cols as usize);
     if rows < 5 || cols < 5 {
         return Vec::new();
     }
-    let e = w.dense(explored);
+    let e = explored.dense(&w);
     let closed = box_filter(
         &box_filter(&e, rows, cols, config.close_explored, true),
         rows,
@@ -115,7 +84,13 @@ pub fn frontier_clusters(
         config.close_explored,
         false,
     );
-    let blocked = box_filter(&w.dense(obstacle), rows, cols, config.dilate_obstacle, true);
+    let blocked = box_filter(
+        &obstacle.dense(&w),
+        rows,
+        cols,
+        config.dilate_obstacle,
+        true,
+    );
     // Frontier: free explored cells with a 4-neighbour outside the explored set, 2 cells off the border.
     let mut frontier = vec![false; rows * cols];
     for r in 2..rows - 2 {
@@ -268,6 +243,7 @@ pub fn extract_frontiers(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ferret_components::grid::Cell;
 
     fn rect(g: &mut TiledGrid<bool>, r0: i32, r1: i32, c0: i32, c1: i32) {
         for r in r0..r1 {

@@ -7,7 +7,7 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::{Action, AgentPose, AwaitingVlm, NextAction, Odometry};
 use ferret_components::episode::EpisodeEnded;
-use ferret_components::grid::{Cell, GridFrame, TiledGrid};
+use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
 use ferret_components::maps::{MapChanges, MapFrame, ObstacleMap};
 use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, PlannerState, VisitedMap};
 use ferret_scenes::geodesic::march_from;
@@ -50,91 +50,46 @@ pub fn disk(k: i32) -> Vec<(i32, i32)> {
         .collect()
 }
 
-/// A square window of the map: origin (r0, c0) and side `len` cells.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct MapWindow {
-    /// First row.
-    pub r0: i32,
-    /// First column.
-    pub c0: i32,
-    /// Side (cells).
-    pub len: i32,
-}
-
-impl MapWindow {
-    /// The window of side `len` centred on `at`.
-    pub fn centred(at: Cell, len: i32) -> MapWindow {
-        MapWindow {
-            r0: at.r - len / 2,
-            c0: at.c - len / 2,
-            len,
-        }
-    }
-
-    /// Index of a map cell in the window, if inside.
-    pub fn index(&self, cell: Cell) -> Option<usize> {
-        let (r, c) = (cell.r - self.r0, cell.c - self.c0);
-        (r >= 0 && c >= 0 && r < self.len && c < self.len).then(|| (r * self.len + c) as usize)
-    }
-
-    /// The map cell of a window index.
-    pub fn cell(&self, k: usize) -> Cell {
-        Cell::new(self.r0 + k as i32 / self.len, self.c0 + k as i32 % self.len)
-    }
-}
-
 /// Traversable cells of a window: ¬dilate(obstacle, disk(k)) minus collision cells, visited
 /// cells free when the config says so, and the 3 × 3 cells at the agent always free.
 pub fn traversable(
-    window: MapWindow,
+    window: GridWindow,
     obstacle: &TiledGrid<bool>,
     collision: &TiledGrid<bool>,
     visited: &TiledGrid<bool>,
     config: &PlannerConfig,
     agent: Cell,
 ) -> Vec<bool> {
-    let len = window.len;
-    let mut trav = vec![true; (len * len) as usize];
+    let mut trav = vec![true; window.area()];
     let k = config.obstacle_disk;
     let stamp = disk(k);
-    obstacle.for_each_in(
-        window.r0 - k,
-        window.r0 + len + k,
-        window.c0 - k,
-        window.c0 + len + k,
-        |cell, v| {
-            if v {
-                for &(dr, dc) in &stamp {
-                    if let Some(i) = window.index(Cell::new(cell.r + dr, cell.c + dc)) {
-                        trav[i] = false;
-                    }
+    // Obstacles just outside the window still block cells inside it once dilated.
+    let grown = GridWindow {
+        r0: window.r0 - k,
+        c0: window.c0 - k,
+        rows: window.rows + 2 * k,
+        cols: window.cols + 2 * k,
+    };
+    obstacle.for_each_in_window(&grown, |cell, v| {
+        if v {
+            for &(dr, dc) in &stamp {
+                if let Some(i) = window.index(Cell::new(cell.r + dr, cell.c + dc)) {
+                    trav[i] = false;
                 }
             }
-        },
-    );
-    collision.for_each_in(
-        window.r0,
-        window.r0 + len,
-        window.c0,
-        window.c0 + len,
-        |cell, v| {
-            if v && let Some(i) = window.index(cell) {
-                trav[i] = false;
-            }
-        },
-    );
+        }
+    });
+    collision.for_each_in_window(&window, |cell, v| {
+        if v && let Some(i) = window.index(cell) {
+            trav[i] = false;
+        }
+    });
     if config.visited_free {
-        visited.for_each_in(
-            window.r0,
-            window.r0 + len,
-            window.c0,
-            window.c0 + len,
-            |cell, v| {
-                if v && let Some(i) = window.index(cell) {
-                    trav[i] = true;
-                }
-            },
-        );
+        visited.for_each_in_window(&window, |cell, v| {
+            if v && let Some(i) = window.index(cell) {
+                trav[i] = true;
+            }
+        });
     }
     for dr in -1..=1 {
         for dc in -1..=1 {
@@ -149,7 +104,7 @@ pub fn traversable(
 /// Distance in cells from the goal (dilated by disk(k)) over the traversable window; with
 /// `until = (cell, margin)` only out to `margin` cells beyond `cell`'s distance.
 pub fn goal_field(
-    window: MapWindow,
+    window: GridWindow,
     trav: &[bool],
     goal: &[Cell],
     goal_disk: i32,
@@ -170,8 +125,8 @@ pub fn goal_field(
     seeds.dedup_by_key(|s| s.0);
     let until = until.and_then(|(c, m)| window.index(c).map(|k| (k, m)));
     march_from(
-        window.len as usize,
-        window.len as usize,
+        window.cols as usize,
+        window.rows as usize,
         1.0,
         trav,
         &seeds,
@@ -182,7 +137,7 @@ pub fn goal_field(
 /// Recomputes the planner's field for the goal, out to a few look-ahead rings past the agent.
 #[allow(clippy::too_many_arguments)]
 fn march_field(
-    window: MapWindow,
+    window: GridWindow,
     obstacle: &ObstacleMap,
     collision: &CollisionMap,
     visited: &VisitedMap,
@@ -349,30 +304,26 @@ pub fn plan_step(
         return Action::MoveForward;
     }
     let agent = frame.cell_of(pose.position);
-    let mut window = MapWindow {
+    let mut window = GridWindow {
         r0: state.window_origin.0,
         c0: state.window_origin.1,
-        len: config.window_cells,
+        rows: config.window_cells,
+        cols: config.window_cells,
     };
-    let near_border = |w: &MapWindow| {
+    let near_border = |w: &GridWindow| {
         agent.r - w.r0 < RECENTRE_MARGIN
             || agent.c - w.c0 < RECENTRE_MARGIN
-            || w.r0 + w.len - agent.r < RECENTRE_MARGIN
-            || w.c0 + w.len - agent.c < RECENTRE_MARGIN
+            || w.r0 + w.rows - agent.r < RECENTRE_MARGIN
+            || w.c0 + w.cols - agent.c < RECENTRE_MARGIN
     };
     if state.field.is_empty() || near_border(&window) {
-        window = MapWindow::centred(agent, config.window_cells);
+        window = GridWindow::centred(agent, config.window_cells);
         state.window_origin = (window.r0, window.c0);
         state.dirty = true;
     }
     // Only obstacles change what is traversable (collisions set `dirty` where they are marked).
     if changes.obstacle_cells > 0 {
-        let (r0, r1, c0, c1) = changes.obstacle_bounds;
-        if r1 >= window.r0
-            && r0 < window.r0 + window.len
-            && c1 >= window.c0
-            && c0 < window.c0 + window.len
-        {
+        if window.overlaps(changes.obstacle_bounds) {
             state.dirty = true;
         }
     }
@@ -456,10 +407,11 @@ mod tests {
     #[test]
     fn the_field_goes_around_a_wall() {
         // A wall across the middle of a 60 × 60 window with a gap at its right end.
-        let window = MapWindow {
+        let window = GridWindow {
             r0: 0,
             c0: 0,
-            len: 60,
+            rows: 60,
+            cols: 60,
         };
         let mut obstacle = TiledGrid::new();
         for c in 0..50 {

@@ -9,7 +9,7 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::{AgentPose, AwaitingVlm, Odometry};
 use ferret_components::episode::{Episode, EpisodeEnded};
-use ferret_components::grid::Cell;
+use ferret_components::grid::{Cell, GridWindow};
 use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps};
 use ferret_components::objects::KnownObjects;
 use ferret_components::perception::{Detections, Detector, DetectorProfile};
@@ -19,7 +19,7 @@ use ferret_components::strategy::{StrategyRegistry, parse_params};
 use serde::Deserialize;
 
 use crate::mapping::map_components;
-use crate::planning::{MapWindow, goal_field, planner_components, traversable};
+use crate::planning::{goal_field, planner_components, traversable};
 use crate::schedule::{Step, StepSet};
 
 /// FBE parameters and state.
@@ -128,21 +128,15 @@ pub fn decide_fbe(
             mut goal,
         )| {
             let agent = frame.0.cell_of(pose.position);
-            let window = MapWindow::centred(agent, config.window_cells);
+            let window = GridWindow::centred(agent, config.window_cells);
             // The target on the map: every cell of its layer in the window.
             let mut target = Vec::new();
             if let Some(layer) = semantic.layer(episode.spec.category) {
-                layer.for_each_in(
-                    window.r0,
-                    window.r0 + window.len,
-                    window.c0,
-                    window.c0 + window.len,
-                    |cell, v| {
-                        if v > 0 {
-                            target.push(cell);
-                        }
-                    },
-                );
+                layer.for_each_in_window(&window, |cell, v| {
+                    if v > 0 {
+                        target.push(cell);
+                    }
+                });
             }
             if !target.is_empty() {
                 goal.set(target, true);
