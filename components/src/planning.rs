@@ -36,13 +36,6 @@ impl NavGoal {
     }
 }
 
-/// How collisions are marked (METHODS.md §1.6).
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum CollisionRule {
-    /// Width 1, +2 per consecutive stuck forward (cap 5), 20–30 cm ahead; wide from the 3rd.
-    SemExp,
-}
-
 /// Planner settings (METHODS.md §1.5–1.7, SemExp defaults).
 #[derive(Component, Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -61,8 +54,6 @@ pub struct PlannerConfig {
     pub turn_deg: f32,
     /// A forward that moved less than this counts as a collision (m; SemExp 0.20).
     pub collision_threshold_m: f32,
-    /// Collision marking rule.
-    pub collision_rule: CollisionRule,
     /// Visited cells are traversable (SemExp, PEANUT).
     pub visited_free: bool,
     /// Brute-force untrap after this many consecutive blocked forwards (Stubborn 10, PEANUT 4).
@@ -81,7 +72,6 @@ impl Default for PlannerConfig {
             stop_cells: 5.0,
             turn_deg: 15.0,
             collision_threshold_m: 0.20,
-            collision_rule: CollisionRule::SemExp,
             visited_free: true,
             untrap_after: 10,
             forward_before_stop: false,

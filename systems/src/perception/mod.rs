@@ -85,6 +85,7 @@ pub fn detect_frame(
     out.labels.clear();
     out.labels.resize(semantic.len(), 0);
     let frame_pixels = semantic.len().max(1) as f32;
+    let mut detected: Vec<(u32, u16)> = Vec::new();
     for (id, pixels, depth_sum, depth_n, bbox) in instance_stats(rig, semantic, depth) {
         let Some(truth) = category_of.get(id as usize).copied().flatten() else {
             continue;
@@ -129,14 +130,18 @@ pub fn detect_frame(
             bbox,
             instance: InstanceId(id),
         });
-        let label = out.list.len() as u16;
+        detected.push((id, out.list.len() as u16));
+    }
+    // One pass writes every detected instance's mask (instances were visited in id order).
+    if !detected.is_empty() {
         for (k, &s) in semantic.iter().enumerate() {
-            if s == id {
-                out.labels[k] = label;
+            if let Ok(i) = detected.binary_search_by_key(&s, |d| d.0) {
+                out.labels[k] = detected[i].1;
             }
         }
     }
-    // Background false positives: a Poisson number of patches, each a random class.
+    // Background false positives, `false_positives_per_frame` on average: ⌊rate⌋ patches for
+    // sure and one more with the fractional part's probability, each a random class.
     let mut budget = profile.false_positives_per_frame;
     while budget > 0.0 && !profile.classes.is_empty() {
         if rng.random::<f32>() >= budget.min(1.0) {
