@@ -134,6 +134,8 @@ pub struct Measures {
     pub gt_first_seen_step: Option<u32>,
     /// Schedule runs the episode has been alive (guards against strategies that never act).
     pub ticks: u32,
+    /// Scratch frame of the GT probe (instance ids), kept so no step allocates.
+    pub probe: Vec<u32>,
 }
 
 /// Marks an agent whose episode has ended; the runner collects and despawns it.

@@ -188,22 +188,24 @@ pub fn probe_gt_semantics(
             }
             let scene = library.get(episode.spec.scene);
             let eye = pose.position + Vec3::Y * rig.height_m;
-            let (right, up, forward) = camera_basis(pose.yaw, pitch.0);
-            let f = rig.focal_px();
-            let mut on_target = 0usize;
-            for v in 0..h {
-                let y = (0.5 * h as f32 - (v as f32 + 0.5)) / f;
-                for u in 0..w {
-                    let x = (u as f32 + 0.5 - 0.5 * w as f32) / f;
-                    let dir = (forward + right * x + up * y).normalize();
-                    if let Some((leaf, _)) = scene.geometry.rays.cast_distance(eye, dir, FAR_M) {
-                        let id = scene.geometry.rays.instance_of(leaf);
-                        on_target += (scene.category_of.get(id.0 as usize).copied().flatten()
-                            == Some(episode.spec.category))
-                            as usize;
-                    }
-                }
-            }
+            let mut probe = std::mem::take(&mut measures.probe);
+            probe.resize(rig.pixels(), 0);
+            render_frame(
+                &scene.geometry.rays,
+                &rig,
+                eye,
+                pose.yaw,
+                pitch.0,
+                None,
+                Some(&mut probe),
+                None,
+            );
+            let target = Some(episode.spec.category);
+            let on_target = probe
+                .iter()
+                .filter(|&&id| scene.category_of.get(id as usize).copied().flatten() == target)
+                .count();
+            measures.probe = probe;
             if on_target as f32 >= task.gt_explored_fraction * (w * h) as f32 {
                 measures.gt_first_seen_step = Some(odometry.steps);
             }
