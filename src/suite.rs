@@ -107,26 +107,7 @@ pub const EMBEDDED_SENSORS: [(&str, &str); 2] = [
 
 /// Parses RON into `T`, naming file, line, column and field on error.
 pub fn parse_ron<T: serde::de::DeserializeOwned>(text: &str, origin: &Path) -> Result<T> {
-    let mut de = ron::Deserializer::from_str(text)
-        .map_err(|e| anyhow!("{}:{}: {}", origin.display(), e.span.start, e.code))?;
-    let value: T = serde_path_to_error::deserialize(&mut de).map_err(|e| {
-        let field = e.path().to_string();
-        let spanned = de.span_error(e.into_inner());
-        anyhow!(
-            "{}:{}: {field}: {}",
-            origin.display(),
-            spanned.span.start,
-            spanned.code
-        )
-    })?;
-    de.end().map_err(|e| {
-        anyhow!(
-            "{}:{}: trailing characters",
-            origin.display(),
-            de.span_error(e).span.start
-        )
-    })?;
-    Ok(value)
+    Ok(ferret_scenes::io::parse_ron(text, origin)?)
 }
 
 impl Suite {

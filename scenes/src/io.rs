@@ -48,26 +48,33 @@ pub enum SceneError {
     },
 }
 
-/// Parses scene RON text; `path` only names the source in errors.
-pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
-    let parse_error = |e: ron::error::SpannedError, field: String| SceneError::Parse {
+/// Parses RON text into any serde type; errors carry file, line, column and the field path
+/// (`path` only names the source). Scenes, suites, house configs and profiles all use it.
+pub fn parse_ron<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Result<T, SceneError> {
+    let parse_error = |e: ron::error::SpannedError, field: &str| SceneError::Parse {
         path: path.to_owned(),
         line: e.span.start.line,
         column: e.span.start.col,
-        field,
+        field: field.to_string(),
         message: e.code.to_string(),
     };
-    let mut de = ron::Deserializer::from_str(text).map_err(|e| parse_error(e, String::new()))?;
-    let scene: Scene = match serde_path_to_error::deserialize(&mut de) {
-        Ok(s) => s,
+    let mut de = ron::Deserializer::from_str(text).map_err(|e| parse_error(e, "(top level)"))?;
+    let value: T = match serde_path_to_error::deserialize(&mut de) {
+        Ok(v) => v,
         Err(e) => {
             let field = e.path().to_string();
             let spanned = de.span_error(e.into_inner());
-            return Err(parse_error(spanned, field));
+            return Err(parse_error(spanned, &field));
         }
     };
     de.end()
-        .map_err(|e| parse_error(de.span_error(e), String::from("(after the scene)")))?;
+        .map_err(|e| parse_error(de.span_error(e), "(after the value)"))?;
+    Ok(value)
+}
+
+/// Parses scene RON text and checks the model's rules; `path` only names the source in errors.
+pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
+    let scene: Scene = parse_ron(text, path)?;
     check_model(&scene).map_err(|problem| SceneError::Invalid {
         path: path.to_owned(),
         problem,
