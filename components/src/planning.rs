@@ -6,9 +6,40 @@ use serde::{Deserialize, Serialize};
 
 use crate::grid::{Cell, TiledGrid};
 
-/// Cells the agent believed blocked after forward moves that did not get through.
+/// Cells the agent believed blocked after forward moves that did not get through (the only
+/// collision layer under `CollisionRule::SemExp`, Stubborn's optimistic one under `TwoMaps`).
 #[derive(Component, Clone, Default)]
 pub struct CollisionMap(pub TiledGrid<bool>);
+
+/// Stubborn's pessimistic collision layer: a wide block marked ahead on every collision
+/// (METHODS.md §1.6); present only under `CollisionRule::TwoMaps`.
+#[derive(Component, Clone, Default)]
+pub struct PessimisticCollisionMap(pub TiledGrid<bool>);
+
+/// How collisions are marked (METHODS.md §1.6).
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum CollisionRule {
+    /// One layer: width 1, +2 per stuck forward up to 5; from the 3rd stuck forward 5 × 4.
+    #[default]
+    SemExp,
+    /// Stubborn: an optimistic layer (SemExp widths capped at 3, never the 5 × 4 block) and a
+    /// pessimistic one (always 5 × 4 from 15 cm); plan on the pessimistic one, fall back to the
+    /// optimistic one after a planning failure.
+    TwoMaps,
+}
+
+/// When the visited path counts as traversable (METHODS.md §1.7).
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum VisitedRule {
+    /// Always (SemExp, PEANUT).
+    #[default]
+    Always,
+    /// Only while an obstacle or collision cell lies in the 5 × 5 cells around the agent
+    /// (Stubborn; its window is offset by one cell, ours is centred).
+    WhenHemmedIn,
+    /// Never.
+    Never,
+}
 
 /// Cells the agent has stood on (5 × 5 around it each step).
 #[derive(Component, Clone, Default)]
@@ -54,8 +85,12 @@ pub struct PlannerConfig {
     pub turn_deg: f32,
     /// A forward that moved less than this counts as a collision (m; SemExp 0.20).
     pub collision_threshold_m: f32,
-    /// Visited cells are traversable (SemExp, PEANUT).
-    pub visited_free: bool,
+    /// When visited cells are traversable.
+    pub visited: VisitedRule,
+    /// Collision layers and how they are marked.
+    pub collision: CollisionRule,
+    /// Planning steps spent on the optimistic layer after the pessimistic one failed (Stubborn 20).
+    pub optimistic_steps: u32,
     /// Brute-force untrap after this many consecutive blocked forwards (Stubborn 10, PEANUT 4).
     pub untrap_after: u32,
     /// Emit one extra MOVE_FORWARD before STOP (Stubborn, PEANUT).
@@ -72,7 +107,9 @@ impl Default for PlannerConfig {
             stop_cells: 5.0,
             turn_deg: 15.0,
             collision_threshold_m: 0.20,
-            visited_free: true,
+            visited: VisitedRule::Always,
+            collision: CollisionRule::SemExp,
+            optimistic_steps: 20,
             untrap_after: 10,
             forward_before_stop: false,
         }
@@ -104,4 +141,10 @@ pub struct PlannerState {
     pub dirty: bool,
     /// Field computations so far.
     pub replans: u32,
+    /// Planning steps left on the optimistic layer (`CollisionRule::TwoMaps`).
+    pub optimistic_left: u32,
+    /// Whether the field is on the optimistic layer.
+    pub field_optimistic: bool,
+    /// The last march on the pessimistic layer found the goal unreachable.
+    pub pessimistic_failed: bool,
 }

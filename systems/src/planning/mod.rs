@@ -9,7 +9,10 @@ use ferret_components::agent::{Action, AgentPose, AwaitingVlm, NextAction, Odome
 use ferret_components::episode::EpisodeEnded;
 use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
 use ferret_components::maps::{MapChanges, MapFrame, ObstacleMap};
-use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, PlannerState, VisitedMap};
+use ferret_components::planning::{
+    CollisionMap, CollisionRule, NavGoal, PessimisticCollisionMap, PlannerConfig, PlannerState,
+    VisitedMap, VisitedRule,
+};
 use ferret_scenes::geodesic::march_from;
 use glam::{Vec2, Vec3};
 
@@ -31,7 +34,8 @@ impl Plugin for PlannerPlugin {
     }
 }
 
-/// The components a planning strategy inserts on its agent.
+/// The components a planning strategy inserts on its agent (and, under
+/// `CollisionRule::TwoMaps`, a `PessimisticCollisionMap` beside them).
 pub fn planner_components(config: PlannerConfig) -> impl Bundle {
     (
         config,
@@ -42,6 +46,44 @@ pub fn planner_components(config: PlannerConfig) -> impl Bundle {
     )
 }
 
+/// The layers the planner reads, borrowed from one agent.
+#[derive(Clone, Copy)]
+pub struct PlanMaps<'a> {
+    /// Depth obstacles.
+    pub obstacle: &'a TiledGrid<bool>,
+    /// The (optimistic) collision layer.
+    pub collision: &'a TiledGrid<bool>,
+    /// Stubborn's pessimistic collision layer, when the agent keeps one.
+    pub pessimistic: Option<&'a TiledGrid<bool>>,
+    /// Visited cells.
+    pub visited: &'a TiledGrid<bool>,
+}
+
+impl<'a> PlanMaps<'a> {
+    /// The layers of an agent's map components.
+    pub fn of(
+        obstacle: &'a ObstacleMap,
+        collision: &'a CollisionMap,
+        pessimistic: Option<&'a PessimisticCollisionMap>,
+        visited: &'a VisitedMap,
+    ) -> PlanMaps<'a> {
+        PlanMaps {
+            obstacle: &obstacle.0,
+            collision: &collision.0,
+            pessimistic: pessimistic.map(|p| &p.0),
+            visited: &visited.0,
+        }
+    }
+
+    /// The collision layer to plan on: the pessimistic one unless `optimistic` (or absent).
+    pub fn collision_layer(&self, optimistic: bool) -> &'a TiledGrid<bool> {
+        match self.pessimistic {
+            Some(p) if !optimistic => p,
+            _ => self.collision,
+        }
+    }
+}
+
 /// Offsets of disk(k): Δr² + Δc² ≤ k² (METHODS.md §0).
 pub fn disk(k: i32) -> Vec<(i32, i32)> {
     (-k..=k)
@@ -50,16 +92,18 @@ pub fn disk(k: i32) -> Vec<(i32, i32)> {
         .collect()
 }
 
-/// Traversable cells of a window: ¬dilate(obstacle, disk(k)) minus collision cells, visited
-/// cells free when the config says so, and the 3 × 3 cells at the agent always free.
+/// Traversable cells of a window: ¬dilate(obstacle, disk(k)) minus the collision layer's cells
+/// (the optimistic one when `optimistic`), visited cells free by the config's rule, and the
+/// 3 × 3 cells at the agent always free.
 pub fn traversable(
     window: GridWindow,
-    obstacle: &TiledGrid<bool>,
-    collision: &TiledGrid<bool>,
-    visited: &TiledGrid<bool>,
+    maps: &PlanMaps,
+    optimistic: bool,
     config: &PlannerConfig,
     agent: Cell,
 ) -> Vec<bool> {
+    let (obstacle, visited) = (maps.obstacle, maps.visited);
+    let collision = maps.collision_layer(optimistic);
     let mut trav = vec![true; window.area()];
     let k = config.obstacle_disk;
     let stamp = disk(k);
@@ -84,7 +128,17 @@ pub fn traversable(
             trav[i] = false;
         }
     });
-    if config.visited_free {
+    let visited_free = match config.visited {
+        VisitedRule::Always => true,
+        VisitedRule::Never => false,
+        VisitedRule::WhenHemmedIn => (-2..=2).any(|dr| {
+            (-2..=2).any(|dc| {
+                let c = Cell::new(agent.r + dr, agent.c + dc);
+                obstacle.get(c) || collision.get(c)
+            })
+        }),
+    };
+    if visited_free {
         visited.for_each_in_window(&window, |cell, v| {
             if v && let Some(i) = window.index(cell) {
                 trav[i] = true;
@@ -135,29 +189,63 @@ pub fn goal_field(
 }
 
 /// Recomputes the planner's field for the goal, out to a few look-ahead rings past the agent.
-#[allow(clippy::too_many_arguments)]
+/// On the pessimistic layer, a goal it cannot reach switches the planner to the optimistic
+/// layer for `optimistic_steps` planning steps and marches again (Stubborn §5.5).
 fn march_field(
     window: GridWindow,
-    obstacle: &ObstacleMap,
-    collision: &CollisionMap,
-    visited: &VisitedMap,
+    maps: &PlanMaps,
     config: &PlannerConfig,
     goal: &NavGoal,
     agent: Cell,
     state: &mut PlannerState,
 ) {
-    let trav = traversable(window, &obstacle.0, &collision.0, &visited.0, config, agent);
     let margin = 4.0 * config.step_cells as f32;
-    state.field = goal_field(
-        window,
-        &trav,
-        &goal.cells,
-        config.goal_disk,
-        Some((agent, margin)),
-    );
+    let mut optimistic = maps.pessimistic.is_none() || state.optimistic_left > 0;
+    loop {
+        let trav = traversable(window, maps, optimistic, config, agent);
+        state.field = goal_field(
+            window,
+            &trav,
+            &goal.cells,
+            config.goal_disk,
+            Some((agent, margin)),
+        );
+        state.replans += 1;
+        if optimistic {
+            break;
+        }
+        let reached = window
+            .index(agent)
+            .is_some_and(|k| state.field[k].is_finite());
+        state.pessimistic_failed = !reached;
+        if reached {
+            break;
+        }
+        state.optimistic_left = config.optimistic_steps;
+        optimistic = true;
+    }
+    state.field_optimistic = optimistic;
     state.field_goal_version = goal.version;
     state.dirty = false;
-    state.replans += 1;
+}
+
+/// Marks `width` × `length` cells starting `buffer` cells ahead of the agent, centred
+/// across its heading (METHODS.md §1.6).
+fn mark_ahead(
+    grid: &mut TiledGrid<bool>,
+    frame: &GridFrame,
+    pose: &AgentPose,
+    (width, length, buffer): (i32, i32, i32),
+) {
+    let f = pose.forward();
+    let right = Vec3::new(-f.z, 0.0, f.x);
+    for i in 0..length {
+        for j in 0..width {
+            let p = pose.position
+                + (f * (i + buffer) as f32 + right * (j - width / 2) as f32) * frame.cell_m;
+            grid.set(frame.cell_of(p), true);
+        }
+    }
 }
 
 /// Signed angle from heading `yaw` to the floor-plane vector `d`, left positive (METHODS.md §0).
@@ -167,7 +255,7 @@ pub fn signed_angle(yaw: f32, d: Vec2) -> f32 {
 }
 
 /// Marks the visited 5 × 5 and, after a forward that moved less than the threshold, the
-/// SemExp collision cells ahead of the agent (METHODS.md §1.6).
+/// collision cells ahead of the agent by the config's rule (METHODS.md §1.6).
 #[allow(clippy::type_complexity)]
 pub fn mark_visited_and_collisions(
     mut agents: Query<
@@ -178,13 +266,14 @@ pub fn mark_visited_and_collisions(
             &PlannerConfig,
             &mut VisitedMap,
             &mut CollisionMap,
+            Option<&mut PessimisticCollisionMap>,
             &mut PlannerState,
         ),
         Without<EpisodeEnded>,
     >,
 ) {
     agents.par_iter_mut().for_each(
-        |(frame, pose, odometry, config, mut visited, mut collision, mut state)| {
+        |(frame, pose, odometry, config, mut visited, mut collision, pessimistic, mut state)| {
             let at = frame.0.cell_of(pose.position);
             for dr in -2..=2 {
                 for dc in -2..=2 {
@@ -204,25 +293,23 @@ pub fn mark_visited_and_collisions(
                 return;
             }
             state.stuck_forwards += 1;
-            let (width, length, buffer) = if state.stuck_forwards >= 3 {
+            let cap = match config.collision {
+                CollisionRule::SemExp => 5,
+                CollisionRule::TwoMaps => 3,
+            };
+            state.collision_width = if state.stuck_forwards == 1 {
+                1
+            } else {
+                (state.collision_width + 2).min(cap)
+            };
+            let block = if config.collision == CollisionRule::SemExp && state.stuck_forwards >= 3 {
                 (5, 4, 3)
             } else {
-                state.collision_width = if state.stuck_forwards == 1 {
-                    1
-                } else {
-                    (state.collision_width + 2).min(5)
-                };
                 (state.collision_width, 2, 4)
             };
-            let f = pose.forward();
-            let right = Vec3::new(-f.z, 0.0, f.x);
-            for i in 0..length {
-                for j in 0..width {
-                    let p = pose.position
-                        + (f * (i + buffer) as f32 + right * (j - width / 2) as f32)
-                            * frame.0.cell_m;
-                    collision.0.set(frame.0.cell_of(p), true);
-                }
+            mark_ahead(&mut collision.0, &frame.0, pose, block);
+            if let Some(mut pessimistic) = pessimistic {
+                mark_ahead(&mut pessimistic.0, &frame.0, pose, (5, 4, 3));
             }
             state.dirty = true;
         },
@@ -241,6 +328,7 @@ pub fn plan_local_path(
             &AgentPose,
             &ObstacleMap,
             &CollisionMap,
+            Option<&PessimisticCollisionMap>,
             &VisitedMap,
             &MapChanges,
             &PlannerConfig,
@@ -258,6 +346,7 @@ pub fn plan_local_path(
             pose,
             obstacle,
             collision,
+            pessimistic,
             visited,
             changes,
             config,
@@ -269,9 +358,9 @@ pub fn plan_local_path(
             if next.0.is_some() || goal.cells.is_empty() {
                 return;
             }
+            let maps = PlanMaps::of(obstacle, collision, pessimistic, visited);
             next.0 = Some(plan_step(
-                &frame.0, pose, obstacle, collision, visited, changes, config, goal, odometry,
-                &mut state,
+                &frame.0, pose, &maps, changes, config, goal, odometry, &mut state,
             ));
         },
     );
@@ -282,9 +371,7 @@ pub fn plan_local_path(
 pub fn plan_step(
     frame: &GridFrame,
     pose: &AgentPose,
-    obstacle: &ObstacleMap,
-    collision: &CollisionMap,
-    visited: &VisitedMap,
+    maps: &PlanMaps,
     changes: &MapChanges,
     config: &PlannerConfig,
     goal: &NavGoal,
@@ -327,11 +414,16 @@ pub fn plan_step(
             state.dirty = true;
         }
     }
+    if state.optimistic_left > 0 {
+        state.optimistic_left -= 1;
+    }
+    let optimistic = maps.pessimistic.is_none() || state.optimistic_left > 0;
+    if optimistic != state.field_optimistic {
+        state.dirty = true;
+    }
     let marched = state.dirty || state.field_goal_version != goal.version;
     if marched {
-        march_field(
-            window, obstacle, collision, visited, config, goal, agent, state,
-        );
+        march_field(window, maps, config, goal, agent, state);
     }
     let Some(here_k) = window.index(agent) else {
         return Action::TurnLeft;
@@ -339,9 +431,7 @@ pub fn plan_step(
     if !state.field[here_k].is_finite() && !marched {
         // The cached field stops a few rings past where the agent was: march again before
         // calling the goal unreachable.
-        march_field(
-            window, obstacle, collision, visited, config, goal, agent, state,
-        );
+        march_field(window, maps, config, goal, agent, state);
     }
     let here = state.field[here_k];
     state.unreachable = !here.is_finite();
@@ -403,6 +493,7 @@ pub fn plan_step(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ferret_components::maps::MapChanges;
 
     #[test]
     fn the_field_goes_around_a_wall() {
@@ -422,14 +513,13 @@ mod tests {
             ..PlannerConfig::default()
         };
         let empty = TiledGrid::new();
-        let trav = traversable(
-            window,
-            &obstacle,
-            &empty,
-            &empty,
-            &config,
-            Cell::new(45, 10),
-        );
+        let maps = PlanMaps {
+            obstacle: &obstacle,
+            collision: &empty,
+            pessimistic: None,
+            visited: &empty,
+        };
+        let trav = traversable(window, &maps, false, &config, Cell::new(45, 10));
         let field = goal_field(window, &trav, &[Cell::new(10, 10)], 0, None);
         let d = field[window.index(Cell::new(45, 10)).unwrap()];
         // Around the wall's end at column 51: ≈ |(45,10)→(30,51)| + |(30,51)→(10,10)| cells.
@@ -443,6 +533,190 @@ mod tests {
             !field[window.index(Cell::new(30, 20)).unwrap()].is_finite(),
             "the wall itself"
         );
+    }
+
+    /// One agent facing −Z at the origin whose last forward did not move.
+    fn blocked_agent(world: &mut World, rule: CollisionRule) -> Entity {
+        let config = PlannerConfig {
+            collision: rule,
+            ..PlannerConfig::default()
+        };
+        let mut agent = world.spawn((
+            MapFrame(GridFrame::centred_on(Vec3::ZERO, 480)),
+            AgentPose {
+                position: Vec3::new(0.025, 0.0, 0.025),
+                yaw: 0.0,
+            },
+            planner_components(config),
+        ));
+        if rule == CollisionRule::TwoMaps {
+            agent.insert(PessimisticCollisionMap::default());
+        }
+        agent.id()
+    }
+
+    fn marked(grid: &TiledGrid<bool>) -> Vec<Cell> {
+        let mut cells = Vec::new();
+        grid.for_each_in_window(&GridWindow::centred(Cell::new(240, 240), 60), |c, v| {
+            if v {
+                cells.push(c);
+            }
+        });
+        cells.sort_unstable();
+        cells
+    }
+
+    #[test]
+    fn a_blocked_forward_marks_the_collision_layers_ahead() {
+        bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+        let mut world = World::new();
+        let mut schedule = Schedule::default();
+        schedule.add_systems(mark_visited_and_collisions);
+        let semexp = blocked_agent(&mut world, CollisionRule::SemExp);
+        let stubborn = blocked_agent(&mut world, CollisionRule::TwoMaps);
+        let blocked = Odometry {
+            steps: 1,
+            last_action: Some(Action::MoveForward),
+            last_moved_m: 0.0,
+            ..Odometry::default()
+        };
+        let at = Cell::new(240, 240);
+        // Facing −Z is −rows: cell (240 − i, 240 + j).
+        let block = |w: i32, len: i32, b: i32| {
+            let mut v: Vec<Cell> = (0..len)
+                .flat_map(|i| (0..w).map(move |j| Cell::new(at.r - i - b, at.c + j - w / 2)))
+                .collect();
+            v.sort_unstable();
+            v
+        };
+        for stuck in 1..=3 {
+            for e in [semexp, stubborn] {
+                world.entity_mut(e).insert(Odometry {
+                    steps: stuck,
+                    ..blocked.clone()
+                });
+            }
+            schedule.run(&mut world);
+            let width_semexp = [1, 3, 5][stuck as usize - 1];
+            let width_stubborn = [1, 3, 3][stuck as usize - 1];
+            let semexp_cells = marked(&world.get::<CollisionMap>(semexp).unwrap().0);
+            let optimistic = marked(&world.get::<CollisionMap>(stubborn).unwrap().0);
+            let pessimistic = marked(&world.get::<PessimisticCollisionMap>(stubborn).unwrap().0);
+            let expect_semexp = if stuck >= 3 {
+                block(5, 4, 3)
+            } else {
+                block(width_semexp, 2, 4)
+            };
+            assert!(
+                expect_semexp.iter().all(|c| semexp_cells.contains(c)),
+                "{stuck}"
+            );
+            assert_eq!(
+                optimistic.len(),
+                block(width_stubborn, 2, 4).len(),
+                "optimistic capped at 3 wide after {stuck} stuck forwards"
+            );
+            assert_eq!(pessimistic, block(5, 4, 3), "pessimistic is always 5 × 4");
+            assert_eq!(
+                world.get::<PlannerState>(stubborn).unwrap().stuck_forwards,
+                stuck
+            );
+        }
+        // Nothing is marked beside or behind the agent.
+        let semexp_cells = marked(&world.get::<CollisionMap>(semexp).unwrap().0);
+        assert!(
+            semexp_cells
+                .iter()
+                .all(|c| c.r < at.r && (c.c - at.c).abs() <= 2)
+        );
+        // A forward that moves resets the count.
+        world.entity_mut(semexp).insert(Odometry {
+            steps: 4,
+            last_moved_m: 0.25,
+            ..blocked
+        });
+        schedule.run(&mut world);
+        assert_eq!(world.get::<PlannerState>(semexp).unwrap().stuck_forwards, 0);
+    }
+
+    #[test]
+    fn stubborn_falls_back_to_the_optimistic_layer_and_frees_its_path_when_hemmed_in() {
+        // A corridor 9 cells wide; the pessimistic layer closes it, the optimistic one does not.
+        let window = GridWindow::centred(Cell::new(30, 30), 60);
+        let mut obstacle = TiledGrid::new();
+        for r in 0..60 {
+            obstacle.set(Cell::new(r, 25), true);
+            obstacle.set(Cell::new(r, 35), true);
+        }
+        let mut optimistic = TiledGrid::new();
+        let mut pessimistic = TiledGrid::new();
+        for c in 26..35 {
+            pessimistic.set(Cell::new(20, c), true);
+        }
+        optimistic.set(Cell::new(20, 30), true);
+        let mut visited = TiledGrid::new();
+        for r in 20..=40 {
+            visited.set(Cell::new(r, 30), true);
+        }
+        let maps = PlanMaps {
+            obstacle: &obstacle,
+            collision: &optimistic,
+            pessimistic: Some(&pessimistic),
+            visited: &visited,
+        };
+        let config = PlannerConfig {
+            obstacle_disk: 1,
+            goal_disk: 2,
+            collision: CollisionRule::TwoMaps,
+            visited: VisitedRule::Never,
+            ..PlannerConfig::default()
+        };
+        let frame = GridFrame::centred_on(Vec3::ZERO, 60);
+        let agent = Cell::new(40, 30);
+        let pose = AgentPose {
+            position: Vec3::new(frame.centre_xz(agent).x, 0.0, frame.centre_xz(agent).y),
+            yaw: 0.0,
+        };
+        let goal = NavGoal {
+            cells: vec![Cell::new(12, 30)],
+            stop_at_goal: false,
+            version: 1,
+        };
+        let mut state = PlannerState::default();
+        let odometry = Odometry::default();
+        let mut config_w = config;
+        config_w.window_cells = 60;
+        state.window_origin = (window.r0, window.c0);
+        let action = plan_step(
+            &frame,
+            &pose,
+            &maps,
+            &MapChanges::default(),
+            &config_w,
+            &goal,
+            &odometry,
+            &mut state,
+        );
+        assert!(
+            state.pessimistic_failed,
+            "the pessimistic layer closes the corridor"
+        );
+        assert!(state.field_optimistic && state.optimistic_left == config.optimistic_steps);
+        assert!(
+            !state.unreachable,
+            "the optimistic layer leaves a way round"
+        );
+        assert_eq!(action, Action::MoveForward);
+        // Visited cells are freed only when an obstacle or collision is within 2 cells.
+        let hemmed = PlannerConfig {
+            visited: VisitedRule::WhenHemmedIn,
+            ..config
+        };
+        let i = window.index(Cell::new(20, 30)).unwrap();
+        let away = traversable(window, &maps, true, &hemmed, agent);
+        assert!(!away[i], "nothing near the agent: visited stays as mapped");
+        let near = traversable(window, &maps, true, &hemmed, Cell::new(22, 30));
+        assert!(near[i], "hemmed in: the visited path is free");
     }
 
     #[test]

@@ -19,7 +19,7 @@ use ferret_components::strategy::{StrategyRegistry, parse_params};
 use serde::Deserialize;
 
 use crate::mapping::map_components;
-use crate::planning::{goal_field, planner_components, traversable};
+use crate::planning::{PlanMaps, goal_field, planner_components, traversable};
 use crate::schedule::{Step, StepSet};
 
 /// FBE parameters and state.
@@ -150,7 +150,8 @@ pub fn decide_fbe(
                 return;
             }
             // Nearest frontier waypoint by FMM from the agent on its own traversable map.
-            let trav = traversable(window, &obstacle.0, &collision.0, &visited.0, config, agent);
+            let maps = PlanMaps::of(obstacle, collision, None, visited);
+            let trav = traversable(window, &maps, true, config, agent);
             let from_agent = goal_field(window, &trav, &[agent], 0, None);
             let best = frontiers
                 .clusters
