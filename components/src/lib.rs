@@ -8,6 +8,7 @@
 //! - [`objects`]: object-instance beliefs (entities, children of the agent) with their evidence.
 //! - [`perception`]: detector profiles and each frame's detections.
 //! - [`planning`]: the goal handed to the local planner, collision and visited layers, planner state.
+//! - [`stubborn`]: Stubborn's goal evidence blocks and its Naive Bayes object identification.
 //! - [`sensors`]: camera rigs and the frame buffers they fill.
 //! - [`scene_library`]: scenes shared by every episode in them, with cached goal fields.
 //! - [`strategy`]: the registry strategies add themselves to.
@@ -22,3 +23,4 @@ pub mod planning;
 pub mod scene_library;
 pub mod sensors;
 pub mod strategy;
+pub mod stubborn;

@@ -34,16 +34,24 @@ pub enum VisitedRule {
     /// Always (SemExp, PEANUT).
     #[default]
     Always,
-    /// Only while an obstacle or collision cell lies in the 5 × 5 cells around the agent
-    /// (Stubborn; its window is offset by one cell, ours is centred).
+    /// The trajectory line, only while an obstacle or collision cell lies in the 5 × 5 cells
+    /// around the agent (Stubborn; its window is offset by one cell, ours is centred).
     WhenHemmedIn,
     /// Never.
     Never,
 }
 
-/// Cells the agent has stood on (5 × 5 around it each step).
+/// Where the agent has been (METHODS.md §1.2): the 5 × 5 cells around it each step, and the
+/// trajectory line (Bresenham cells from each step's cell to the next).
 #[derive(Component, Clone, Default)]
-pub struct VisitedMap(pub TiledGrid<bool>);
+pub struct VisitedMap {
+    /// 5 × 5 cells at every visited position (SemExp's visited layer).
+    pub area: TiledGrid<bool>,
+    /// The trajectory line through the visited cells (Stubborn's visited path).
+    pub line: TiledGrid<bool>,
+    /// The agent's cell at the last mark.
+    pub last: Option<Cell>,
+}
 
 /// The long-term goal a strategy sets for the planner.
 #[derive(Component, Clone, Debug, Default, PartialEq)]

@@ -15,6 +15,7 @@
 //! | [`strategies::RandomPlugin`] | Decide | `decide_random` |
 //! | [`strategies::OraclePlugin`] | Decide | `decide_oracle` |
 //! | [`strategies::FbePlugin`] | Decide | `decide_fbe` |
+//! | [`strategies::StubbornPlugin`] | Map, Decide, Measure | `accumulate_stubborn_evidence`, `decide_stubborn`, `label_stubborn_candidates` (training only) |
 
 pub mod frontiers;
 pub mod mapping;
@@ -58,6 +59,7 @@ impl Plugin for BuiltinStrategies {
             strategies::RandomPlugin,
             strategies::OraclePlugin,
             strategies::FbePlugin,
+            strategies::StubbornPlugin,
         ));
     }
 }

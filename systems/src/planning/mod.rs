@@ -55,8 +55,10 @@ pub struct PlanMaps<'a> {
     pub collision: &'a TiledGrid<bool>,
     /// Stubborn's pessimistic collision layer, when the agent keeps one.
     pub pessimistic: Option<&'a TiledGrid<bool>>,
-    /// Visited cells.
+    /// Visited cells (5 × 5 per step).
     pub visited: &'a TiledGrid<bool>,
+    /// The trajectory line.
+    pub trajectory: &'a TiledGrid<bool>,
 }
 
 impl<'a> PlanMaps<'a> {
@@ -71,7 +73,8 @@ impl<'a> PlanMaps<'a> {
             obstacle: &obstacle.0,
             collision: &collision.0,
             pessimistic: pessimistic.map(|p| &p.0),
-            visited: &visited.0,
+            visited: &visited.area,
+            trajectory: &visited.line,
         }
     }
 
@@ -102,7 +105,7 @@ pub fn traversable(
     config: &PlannerConfig,
     agent: Cell,
 ) -> Vec<bool> {
-    let (obstacle, visited) = (maps.obstacle, maps.visited);
+    let obstacle = maps.obstacle;
     let collision = maps.collision_layer(optimistic);
     let mut trav = vec![true; window.area()];
     let k = config.obstacle_disk;
@@ -128,17 +131,20 @@ pub fn traversable(
             trav[i] = false;
         }
     });
-    let visited_free = match config.visited {
-        VisitedRule::Always => true,
-        VisitedRule::Never => false,
-        VisitedRule::WhenHemmedIn => (-2..=2).any(|dr| {
+    let hemmed_in = || {
+        (-2..=2).any(|dr| {
             (-2..=2).any(|dc| {
                 let c = Cell::new(agent.r + dr, agent.c + dc);
                 obstacle.get(c) || collision.get(c)
             })
-        }),
+        })
     };
-    if visited_free {
+    let free = match config.visited {
+        VisitedRule::Always => Some(maps.visited),
+        VisitedRule::Never => None,
+        VisitedRule::WhenHemmedIn => hemmed_in().then_some(maps.trajectory),
+    };
+    if let Some(visited) = free {
         visited.for_each_in_window(&window, |cell, v| {
             if v && let Some(i) = window.index(cell) {
                 trav[i] = true;
@@ -248,6 +254,22 @@ fn mark_ahead(
     }
 }
 
+/// Brute-force untrap (METHODS.md §1.7): a turn after every forward, else a forward. The
+/// first turn of an untrap episode alternates left/right across episodes; the later ones all
+/// turn the other way, so the agent sweeps round until a forward gets through.
+fn untrap_action(config: &PlannerConfig, odometry: &Odometry, state: &PlannerState) -> Action {
+    if odometry.last_action != Some(Action::MoveForward) {
+        return Action::MoveForward;
+    }
+    let first = state.stuck_forwards <= config.untrap_after;
+    let left = state.untrap_episodes.is_multiple_of(2) == first;
+    if left {
+        Action::TurnLeft
+    } else {
+        Action::TurnRight
+    }
+}
+
 /// Signed angle from heading `yaw` to the floor-plane vector `d`, left positive (METHODS.md §0).
 pub fn signed_angle(yaw: f32, d: Vec2) -> f32 {
     let f = Vec2::new(-yaw.sin(), -yaw.cos());
@@ -277,9 +299,14 @@ pub fn mark_visited_and_collisions(
             let at = frame.0.cell_of(pose.position);
             for dr in -2..=2 {
                 for dc in -2..=2 {
-                    visited.0.set(Cell::new(at.r + dr, at.c + dc), true);
+                    visited.area.set(Cell::new(at.r + dr, at.c + dc), true);
                 }
             }
+            let from = visited.last.unwrap_or(at);
+            for c in line_cells(from, at) {
+                visited.line.set(c, true);
+            }
+            visited.last = Some(at);
             if odometry.last_action != Some(Action::MoveForward) || odometry.steps == 0 {
                 return;
             }
@@ -314,6 +341,33 @@ pub fn mark_visited_and_collisions(
             state.dirty = true;
         },
     );
+}
+
+/// Bresenham cells from `a` to `b`, both included.
+pub fn line_cells(a: Cell, b: Cell) -> impl Iterator<Item = Cell> {
+    let (dr, dc) = ((b.r - a.r).abs(), -(b.c - a.c).abs());
+    let (sr, sc) = ((b.r - a.r).signum(), (b.c - a.c).signum());
+    let mut err = dr + dc;
+    let mut at = Some(a);
+    std::iter::from_fn(move || {
+        let c = at?;
+        at = if c == b {
+            None
+        } else {
+            let mut n = c;
+            let e2 = 2 * err;
+            if e2 >= dc {
+                err += dc;
+                n.r += sr;
+            }
+            if e2 <= dr {
+                err += dr;
+                n.c += sc;
+            }
+            Some(n)
+        };
+        Some(c)
+    })
 }
 
 /// Cells from the window border at which the window is re-centred.
@@ -380,15 +434,7 @@ pub fn plan_step(
 ) -> Action {
     // Brute-force untrap (§1.7): alternate forward and turns while stuck.
     if state.stuck_forwards >= config.untrap_after {
-        if odometry.last_action == Some(Action::MoveForward) {
-            let left = (state.untrap_episodes + state.stuck_forwards).is_multiple_of(2);
-            return if left {
-                Action::TurnLeft
-            } else {
-                Action::TurnRight
-            };
-        }
-        return Action::MoveForward;
+        return untrap_action(config, odometry, state);
     }
     let agent = frame.cell_of(pose.position);
     let mut window = GridWindow {
@@ -403,7 +449,10 @@ pub fn plan_step(
             || w.r0 + w.rows - agent.r < RECENTRE_MARGIN
             || w.c0 + w.cols - agent.c < RECENTRE_MARGIN
     };
-    if state.field.is_empty() || near_border(&window) {
+    // A new goal the window does not hold is planned on a window around the agent.
+    let goal_outside = state.field_goal_version != goal.version
+        && goal.cells.iter().any(|&c| window.index(c).is_none());
+    if state.field.is_empty() || near_border(&window) || goal_outside {
         window = GridWindow::centred(agent, config.window_cells);
         state.window_origin = (window.r0, window.c0);
         state.dirty = true;
@@ -448,7 +497,12 @@ pub fn plan_step(
         return Action::Stop;
     }
     if state.unreachable {
-        return Action::TurnLeft;
+        // No path on any layer: the open space is too small for the grid (Stubborn §5.5).
+        return if config.untrap_after == u32::MAX {
+            Action::TurnLeft
+        } else {
+            untrap_action(config, odometry, state)
+        };
     }
     // Ring look-ahead at radius s around the agent's sub-cell position.
     let s = config.step_cells as f32;
@@ -518,6 +572,7 @@ mod tests {
             collision: &empty,
             pessimistic: None,
             visited: &empty,
+            trajectory: &empty,
         };
         let trav = traversable(window, &maps, false, &config, Cell::new(45, 10));
         let field = goal_field(window, &trav, &[Cell::new(10, 10)], 0, None);
@@ -662,7 +717,8 @@ mod tests {
             obstacle: &obstacle,
             collision: &optimistic,
             pessimistic: Some(&pessimistic),
-            visited: &visited,
+            visited: &TiledGrid::new(),
+            trajectory: &visited,
         };
         let config = PlannerConfig {
             obstacle_disk: 1,

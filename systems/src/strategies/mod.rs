@@ -1,10 +1,15 @@
-//! Built-in strategies, each a plugin: `random`, `oracle` (the check on the whole chain) and
-//! `fbe` (frontier-based exploration on the agent's own maps).
+//! Built-in strategies, each a plugin: `random`, `oracle` (the check on the whole chain),
+//! `fbe` (frontier-based exploration on the agent's own maps) and `stubborn` (Luo et al. 2022).
 
 mod fbe;
 mod oracle;
 mod random;
+mod stubborn;
 
 pub use fbe::{Fbe, FbePlugin, decide_fbe};
 pub use oracle::{Oracle, OraclePlugin, decide_oracle};
 pub use random::{RandomPlugin, RandomWalker, decide_random};
+pub use stubborn::{
+    Identification, Stubborn, StubbornIdentifier, StubbornPlugin, StubbornSamples,
+    accumulate_stubborn_evidence, decide_stubborn, label_stubborn_candidates, load_classifier,
+};
