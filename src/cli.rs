@@ -1,4 +1,5 @@
-//! Command-line interface (clap): `ferret scenes …`, `ferret bench …`.
+//! Command-line interface (clap): `ferret run`, `ferret episodes …`, `ferret scenes …`,
+//! `ferret bench …`, `ferret train …`.
 
 use std::path::PathBuf;
 
@@ -31,6 +32,30 @@ pub enum Command {
     /// Throughput benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Fit the models strategies load.
+    #[command(subcommand)]
+    Train(TrainCommand),
+}
+
+/// `ferret train …`
+#[derive(Subcommand, Debug)]
+pub enum TrainCommand {
+    /// Stubborn's per-category Naive Bayes: run the suite's `stubborn` agents with the
+    /// classifier off, label each goal candidate against the ground truth, fit, write.
+    Stubborn {
+        /// Suite (its scenes must be disjoint from the ones you evaluate on).
+        #[arg(long, default_value = "config/suites/stubborn_train.ron")]
+        suite: String,
+        /// Model file to write.
+        #[arg(long, default_value = "config/models/stubborn_nb.ron")]
+        out: PathBuf,
+        /// Episodes alive at once.
+        #[arg(long)]
+        parallel: Option<usize>,
+        /// Worker threads.
+        #[arg(long)]
+        threads: Option<usize>,
+    },
 }
 
 /// `ferret scenes …`
@@ -197,6 +222,22 @@ pub fn run(cli: Cli) -> Result<()> {
             crate::bench::scenes(houses, threads)
         }
         Command::Bench(BenchCommand::Run { threads, steps }) => crate::bench::run(threads, steps),
+        Command::Train(TrainCommand::Stubborn {
+            suite,
+            out,
+            parallel,
+            threads,
+        }) => {
+            crate::runner::init_thread_pools(threads);
+            let suite = crate::suite::Suite::load(&suite)?;
+            let report = crate::train::train_stubborn(&suite, &out, parallel)?;
+            println!("category      positive  negative  training accuracy");
+            for (category, pos, neg, acc) in report {
+                println!("{category:<13} {pos:>8}  {neg:>8}  {:>6.1} %", 100.0 * acc);
+            }
+            println!("wrote {}", out.display());
+            Ok(())
+        }
     }
 }
 

@@ -11,6 +11,7 @@ pub mod results;
 pub mod runner;
 pub mod scenes_cmd;
 pub mod suite;
+pub mod train;
 
 pub use ferret_components as components;
 pub use ferret_scenes as scenes;

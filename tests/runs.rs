@@ -370,3 +370,55 @@ fn fbe_agents_hold_object_beliefs_built_from_their_detections() {
         assert!(b.views >= 1 && b.max_confidence == 1.0 && !b.cells.is_empty());
     }
 }
+
+#[test]
+fn stubborn_stops_at_true_objects_and_training_writes_a_model_that_loads() {
+    ferret::runner::init_thread_pools(None);
+    let dir = tempfile::tempdir().unwrap();
+    let suite_text = r#"(
+  name: "stubborn_check",
+  seed: 3,
+  scenes: HandMade(["two_room_apartment"]),
+  episodes_per_scene: 3,
+  categories: [sofa, bed],
+  strategies: [(name: "stubborn", params: (detector: "ground_truth"))],
+  task: (step_limit: 300),
+  sensor: "fast",
+  max_live_episodes: 3,
+)"#;
+    let path = dir.path().join("stubborn.ron");
+    std::fs::write(&path, suite_text).unwrap();
+    let suite = Suite::load(path.to_str().unwrap()).unwrap();
+    // With the embedded classifier and exact detections, every episode STOPs at its target.
+    run_suite(
+        &suite,
+        &dir.path().join("out"),
+        &RunOptions::default(),
+        |_| {},
+    )
+    .unwrap();
+    let rs = results(&dir.path().join("out/episodes.jsonl"));
+    assert_eq!(rs.len(), 3);
+    for r in &rs {
+        assert!(r.stop_called && r.distance_to_object < 1.0, "{r:?}");
+    }
+    // Training on the same suite records labelled candidates and writes a file that fits.
+    let model = dir.path().join("models/nb.ron");
+    let report = ferret::train::train_stubborn(&suite, &model, None).unwrap();
+    let text = std::fs::read_to_string(&model).unwrap();
+    let file: ferret::components::stubborn::StubbornModelFile = ron::from_str(&text).unwrap();
+    assert!(!file.samples.is_empty());
+    assert!(
+        file.samples.iter().any(|s| s.label),
+        "exact detections of the target are labelled true"
+    );
+    assert!(
+        report.iter().all(|(c, ..)| c == "sofa" || c == "bed"),
+        "{report:?}"
+    );
+    ferret::systems::strategies::load_classifier(Some(model.to_str().unwrap())).unwrap();
+    // A model file that cannot be read is refused with its path named.
+    let err =
+        ferret::systems::strategies::load_classifier(Some("/nonexistent/nb.ron")).unwrap_err();
+    assert!(err.contains("/nonexistent/nb.ron"), "{err}");
+}

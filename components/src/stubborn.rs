@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use bevy_ecs::prelude::*;
 use ferret_scenes::Category;
 use linfa::prelude::*;
-use linfa_bayes::{MultinomialNb, NaiveBayes};
+use linfa_bayes::MultinomialNb;
 use ndarray::{Array1, Array2};
 use serde::{Deserialize, Serialize};
 
@@ -224,12 +224,12 @@ impl StubbornClassifier {
         self.models.keys().copied()
     }
 
-    /// P(real target | features) under the category's classifier; `None` without one.
-    pub fn probability(&self, category: Category, x: &CandidateFeatures) -> Option<f64> {
+    /// Whether the category's classifier calls the candidate a real target, i.e. its
+    /// posterior P(real | features) > 0.5 (the more probable of two labels); `None` without one.
+    pub fn accepts(&self, category: Category, x: &CandidateFeatures) -> Option<bool> {
         let model = self.models.get(&category)?;
         let row = Array2::from_shape_vec((1, 5), x.0.to_vec()).ok()?;
-        let (p, classes) = model.predict_proba(row.view());
-        Some(classes.iter().position(|&&c| c).map_or(0.0, |k| p[[0, k]]))
+        Some(model.predict(&row)[0])
     }
 }
 
@@ -264,20 +264,10 @@ mod tests {
             samples: (0..6).map(|k| sample(k % 2 == 0, k as f64)).collect(),
         };
         let nb = StubbornClassifier::fit(&file).unwrap();
-        assert!(
-            nb.probability(Category::Bed, &sample(true, 3.0).features)
-                .unwrap()
-                > 0.5
-        );
-        assert!(
-            nb.probability(Category::Bed, &sample(false, 0.0).features)
-                .unwrap()
-                < 0.5
-        );
-        assert_eq!(
-            nb.probability(Category::Chair, &sample(true, 0.0).features),
-            None
-        );
+        let accepts = |c: Category, label: bool, k: f64| nb.accepts(c, &sample(label, k).features);
+        assert_eq!(accepts(Category::Bed, true, 3.0), Some(true));
+        assert_eq!(accepts(Category::Bed, false, 0.0), Some(false));
+        assert_eq!(accepts(Category::Chair, true, 0.0), None);
     }
 
     #[test]
