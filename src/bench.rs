@@ -195,3 +195,195 @@ pub fn run(threads: Option<usize>, steps: u32) -> Result<()> {
     let _ = std::fs::remove_dir_all(&out);
     Ok(())
 }
+
+/// What `ferret bench maps` accumulates while the world steps.
+#[derive(Default, Debug, Clone)]
+struct MapStats {
+    /// Start of the current step's Map phase.
+    started: Option<Instant>,
+    /// Wall time spent in Map + Decide + Plan.
+    phase_seconds: f64,
+    /// Of which Map and Decide.
+    buckets: [f64; 2],
+    /// The last phase mark of this step.
+    last: Option<Instant>,
+    /// Agent-steps that went through those phases.
+    agent_steps: u64,
+    /// Largest map memory of an agent at its episode's end (bytes), with its explored area (m²).
+    peak_bytes: usize,
+    peak_explored_m2: f64,
+    /// Largest explored area (m²) and the memory at it.
+    widest_m2: f64,
+    widest_bytes: usize,
+}
+
+/// Shared handle to the stats, a resource of the benchmark's world.
+#[derive(bevy_ecs::prelude::Resource, Clone, Default)]
+struct MapClock(std::sync::Arc<std::sync::Mutex<MapStats>>);
+
+fn map_phase_start(clock: bevy_ecs::prelude::Res<MapClock>) {
+    if let Ok(mut s) = clock.0.lock() {
+        s.started = Some(Instant::now());
+        s.last = s.started;
+    }
+}
+
+/// Adds the time since the last mark to bucket `B` (0 Map, 1 Decide).
+fn map_phase_mark<const B: usize>(clock: bevy_ecs::prelude::Res<MapClock>) {
+    if let Ok(mut s) = clock.0.lock()
+        && let Some(t) = s.last
+    {
+        let now = Instant::now();
+        s.buckets[B] += (now - t).as_secs_f64();
+        s.last = Some(now);
+    }
+}
+
+fn map_phase_end(
+    clock: bevy_ecs::prelude::Res<MapClock>,
+    live: bevy_ecs::prelude::Query<
+        (),
+        (
+            bevy_ecs::prelude::With<ferret_components::maps::ObstacleMap>,
+            bevy_ecs::prelude::Without<ferret_components::episode::EpisodeEnded>,
+        ),
+    >,
+) {
+    if let Ok(mut s) = clock.0.lock()
+        && let Some(t) = s.started.take()
+    {
+        s.phase_seconds += t.elapsed().as_secs_f64();
+        s.agent_steps += live.iter().count() as u64;
+    }
+}
+
+/// Map memory of each agent whose episode just ended: every layer's tiles plus the planner field.
+#[allow(clippy::type_complexity)]
+fn record_map_memory(
+    clock: bevy_ecs::prelude::Res<MapClock>,
+    ended: bevy_ecs::prelude::Query<
+        (
+            &ferret_components::maps::ObstacleMap,
+            &ferret_components::maps::ExploredMap,
+            Option<&ferret_components::maps::SemanticMaps>,
+            Option<&ferret_components::planning::CollisionMap>,
+            Option<&ferret_components::planning::PessimisticCollisionMap>,
+            Option<&ferret_components::planning::VisitedMap>,
+            Option<&ferret_components::planning::PlannerState>,
+            Option<&ferret_components::stubborn::StubbornEvidence>,
+        ),
+        bevy_ecs::prelude::Added<ferret_components::episode::EpisodeEnded>,
+    >,
+) {
+    let Ok(mut s) = clock.0.lock() else { return };
+    for (obstacle, explored, semantic, collision, pessimistic, visited, planner, evidence) in &ended
+    {
+        let mut bytes = obstacle.0.memory_bytes() + explored.0.memory_bytes();
+        bytes += semantic.map_or(0, |m| m.layers.iter().map(|l| l.memory_bytes()).sum());
+        bytes += collision.map_or(0, |c| c.0.memory_bytes());
+        bytes += pessimistic.map_or(0, |c| c.0.memory_bytes());
+        bytes += visited.map_or(0, |v| v.area.memory_bytes() + v.line.memory_bytes());
+        bytes += planner.map_or(0, |p| p.field.capacity() * 4);
+        bytes += evidence.map_or(0, |e| e.goal.memory_bytes() + e.conflict.memory_bytes());
+        let mut cells = 0usize;
+        if let Some((r0, r1, c0, c1)) = explored.bounds() {
+            explored
+                .0
+                .for_each_in(r0, r1 + 1, c0, c1 + 1, |_, v| cells += v as usize);
+        }
+        let m2 = cells as f64 * 0.05 * 0.05;
+        if bytes > s.peak_bytes {
+            s.peak_bytes = bytes;
+            s.peak_explored_m2 = m2;
+        }
+        if m2 > s.widest_m2 {
+            s.widest_m2 = m2;
+            s.widest_bytes = bytes;
+        }
+    }
+}
+
+/// `ferret bench maps`: wall time of the Map, Decide and Plan phases (mapping, frontiers,
+/// object tracking, collision/visited marks, the strategy's decision and the local planner)
+/// per agent-step, for `fbe` and `stubborn` on the default suite's episodes, and the map
+/// memory agents end with.
+pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
+    use crate::episodes::PreparedSuite;
+    use crate::runner::{RunOptions, init_thread_pools, run_prepared};
+    use crate::suite::{StrategySpec, Suite};
+    use bevy_ecs::schedule::IntoScheduleConfigs;
+    use ferret_systems::{Step, StepSet};
+    init_thread_pools(threads);
+    let out = std::env::temp_dir().join(format!("ferret-bench-maps-{}", std::process::id()));
+    let suite = Suite::load("default")?;
+    let prepared = crate::episodes::prepare(&suite);
+    let threads = rayon::current_num_threads();
+    println!("ms per agent-step, wall time on {threads} threads (core time = wall × threads)");
+    println!(
+        "strategy  episodes  agent-steps  map  decide  plan  total  total×threads  peak map MB (explored m²)  widest explored m² (MB)"
+    );
+    for strategy in ["fbe", "stubborn"] {
+        let mut suite = suite.clone();
+        suite.strategies = vec![StrategySpec {
+            name: strategy.into(),
+            label: None,
+            params: ron::Value::Unit,
+        }];
+        let run_set = PreparedSuite {
+            library: prepared.library.clone(),
+            episodes: prepared.episodes.iter().take(episodes).cloned().collect(),
+            problems: Vec::new(),
+        };
+        let _ = std::fs::remove_dir_all(&out);
+        let clock = MapClock::default();
+        let handle = clock.clone();
+        let options = RunOptions {
+            progress: false,
+            ..Default::default()
+        };
+        run_prepared(&suite, run_set, &out, &options, move |app| {
+            app.insert_resource(handle);
+            app.add_systems(
+                Step,
+                (
+                    map_phase_start
+                        .after(StepSet::Perceive)
+                        .before(StepSet::Map),
+                    map_phase_mark::<0>
+                        .after(StepSet::Map)
+                        .before(StepSet::Decide),
+                    map_phase_mark::<1>
+                        .after(StepSet::Decide)
+                        .before(StepSet::Plan),
+                    map_phase_end.after(StepSet::Plan).before(StepSet::Act),
+                    record_map_memory
+                        .in_set(StepSet::Measure)
+                        .after(ferret_systems::measure::end_episodes),
+                ),
+            );
+        })?;
+        let s = clock
+            .0
+            .lock()
+            .map_err(|_| anyhow::anyhow!("stats"))?
+            .clone();
+        let ms = |secs: f64| 1e3 * secs / s.agent_steps.max(1) as f64;
+        let per = ms(s.phase_seconds);
+        println!(
+            "{strategy:<9} {:>8}  {:>11}  {:.3}  {:.3}  {:.3}  {:.3}  {:>8.3}  {:>6.2} ({:.0})  {:.0} ({:.2})",
+            episodes.min(prepared.episodes.len()),
+            s.agent_steps,
+            ms(s.buckets[0]),
+            ms(s.buckets[1]),
+            ms(s.phase_seconds - s.buckets[0] - s.buckets[1]),
+            per,
+            per * threads as f64,
+            s.peak_bytes as f64 / 1e6,
+            s.peak_explored_m2,
+            s.widest_m2,
+            s.widest_bytes as f64 / 1e6
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+    Ok(())
+}

@@ -177,6 +177,16 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 100)]
         steps: u32,
     },
+    /// Milliseconds per agent-step of the mapping, frontier, decision and planning phases of
+    /// `fbe` and `stubborn`, and the map memory their agents end with.
+    Maps {
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Episodes of the default suite to run.
+        #[arg(long, default_value_t = 60)]
+        episodes: usize,
+    },
 }
 
 /// Installs the log subscriber: warnings by default, `RUST_LOG` overrides.
@@ -222,6 +232,9 @@ pub fn run(cli: Cli) -> Result<()> {
             crate::bench::scenes(houses, threads)
         }
         Command::Bench(BenchCommand::Run { threads, steps }) => crate::bench::run(threads, steps),
+        Command::Bench(BenchCommand::Maps { threads, episodes }) => {
+            crate::bench::maps(threads, episodes)
+        }
         Command::Train(TrainCommand::Stubborn {
             suite,
             out,

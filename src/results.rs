@@ -252,9 +252,22 @@ pub fn summarise(results: &[EpisodeResult], seed: u64) -> BTreeMap<String, Strat
 
 /// The table printed at the end of a run.
 pub fn format_table(summaries: &BTreeMap<String, StrategySummary>) -> String {
+    let w = summaries
+        .keys()
+        .map(|l| l.len() + 1)
+        .max()
+        .unwrap_or(0)
+        .max(18);
     let mut s = format!(
-        "{:<18} {:>8}  {:<22} {:<22} {:<22} {:<20}\n",
-        "strategy", "episodes", "SR [95% CI]", "SPL [95% CI]", "SoftSPL [95% CI]", "DTG m [95% CI]"
+        "{:<w$} {:>8}  {:<22} {:<22} {:<22} {:<20} {:>8} {:>8}\n",
+        "strategy",
+        "episodes",
+        "SR [95% CI]",
+        "SPL [95% CI]",
+        "SoftSPL [95% CI]",
+        "DTG m [95% CI]",
+        "GT-expl",
+        "plateau"
     );
     let cell = |e: &Estimate, scale: f64| {
         format!(
@@ -266,17 +279,19 @@ pub fn format_table(summaries: &BTreeMap<String, StrategySummary>) -> String {
     };
     for (label, m) in summaries {
         s.push_str(&format!(
-            "{:<18} {:>8}  {:<22} {:<22} {:<22} {:<20}\n",
+            "{:<w$} {:>8}  {:<22} {:<22} {:<22} {:<20} {:>8.1} {:>8.1}\n",
             label,
             m.episodes,
             cell(&m.sr, 100.0),
             cell(&m.spl, 100.0),
             cell(&m.soft_spl, 100.0),
             format!("{:.2} [{:.2}, {:.2}]", m.dtg.mean, m.dtg.lo, m.dtg.hi),
+            100.0 * m.gt_explored,
+            100.0 * m.plateau,
         ));
         if m.failed_run > 0 {
             s.push_str(&format!(
-                "{:<18} {} episodes failed to run (not in the means)\n",
+                "{:<w$} {} episodes failed to run (not in the means)\n",
                 "", m.failed_run
             ));
         }
@@ -294,7 +309,7 @@ pub fn format_table(summaries: &BTreeMap<String, StrategySummary>) -> String {
         } else {
             modes.join(", ")
         };
-        s.push_str(&format!("\n  {label:<16} {list}"));
+        s.push_str(&format!("\n  {label:<0$} {list}", w - 2));
     }
     s.push('\n');
     s

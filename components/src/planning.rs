@@ -149,6 +149,8 @@ pub struct PlannerState {
     pub dirty: bool,
     /// Field computations so far.
     pub replans: u32,
+    /// The field's steepest-descent path from where the agent was when it was computed.
+    pub path: Vec<Cell>,
     /// Planning steps left on the optimistic layer (`CollisionRule::TwoMaps`).
     pub optimistic_left: u32,
     /// Whether the field is on the optimistic layer.

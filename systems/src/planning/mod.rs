@@ -233,6 +233,55 @@ fn march_field(
     state.field_optimistic = optimistic;
     state.field_goal_version = goal.version;
     state.dirty = false;
+    trace_path(window, &state.field, agent, &mut state.path);
+}
+
+/// The steepest-descent path of `field` from `from` (8-connected), into `path`.
+fn trace_path(window: GridWindow, field: &[f32], from: Cell, path: &mut Vec<Cell>) {
+    path.clear();
+    let Some(mut k) = window.index(from) else {
+        return;
+    };
+    if !field[k].is_finite() {
+        return;
+    }
+    let mut at = from;
+    path.push(at);
+    while field[k] >= 1.0 && path.len() < window.area() {
+        let mut best = (field[k], at, k);
+        for dr in -1..=1 {
+            for dc in -1..=1 {
+                let q = Cell::new(at.r + dr, at.c + dc);
+                if let Some(j) = window.index(q)
+                    && field[j] < best.0
+                {
+                    best = (field[j], q, j);
+                }
+            }
+        }
+        if best.2 == k {
+            break;
+        }
+        (at, k) = (best.1, best.2);
+        path.push(at);
+    }
+}
+
+/// Whether an obstacle (dilated by disk(k)) now covers a cell of the path beyond the 3 × 3
+/// cells at its start (those are always free to the planner).
+fn path_blocked(path: &[Cell], obstacle: &TiledGrid<bool>, k: i32) -> bool {
+    let Some(&start) = path.first() else {
+        return true;
+    };
+    path.iter()
+        .skip_while(|c| (c.r - start.r).abs() <= 1 && (c.c - start.c).abs() <= 1)
+        .any(|c| {
+            (-k..=k).any(|dr| {
+                (-k..=k).any(|dc| {
+                    dr * dr + dc * dc <= k * k && obstacle.get(Cell::new(c.r + dr, c.c + dc))
+                })
+            })
+        })
 }
 
 /// Marks `width` × `length` cells starting `buffer` cells ahead of the agent, centred
@@ -457,11 +506,14 @@ pub fn plan_step(
         state.window_origin = (window.r0, window.c0);
         state.dirty = true;
     }
-    // Only obstacles change what is traversable (collisions set `dirty` where they are marked).
-    if changes.obstacle_cells > 0 {
-        if window.overlaps(changes.obstacle_bounds) {
-            state.dirty = true;
-        }
+    // Obstacles are only ever added, so while the path the field gives is still free it is
+    // still the shortest: march again only when a new obstacle blocks it (collisions set
+    // `dirty` where they are marked).
+    if changes.obstacle_cells > 0
+        && window.overlaps(changes.obstacle_bounds)
+        && path_blocked(&state.path, maps.obstacle, config.obstacle_disk)
+    {
+        state.dirty = true;
     }
     if state.optimistic_left > 0 {
         state.optimistic_left -= 1;

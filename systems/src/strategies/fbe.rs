@@ -91,6 +91,9 @@ impl Plugin for FbePlugin {
     }
 }
 
+/// A chosen frontier is kept while some frontier waypoint lies within this many cells of it.
+const STILL_THERE_CELLS: i32 = 10;
+
 /// Sets the planner's goal: the mapped target if any, else the nearest reachable frontier.
 #[allow(clippy::type_complexity)]
 pub fn decide_fbe(
@@ -143,8 +146,14 @@ pub fn decide_fbe(
                 return;
             }
             let current = goal.cells.first().copied();
-            let still_there =
-                current.is_some_and(|c| frontiers.clusters.iter().any(|f| f.waypoint == c));
+            // Frontiers are re-extracted whenever the map grows and their waypoints shift by a
+            // few cells; the chosen one is still there while a waypoint stays within 0.5 m.
+            let still_there = current.is_some_and(|c| {
+                frontiers.clusters.iter().any(|f| {
+                    let (dr, dc) = (f.waypoint.r - c.r, f.waypoint.c - c.c);
+                    dr * dr + dc * dc <= STILL_THERE_CELLS * STILL_THERE_CELLS
+                })
+            });
             let due = odometry.steps >= fbe.chosen_at + fbe.reselect_every;
             if current.is_some() && still_there && !due && !state.at_goal && !state.unreachable {
                 return;
