@@ -199,13 +199,9 @@ pub fn run(threads: Option<usize>, steps: u32) -> Result<()> {
 /// What `ferret bench maps` accumulates while the world steps.
 #[derive(Default, Debug, Clone)]
 struct MapStats {
-    /// Start of the current step's Map phase.
-    started: Option<Instant>,
-    /// Wall time spent in Map + Decide + Plan.
-    phase_seconds: f64,
-    /// Of which Map and Decide.
-    buckets: [f64; 2],
-    /// The last phase mark of this step.
+    /// Wall time spent in Map, Decide and Plan.
+    buckets: [f64; 3],
+    /// The last phase mark of this step (`None` outside the timed phases).
     last: Option<Instant>,
     /// Agent-steps that went through those phases.
     agent_steps: u64,
@@ -223,12 +219,11 @@ struct MapClock(std::sync::Arc<std::sync::Mutex<MapStats>>);
 
 fn map_phase_start(clock: bevy_ecs::prelude::Res<MapClock>) {
     if let Ok(mut s) = clock.0.lock() {
-        s.started = Some(Instant::now());
-        s.last = s.started;
+        s.last = Some(Instant::now());
     }
 }
 
-/// Adds the time since the last mark to bucket `B` (0 Map, 1 Decide).
+/// Adds the time since the last mark to bucket `B` (0 Map, 1 Decide; Plan closes the step).
 fn map_phase_mark<const B: usize>(clock: bevy_ecs::prelude::Res<MapClock>) {
     if let Ok(mut s) = clock.0.lock()
         && let Some(t) = s.last
@@ -250,9 +245,9 @@ fn map_phase_end(
     >,
 ) {
     if let Ok(mut s) = clock.0.lock()
-        && let Some(t) = s.started.take()
+        && let Some(t) = s.last.take()
     {
-        s.phase_seconds += t.elapsed().as_secs_f64();
+        s.buckets[2] += t.elapsed().as_secs_f64();
         s.agent_steps += live.iter().count() as u64;
     }
 }
@@ -368,14 +363,14 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
             .map_err(|_| anyhow::anyhow!("stats"))?
             .clone();
         let ms = |secs: f64| 1e3 * secs / s.agent_steps.max(1) as f64;
-        let per = ms(s.phase_seconds);
+        let per = ms(s.buckets.iter().sum());
         println!(
             "{strategy:<9} {:>8}  {:>11}  {:.3}  {:.3}  {:.3}  {:.3}  {:>8.3}  {:>6.2} ({:.0})  {:.0} ({:.2})",
             episodes.min(prepared.episodes.len()),
             s.agent_steps,
             ms(s.buckets[0]),
             ms(s.buckets[1]),
-            ms(s.phase_seconds - s.buckets[0] - s.buckets[1]),
+            ms(s.buckets[2]),
             per,
             per * threads as f64,
             s.peak_bytes as f64 / 1e6,

@@ -271,22 +271,25 @@ fn oracle_and_random_on_the_default_suite_bound_the_chain() {
     );
 }
 
-#[test]
-fn fbe_explores_its_own_map_and_stops_at_a_ground_truth_detection() {
+/// Runs `strategy` with the `ground_truth` detector on three sofa/bed episodes of the
+/// two-room flat; returns the folder (kept alive), the suite and the results.
+fn two_room_ground_truth(strategy: &str) -> (tempfile::TempDir, Suite, Vec<EpisodeResult>) {
     ferret::runner::init_thread_pools(None);
     let dir = tempfile::tempdir().unwrap();
-    let suite_text = r#"(
-  name: "fbe_check",
+    let suite_text = format!(
+        r#"(
+  name: "{strategy}_check",
   seed: 3,
   scenes: HandMade(["two_room_apartment"]),
   episodes_per_scene: 3,
   categories: [sofa, bed],
-  strategies: [(name: "fbe", params: (detector: "ground_truth"))],
+  strategies: [(name: "{strategy}", params: (detector: "ground_truth"))],
   task: (step_limit: 300),
   sensor: "fast",
   max_live_episodes: 3,
-)"#;
-    let path = dir.path().join("fbe.ron");
+)"#
+    );
+    let path = dir.path().join(format!("{strategy}.ron"));
     std::fs::write(&path, suite_text).unwrap();
     let suite = Suite::load(path.to_str().unwrap()).unwrap();
     run_suite(
@@ -302,6 +305,12 @@ fn fbe_explores_its_own_map_and_stops_at_a_ground_truth_detection() {
     for r in &rs {
         assert!(r.stop_called && r.distance_to_object < 1.0, "{r:?}");
     }
+    (dir, suite, rs)
+}
+
+#[test]
+fn fbe_explores_its_own_map_and_stops_at_a_ground_truth_detection() {
+    let (_dir, _, rs) = two_room_ground_truth("fbe");
     assert!(
         rs.iter().filter(|r| r.success == 1.0).count() >= 2,
         "{rs:?}"
@@ -373,35 +382,8 @@ fn fbe_agents_hold_object_beliefs_built_from_their_detections() {
 
 #[test]
 fn stubborn_stops_at_true_objects_and_training_writes_a_model_that_loads() {
-    ferret::runner::init_thread_pools(None);
-    let dir = tempfile::tempdir().unwrap();
-    let suite_text = r#"(
-  name: "stubborn_check",
-  seed: 3,
-  scenes: HandMade(["two_room_apartment"]),
-  episodes_per_scene: 3,
-  categories: [sofa, bed],
-  strategies: [(name: "stubborn", params: (detector: "ground_truth"))],
-  task: (step_limit: 300),
-  sensor: "fast",
-  max_live_episodes: 3,
-)"#;
-    let path = dir.path().join("stubborn.ron");
-    std::fs::write(&path, suite_text).unwrap();
-    let suite = Suite::load(path.to_str().unwrap()).unwrap();
     // With the embedded classifier and exact detections, every episode STOPs at its target.
-    run_suite(
-        &suite,
-        &dir.path().join("out"),
-        &RunOptions::default(),
-        |_| {},
-    )
-    .unwrap();
-    let rs = results(&dir.path().join("out/episodes.jsonl"));
-    assert_eq!(rs.len(), 3);
-    for r in &rs {
-        assert!(r.stop_called && r.distance_to_object < 1.0, "{r:?}");
-    }
+    let (dir, suite, _) = two_room_ground_truth("stubborn");
     // Training on the same suite records labelled candidates and writes a file that fits.
     let model = dir.path().join("models/nb.ron");
     let report = ferret::train::train_stubborn(&suite, &model, None).unwrap();

@@ -191,6 +191,8 @@ pub struct StubbornModelFile {
 
 /// The trained file shipped inside the binary.
 pub const EMBEDDED_STUBBORN_MODEL: &str = include_str!("../../config/models/stubborn_nb.ron");
+/// Where that file lives in the repository (for messages).
+pub const EMBEDDED_STUBBORN_MODEL_PATH: &str = "config/models/stubborn_nb.ron";
 
 /// Fitted classifiers, one per target category with samples.
 #[derive(Debug, Clone)]

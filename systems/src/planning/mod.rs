@@ -273,14 +273,13 @@ fn path_blocked(path: &[Cell], obstacle: &TiledGrid<bool>, k: i32) -> bool {
     let Some(&start) = path.first() else {
         return true;
     };
+    let stamp = disk(k);
     path.iter()
         .skip_while(|c| (c.r - start.r).abs() <= 1 && (c.c - start.c).abs() <= 1)
         .any(|c| {
-            (-k..=k).any(|dr| {
-                (-k..=k).any(|dc| {
-                    dr * dr + dc * dc <= k * k && obstacle.get(Cell::new(c.r + dr, c.c + dc))
-                })
-            })
+            stamp
+                .iter()
+                .any(|&(dr, dc)| obstacle.get(Cell::new(c.r + dr, c.c + dc)))
         })
 }
 
@@ -700,7 +699,7 @@ mod tests {
             for e in [semexp, stubborn] {
                 world.entity_mut(e).insert(Odometry {
                     steps: stuck,
-                    ..blocked.clone()
+                    ..blocked
                 });
             }
             schedule.run(&mut world);
@@ -825,6 +824,75 @@ mod tests {
         assert!(!away[i], "nothing near the agent: visited stays as mapped");
         let near = traversable(window, &maps, true, &hemmed, Cell::new(22, 30));
         assert!(near[i], "hemmed in: the visited path is free");
+    }
+
+    #[test]
+    fn the_field_is_marched_again_only_when_a_new_obstacle_blocks_its_path() {
+        let frame = GridFrame::centred_on(Vec3::ZERO, 480);
+        let agent = frame.cell_of(Vec3::ZERO);
+        let pose = AgentPose {
+            position: Vec3::new(frame.centre_xz(agent).x, 0.0, frame.centre_xz(agent).y),
+            yaw: 0.0,
+        };
+        // A goal 60 cells straight ahead (−rows).
+        let goal = NavGoal {
+            cells: vec![Cell::new(agent.r - 60, agent.c)],
+            stop_at_goal: false,
+            version: 1,
+        };
+        let config = PlannerConfig::default();
+        let (collision, visited) = (TiledGrid::new(), TiledGrid::new());
+        let mut obstacle = TiledGrid::new();
+        let mut state = PlannerState::default();
+        let step = |obstacle: &TiledGrid<bool>, changed: Option<Cell>, state: &mut PlannerState| {
+            let mut changes = MapChanges::default();
+            if let Some(c) = changed {
+                changes.add_obstacle(c);
+            }
+            let maps = PlanMaps {
+                obstacle,
+                collision: &collision,
+                pessimistic: None,
+                visited: &visited,
+                trajectory: &visited,
+            };
+            plan_step(
+                &frame,
+                &pose,
+                &maps,
+                &changes,
+                &config,
+                &goal,
+                &Odometry::default(),
+                state,
+            )
+        };
+        assert_eq!(step(&obstacle, None, &mut state), Action::MoveForward);
+        assert_eq!(state.replans, 1);
+        assert!(state.path.len() > 40, "the path runs towards the goal");
+        // An obstacle 30 cells to the side changes nothing the path crosses.
+        let aside = Cell::new(agent.r - 30, agent.c + 30);
+        obstacle.set(aside, true);
+        step(&obstacle, Some(aside), &mut state);
+        assert_eq!(state.replans, 1, "off the path: the cached field stays");
+        // One on the path forces a new march.
+        let across = Cell::new(agent.r - 30, agent.c);
+        obstacle.set(across, true);
+        step(&obstacle, Some(across), &mut state);
+        assert_eq!(state.replans, 2, "on the path: marched again");
+        assert!(state.path.iter().all(|c| *c != across));
+    }
+
+    #[test]
+    fn line_cells_are_a_connected_bresenham_line() {
+        let (a, b) = (Cell::new(0, 0), Cell::new(3, 7));
+        let line: Vec<Cell> = line_cells(a, b).collect();
+        assert_eq!((line[0], *line.last().unwrap(), line.len()), (a, b, 8));
+        assert!(
+            line.windows(2)
+                .all(|w| (w[1].r - w[0].r).abs() <= 1 && w[1].c - w[0].c == 1)
+        );
+        assert_eq!(line_cells(a, a).collect::<Vec<_>>(), vec![a]);
     }
 
     #[test]

@@ -24,8 +24,8 @@ use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::{DepthFrame, SemanticFrame, SuiteCamera};
 use ferret_components::strategy::{StrategyRegistry, parse_params};
 use ferret_components::stubborn::{
-    BlockEvidence, EMBEDDED_STUBBORN_MODEL, StubbornClassifier, StubbornEvidence,
-    StubbornModelFile, StubbornSample, block_of, compatible, goal_threshold,
+    BlockEvidence, EMBEDDED_STUBBORN_MODEL, EMBEDDED_STUBBORN_MODEL_PATH, StubbornClassifier,
+    StubbornEvidence, StubbornModelFile, StubbornSample, block_of, compatible, goal_threshold,
 };
 use ferret_scenes::model::polygon_contains;
 use serde::Deserialize;
@@ -94,9 +94,6 @@ pub struct Stubborn {
     /// The corner goal could not be planned to: switch at the next global step.
     #[serde(skip)]
     pub hard_goal: bool,
-    /// The cell the corner goal is relative to (the agent at the last global step).
-    #[serde(skip)]
-    pub window_centre: Option<Cell>,
     /// Step of the last global decision.
     #[serde(skip)]
     pub global_at: u32,
@@ -126,7 +123,6 @@ impl Default for Stubborn {
             magnify_beyond_cells: 100.0,
             corner: 0,
             hard_goal: false,
-            window_centre: None,
             global_at: 0,
             candidate: Vec::new(),
             stopping: false,
@@ -205,7 +201,7 @@ impl Plugin for StubbornPlugin {
                             stubborn
                                 .model
                                 .as_deref()
-                                .unwrap_or("config/models/stubborn_nb.ron")
+                                .unwrap_or(EMBEDDED_STUBBORN_MODEL_PATH)
                         ));
                     }
                     agent.insert(StubbornIdentifier(classifier));
@@ -265,7 +261,7 @@ pub fn load_classifier(path: Option<&str>) -> Result<Arc<StubbornClassifier>, St
     };
     match path {
         None => EMBEDDED
-            .get_or_init(|| fit("config/models/stubborn_nb.ron", EMBEDDED_STUBBORN_MODEL))
+            .get_or_init(|| fit(EMBEDDED_STUBBORN_MODEL_PATH, EMBEDDED_STUBBORN_MODEL))
             .clone(),
         Some(p) => {
             let text = std::fs::read_to_string(p).map_err(|e| format!("model {p}: {e}"))?;
@@ -322,10 +318,14 @@ pub fn accumulate_stubborn_evidence(
                     evidence.conflict.set(cell, conflict_max);
                 }
             }
-            // Blocks observed this frame: those with explored-band points (sorted by cell).
+            // Blocks observed this frame: those with explored-band points. The counts are sorted
+            // by cell, so runs of one block are pushed once.
+            let mut last = None;
             for &(cell, _, explored) in &scratch.counts {
-                if explored > 0 {
-                    evidence.frame_blocks.push((block_of(cell), 0.0));
+                let block = block_of(cell);
+                if explored > 0 && last != Some(block) {
+                    evidence.frame_blocks.push((block, 0.0));
+                    last = Some(block);
                 }
             }
             evidence
@@ -470,15 +470,16 @@ pub fn decide_stubborn(
                 stubborn.hard_goal = true;
             }
             let due = step >= stubborn.global_at + stubborn.global_every;
-            if stubborn.window_centre.is_none() || due || !exploring || state.at_goal {
-                if due && stubborn.hard_goal {
-                    stubborn.corner = (stubborn.corner + 1) % 4;
-                    stubborn.hard_goal = false;
-                }
-                if due || stubborn.window_centre.is_none() {
+            // The window is centred on the agent at each global step, when the corner is reached
+            // and when exploration resumes.
+            if due || !exploring || state.at_goal {
+                if due {
+                    if stubborn.hard_goal {
+                        stubborn.corner = (stubborn.corner + 1) % 4;
+                        stubborn.hard_goal = false;
+                    }
                     stubborn.global_at = step;
                 }
-                stubborn.window_centre = Some(agent);
                 goal.set(vec![corner_cell(agent, stubborn.corner)], false);
                 // Only failures to plan to this corner count against it.
                 state.pessimistic_failed = false;
