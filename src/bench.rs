@@ -211,6 +211,8 @@ struct MapStats {
     /// Largest explored area (m²) and the memory at it.
     widest_m2: f64,
     widest_bytes: usize,
+    /// Local-planner fields marched, summed over ended episodes.
+    marches: u64,
 }
 
 /// Shared handle to the stats, a resource of the benchmark's world.
@@ -279,6 +281,7 @@ fn record_map_memory(
         bytes += pessimistic.map_or(0, |c| c.0.memory_bytes());
         bytes += visited.map_or(0, |v| v.area.memory_bytes() + v.line.memory_bytes());
         bytes += planner.map_or(0, |p| p.field.capacity() * 4);
+        s.marches += planner.map_or(0, |p| p.replans as u64);
         bytes += evidence.map_or(0, |e| e.goal.memory_bytes() + e.conflict.memory_bytes());
         let mut cells = 0usize;
         if let Some((r0, r1, c0, c1)) = explored.bounds() {
@@ -315,7 +318,7 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
     let threads = rayon::current_num_threads();
     println!("ms per agent-step, wall time on {threads} threads (core time = wall × threads)");
     println!(
-        "strategy  episodes  agent-steps  map  decide  plan  total  total×threads  peak map MB (explored m²)  widest explored m² (MB)"
+        "strategy  episodes  agent-steps  map  decide  plan  total  total×threads  peak map MB (explored m²)  widest explored m² (MB)  marches/100 steps"
     );
     for strategy in ["fbe", "stubborn"] {
         let mut suite = suite.clone();
@@ -365,7 +368,7 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
         let ms = |secs: f64| 1e3 * secs / s.agent_steps.max(1) as f64;
         let per = ms(s.buckets.iter().sum());
         println!(
-            "{strategy:<9} {:>8}  {:>11}  {:.3}  {:.3}  {:.3}  {:.3}  {:>8.3}  {:>6.2} ({:.0})  {:.0} ({:.2})",
+            "{strategy:<9} {:>8}  {:>11}  {:.3}  {:.3}  {:.3}  {:.3}  {:>8.3}  {:>6.2} ({:.0})  {:.0} ({:.2})  {:.1}",
             episodes.min(prepared.episodes.len()),
             s.agent_steps,
             ms(s.buckets[0]),
@@ -376,7 +379,8 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
             s.peak_bytes as f64 / 1e6,
             s.peak_explored_m2,
             s.widest_m2,
-            s.widest_bytes as f64 / 1e6
+            s.widest_bytes as f64 / 1e6,
+            100.0 * s.marches as f64 / s.agent_steps.max(1) as f64
         );
     }
     let _ = std::fs::remove_dir_all(&out);

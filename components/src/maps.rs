@@ -177,7 +177,7 @@ impl MapChanges {
 }
 
 /// One frontier cluster (METHODS.md §1.4).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct FrontierCluster {
     /// Frontier cells in the cluster.
     pub cells: u32,
@@ -187,14 +187,19 @@ pub struct FrontierCluster {
     pub waypoint: Cell,
     /// The arc-length midpoint: the cell halfway along the cluster between its two ends.
     pub midpoint: Cell,
+    /// Its cells, row-major.
+    pub members: Vec<Cell>,
 }
 
-/// The agent's current frontier clusters, largest first.
-#[derive(Component, Clone, Debug, Default, PartialEq)]
+/// The agent's current frontier clusters, largest first, and the frontier cells they come
+/// from (kept so that a change re-derives only the clusters near it).
+#[derive(Component, Clone, Default)]
 pub struct Frontiers {
-    /// Clusters.
+    /// Clusters of at least `FrontierConfig::min_cells` cells.
     pub clusters: Vec<FrontierCluster>,
-    /// Times the clusters were recomputed (they are only when the maps changed).
+    /// Every frontier cell, clustered or not.
+    pub layer: TiledGrid<bool>,
+    /// Times the clusters were updated (they are only when the maps changed).
     pub recomputed: u32,
 }
 

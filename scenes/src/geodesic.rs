@@ -1,7 +1,7 @@
 //! Geodesic distance fields on the navigability grid: multi-source fast marching with
 //! second-order upwind differences where two upwind cells are known (TASK.md §2.3).
 
-use std::cmp::Ordering;
+use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 use glam::{Vec2, Vec3};
@@ -17,27 +17,22 @@ pub struct DistanceField {
     pub nearest_source: Vec<u32>,
 }
 
-/// A heap entry of the marching front: (distance, cell index).
-#[derive(PartialEq)]
-struct Entry(f32, usize);
-
-impl Eq for Entry {}
-
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
+/// A min-heap key of the marching front: the distance's bits (non-negative floats order as
+/// their bits) above the cell index, so equal distances pop in cell order, deterministically.
+fn key(t: f32, k: usize) -> Reverse<u64> {
+    Reverse(((t.to_bits() as u64) << 32) | k as u64)
 }
 
-impl Ord for Entry {
-    fn cmp(&self, other: &Self) -> Ordering {
-        // Min-heap on distance; equal distances by cell index so the order is deterministic.
-        other.0.total_cmp(&self.0).then(other.1.cmp(&self.1))
-    }
+/// The distance and cell of a heap key.
+fn unkey(Reverse(x): Reverse<u64>) -> (f32, usize) {
+    (f32::from_bits((x >> 32) as u32), (x & 0xffff_ffff) as usize)
 }
 
-/// Root of `a T² + b T + c − 1 = 0` (the larger one), if real.
-fn solve(terms: &[(f64, f64, f64)]) -> Option<f64> {
+/// `(a, b, c)` of one axis's squared difference quotient, `a T² + b T + c`.
+type Term = (f64, f64, f64);
+
+/// Root of `a T² + b T + c − 1 = 0` (the larger one) for the sum of `terms`, if real.
+fn solve(terms: &[Term]) -> Option<f64> {
     let (a, b, c) = terms
         .iter()
         .fold((0.0, 0.0, -1.0), |s, t| (s.0 + t.0, s.1 + t.1, s.2 + t.2));
@@ -55,9 +50,10 @@ fn update(width: usize, depth: usize, h: f32, values: &[f32], known: &[bool], k:
         let m = (z * w + x) as usize;
         (inside && known[m]).then(|| values[m] as f64)
     };
-    // Per axis, the upwind side with the smaller value: (a, b, c) of its squared difference
+    // Per axis, the upwind side with the smaller value: the term of its squared difference
     // quotient and its anchor value; second order when two upwind cells are known.
-    let mut axes: Vec<((f64, f64, f64), f64)> = Vec::with_capacity(2);
+    let mut axes = [((0.0, 0.0, 0.0), f64::INFINITY); 2];
+    let mut n = 0;
     for (di, dj) in [(1i64, 0i64), (0, 1)] {
         let mut best: Option<(f64, i64)> = None;
         for s in [-1i64, 1] {
@@ -81,24 +77,51 @@ fn update(width: usize, depth: usize, h: f32, values: &[f32], known: &[bool], k:
                 (f, -2.0 * f * t1, f * t1 * t1)
             }
         };
-        axes.push((term, t1));
+        axes[n] = (term, t1);
+        n += 1;
     }
-    axes.sort_by(|a, b| a.1.total_cmp(&b.1));
-    if axes.len() == 2
+    if n == 2 && axes[1].1 < axes[0].1 {
+        axes.swap(0, 1);
+    }
+    if n == 2
         && let Some(t) = solve(&[axes[0].0, axes[1].0])
         && t >= axes[1].1
     {
         return t as f32;
     }
-    axes.first()
-        .and_then(|a| solve(&[a.0]))
+    (n > 0)
+        .then(|| solve(&[axes[0].0]))
+        .flatten()
         .map_or(f32::INFINITY, |t| t as f32)
+}
+
+/// Where a march may stop before every reachable cell has its distance.
+#[derive(Clone, Copy, Debug)]
+pub enum Until<'a> {
+    /// March the whole reachable set.
+    Done,
+    /// Stop once the march is `margin` beyond `cell`'s distance (cells farther stay +∞): a
+    /// planner needs its goal's field only around the agent.
+    Past {
+        /// Row-major index of the cell.
+        cell: usize,
+        /// Extra distance marched past it (in the field's units).
+        margin: f32,
+    },
+    /// Stop at the distance of the nearest cell of the mask that is at least `min` away (its
+    /// ties included): enough to pick the nearest target.
+    Nearest {
+        /// Row-major target mask.
+        targets: &'a [bool],
+        /// Targets nearer than this do not count.
+        min: f32,
+    },
 }
 
 /// Multi-source fast marching on a `width × depth` grid of cell side `h`: `values` holds the
 /// seeds' distances (+∞ elsewhere) and receives the field; `label` the seed each cell's value
-/// came from. Cells where `passable` is false stay +∞. Shared by the ground-truth goal fields
-/// and the agents' own planners.
+/// came from. Cells where `passable` is false stay +∞, and so do cells an early stop left
+/// unsettled. Shared by the ground-truth goal fields and the agents' own planners.
 fn march(
     width: usize,
     depth: usize,
@@ -106,12 +129,18 @@ fn march(
     passable: impl Fn(usize) -> bool,
     values: &mut [f32],
     label: &mut [u32],
-    mut heap: BinaryHeap<Entry>,
-    until: Option<(usize, f32)>,
+    until: Until,
 ) {
+    let mut heap = BinaryHeap::new();
+    for (k, &v) in values.iter().enumerate() {
+        if v.is_finite() {
+            heap.push(key(v, k));
+        }
+    }
     let mut known = vec![false; width * depth];
     let mut limit = f32::INFINITY;
-    while let Some(Entry(t, k)) = heap.pop() {
+    while let Some(top) = heap.pop() {
+        let (t, k) = unkey(top);
         if known[k] || t > values[k] {
             continue;
         }
@@ -119,10 +148,10 @@ fn march(
             break;
         }
         known[k] = true;
-        if let Some((target, margin)) = until
-            && k == target
-        {
-            limit = t + margin;
+        match until {
+            Until::Past { cell, margin } if cell == k => limit = limit.min(t + margin),
+            Until::Nearest { targets, min } if targets[k] && t >= min => limit = limit.min(t),
+            _ => {}
         }
         let (i, j) = (k % width, k / width);
         let mut neighbours = [usize::MAX; 4];
@@ -146,32 +175,35 @@ fn march(
             if v < values[m] {
                 values[m] = v;
                 label[m] = label[k];
-                heap.push(Entry(v, m));
+                heap.push(key(v, m));
+            }
+        }
+    }
+    if !matches!(until, Until::Done) {
+        for (v, &k) in values.iter_mut().zip(&known) {
+            if !k {
+                *v = f32::INFINITY;
             }
         }
     }
 }
 
 /// Fast marching from seed cells `(index, distance)` over a passable mask (row-major,
-/// `width` wide), cell side `h`: the field, +∞ where unreachable. With `until = (cell, m)` the
-/// march stops once it is `m` beyond `cell`'s distance (cells farther stay +∞): a planner
-/// needs the field only around the agent.
+/// `width` wide), cell side `h`: the field, +∞ where unreachable or beyond `until`.
 pub fn march_from(
     width: usize,
     depth: usize,
     h: f32,
     passable: &[bool],
     seeds: &[(usize, f32)],
-    until: Option<(usize, f32)>,
+    until: Until,
 ) -> Vec<f32> {
     let mut values = vec![f32::INFINITY; width * depth];
     let mut label = vec![u32::MAX; width * depth];
-    let mut heap = BinaryHeap::new();
     for (s, &(k, d)) in seeds.iter().enumerate() {
         if passable[k] && d < values[k] {
             values[k] = d;
             label[k] = s as u32;
-            heap.push(Entry(d, k));
         }
     }
     march(
@@ -181,7 +213,6 @@ pub fn march_from(
         |m| passable[m],
         &mut values,
         &mut label,
-        heap,
         until,
     );
     values
@@ -193,7 +224,6 @@ impl DistanceField {
         let n = nav.width * nav.depth;
         let mut values = vec![f32::INFINITY; n];
         let mut label = vec![u32::MAX; n];
-        let mut heap = BinaryHeap::new();
         for (src, p) in sources.iter().enumerate() {
             let Some((ci, cj)) = nav.cell_of(*p) else {
                 continue;
@@ -213,7 +243,6 @@ impl DistanceField {
                     if dist < values[k] {
                         values[k] = dist;
                         label[k] = src as u32;
-                        heap.push(Entry(dist, k));
                     }
                 }
             }
@@ -225,8 +254,7 @@ impl DistanceField {
             |m| nav.navigable[m],
             &mut values,
             &mut label,
-            heap,
-            None,
+            Until::Done,
         );
         DistanceField {
             values,

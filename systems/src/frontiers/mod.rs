@@ -1,12 +1,13 @@
 //! Map: frontier clusters between explored free space and unexplored space (METHODS.md §1.4,
-//! ferret default), recomputed only when the agent's maps changed.
+//! ferret default). The frontier cells are kept as a layer; a map change re-derives the cells
+//! within the filters' reach of it and re-clusters only the clusters that touch them.
 
 use std::collections::VecDeque;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::episode::EpisodeEnded;
-use ferret_components::grid::{GridFrame, GridWindow, TiledGrid};
+use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
 use ferret_components::maps::{
     ExploredMap, FrontierCluster, FrontierConfig, Frontiers, MapChanges, MapFrame, ObstacleMap,
 };
@@ -27,184 +28,8 @@ impl Plugin for FrontierPlugin {
     }
 }
 
-/// Binary dilation (max) or erosion (min) with a k × k box, separable.
-fn box_filter(m: &[bool], rows: usize, cols: usize, k: i32, dilate: bool) -> Vec<bool> {
-    let h = k / 2;
-    let pass = |src: &[bool], along_rows: bool| -> Vec<bool> {
-        let mut out = vec![false; src.len()];
-        for r in 0..rows {
-            for c in 0..cols {
-                let mut acc = !dilate;
-                for d in -h..=h {
-                    let (rr, cc) = if along_rows {
-                        (r as i32, c as i32 + d)
-                    } else {
-                        (r as i32 + d, c as i32)
-                    };
-                    // Outside the window counts as "not set" for dilation and "set" for erosion.
-                    let v = if rr < 0 || cc < 0 || rr >= rows as i32 || cc >= cols as i32 {
-                        !dilate
-                    } else {
-                        src[rr as usize * cols + cc as usize]
-                    };
-                    acc = if dilate { acc || v } else { acc && v };
-                }
-                out[r * cols + c] = acc;
-            }
-        }
-        out
-    };
-    pass(&pass(m, true), false)
-}
-
-/// Frontier clusters of the explored and obstacle layers over a window.
-pub fn frontier_clusters(
-    explored: &TiledGrid<bool>,
-    obstacle: &TiledGrid<bool>,
-    frame: &GridFrame,
-    window: (i32, i32, i32, i32),
-    config: &FrontierConfig,
-) -> Vec<FrontierCluster> {
-    let (r0, r1, c0, c1) = window;
-    let w = GridWindow {
-        r0,
-        c0,
-        rows: (r1 - r0).max(0),
-        cols: (c1 - c0).max(0),
-    };
-    let (rows, cols) = (w.rows as usize, w.cols as usize);
-    if rows < 5 || cols < 5 {
-        return Vec::new();
-    }
-    let e = explored.dense(&w);
-    let closed = box_filter(
-        &box_filter(&e, rows, cols, config.close_explored, true),
-        rows,
-        cols,
-        config.close_explored,
-        false,
-    );
-    let blocked = box_filter(
-        &obstacle.dense(&w),
-        rows,
-        cols,
-        config.dilate_obstacle,
-        true,
-    );
-    // Frontier: free explored cells with a 4-neighbour outside the explored set, 2 cells off the border.
-    let mut frontier = vec![false; rows * cols];
-    for r in 2..rows - 2 {
-        for c in 2..cols - 2 {
-            let k = r * cols + c;
-            if closed[k]
-                && !blocked[k]
-                && (!closed[k - 1] || !closed[k + 1] || !closed[k - cols] || !closed[k + cols])
-            {
-                frontier[k] = true;
-            }
-        }
-    }
-    // 8-connected components.
-    let mut label = vec![u32::MAX; rows * cols];
-    let mut clusters = Vec::new();
-    for start in 0..rows * cols {
-        if !frontier[start] || label[start] != u32::MAX {
-            continue;
-        }
-        let id = clusters.len() as u32;
-        let mut members = vec![start];
-        label[start] = id;
-        let mut i = 0;
-        while i < members.len() {
-            let k = members[i];
-            i += 1;
-            for m in neighbours8(k, rows, cols) {
-                if frontier[m] && label[m] == u32::MAX {
-                    label[m] = id;
-                    members.push(m);
-                }
-            }
-        }
-        clusters.push(members);
-    }
-    let mut out: Vec<FrontierCluster> = clusters
-        .into_iter()
-        .filter(|m| m.len() as u32 >= config.min_cells)
-        .map(|members| {
-            let centres: Vec<Vec2> = members
-                .iter()
-                .map(|&k| frame.centre_xz(w.cell(k)))
-                .collect();
-            let centroid = centres.iter().copied().sum::<Vec2>() / centres.len() as f32;
-            let nearest = (0..members.len())
-                .min_by(|&a, &b| {
-                    centres[a]
-                        .distance_squared(centroid)
-                        .total_cmp(&centres[b].distance_squared(centroid))
-                })
-                .unwrap_or(0);
-            FrontierCluster {
-                cells: members.len() as u32,
-                centroid,
-                waypoint: w.cell(members[nearest]),
-                midpoint: w.cell(arc_midpoint(&members, &label, cols, rows)),
-            }
-        })
-        .collect();
-    out.sort_by(|a, b| b.cells.cmp(&a.cells).then(a.waypoint.cmp(&b.waypoint)));
-    out
-}
-
-/// The 8-neighbours of cell `k` inside a `rows × cols` window (row-major indices).
-fn neighbours8(k: usize, rows: usize, cols: usize) -> impl Iterator<Item = usize> {
-    let (r, c) = ((k / cols) as i32, (k % cols) as i32);
-    (-1..=1i32)
-        .flat_map(move |dr| (-1..=1i32).map(move |dc| (r + dr, c + dc)))
-        .filter(move |&(rr, cc)| {
-            (rr, cc) != (r, c) && rr >= 0 && cc >= 0 && rr < rows as i32 && cc < cols as i32
-        })
-        .map(move |(rr, cc)| rr as usize * cols + cc as usize)
-}
-
-/// The member halfway along the cluster: BFS to find its two ends, then the member whose
-/// distances to both are most nearly equal.
-fn arc_midpoint(members: &[usize], label: &[u32], cols: usize, rows: usize) -> usize {
-    let id = label[members[0]];
-    let bfs = |from: usize| -> std::collections::HashMap<usize, u32> {
-        let mut dist = std::collections::HashMap::from([(from, 0u32)]);
-        let mut queue = VecDeque::from([from]);
-        while let Some(k) = queue.pop_front() {
-            for m in neighbours8(k, rows, cols) {
-                if label[m] == id && !dist.contains_key(&m) {
-                    dist.insert(m, dist[&k] + 1);
-                    queue.push_back(m);
-                }
-            }
-        }
-        dist
-    };
-    let far = |d: &std::collections::HashMap<usize, u32>| {
-        members
-            .iter()
-            .copied()
-            .max_by_key(|m| (d[m], usize::MAX - m))
-            .unwrap_or(members[0])
-    };
-    let a = far(&bfs(members[0]));
-    let da = bfs(a);
-    let b = far(&da);
-    let db = bfs(b);
-    members
-        .iter()
-        .copied()
-        .min_by_key(|m| (da[m].abs_diff(db[m]), *m))
-        .unwrap_or(members[0])
-}
-
-/// Margin of unexplored cells kept around the explored area's bounds (cells).
-const WINDOW_MARGIN: i32 = 4;
-
-/// Recomputes an agent's frontiers when its maps changed (Map set, after projection).
+/// Updates an agent's frontiers around what its maps changed this step (Map set, after
+/// projection).
 #[allow(clippy::type_complexity)]
 pub fn extract_frontiers(
     mut agents: Query<
@@ -221,29 +46,284 @@ pub fn extract_frontiers(
 ) {
     agents.par_iter_mut().for_each(
         |(frame, explored, obstacle, changes, config, mut frontiers)| {
-            if changes.cells == 0 && frontiers.recomputed > 0 {
+            if changes.cells == 0 {
                 return;
             }
-            let Some((r0, r1, c0, c1)) = explored.bounds() else {
-                return;
+            let (r0, r1, c0, c1) = changes.bounds;
+            let changed = GridWindow {
+                r0,
+                c0,
+                rows: r1 - r0 + 1,
+                cols: c1 - c0 + 1,
             };
-            let window = (
-                r0 - WINDOW_MARGIN,
-                r1 + 1 + WINDOW_MARGIN,
-                c0 - WINDOW_MARGIN,
-                c1 + 1 + WINDOW_MARGIN,
+            update_frontiers(
+                &mut frontiers,
+                &explored.0,
+                &obstacle.0,
+                &frame.0,
+                changed,
+                config,
             );
-            frontiers.clusters =
-                frontier_clusters(&explored.0, &obstacle.0, &frame.0, window, config);
-            frontiers.recomputed += 1;
         },
     );
+}
+
+/// How far (cells) a changed cell can move the frontier test: an explored cell through the
+/// closing (dilation then erosion) and the 4-neighbour check, an obstacle through its dilation.
+fn reach(config: &FrontierConfig) -> i32 {
+    (2 * (config.close_explored / 2) + 1).max(config.dilate_obstacle / 2)
+}
+
+/// `w` grown by `k` cells on every side.
+fn grown(w: GridWindow, k: i32) -> GridWindow {
+    GridWindow {
+        r0: w.r0 - k,
+        c0: w.c0 - k,
+        rows: w.rows + 2 * k,
+        cols: w.cols + 2 * k,
+    }
+}
+
+/// Re-derives the frontier cells of `changed` (grown by the filters' reach) and the clusters
+/// that touch them; clusters elsewhere are kept as they are.
+pub fn update_frontiers(
+    frontiers: &mut Frontiers,
+    explored: &TiledGrid<bool>,
+    obstacle: &TiledGrid<bool>,
+    frame: &GridFrame,
+    changed: GridWindow,
+    config: &FrontierConfig,
+) {
+    let dirty = grown(changed, reach(config));
+    let mask = frontier_mask(explored, obstacle, dirty, config);
+    let mut seeds = Vec::new();
+    for (k, &m) in mask.iter().enumerate() {
+        let cell = dirty.cell(k);
+        if m {
+            seeds.push(cell);
+        }
+        if m != frontiers.layer.get(cell) {
+            frontiers.layer.set(cell, m);
+        }
+    }
+    // A cluster with a cell next to the dirty window may have been cut or joined there.
+    let touch = grown(dirty, 1);
+    let (cut, kept): (Vec<_>, Vec<_>) = std::mem::take(&mut frontiers.clusters)
+        .into_iter()
+        .partition(|f| f.members.iter().any(|&c| touch.contains(c)));
+    frontiers.clusters = kept;
+    seeds.extend(cut.into_iter().flat_map(|f| f.members));
+    seeds.sort_unstable();
+    seeds.dedup();
+    // The old members outside the dirty window are unchanged, and were not 8-adjacent to a
+    // kept cluster, so the flood below never leaves the seeds' bounds grown by one.
+    if let Some(area) = bounds_of(&seeds) {
+        let area = grown(area, 1);
+        let layer = frontiers.layer.dense(&area);
+        let mut seen = vec![false; area.area()];
+        for &s in &seeds {
+            let Some(start) = area.index(s) else { continue };
+            if !layer[start] || seen[start] {
+                continue;
+            }
+            let members = flood8(&layer, &mut seen, area, start);
+            if members.len() as u32 >= config.min_cells {
+                frontiers.clusters.push(cluster_of(members, frame));
+            }
+        }
+    }
+    frontiers
+        .clusters
+        .sort_by(|a, b| b.cells.cmp(&a.cells).then(a.waypoint.cmp(&b.waypoint)));
+    frontiers.recomputed += 1;
+}
+
+/// Frontier clusters of the explored and obstacle layers over a window, from scratch.
+pub fn frontier_clusters(
+    explored: &TiledGrid<bool>,
+    obstacle: &TiledGrid<bool>,
+    frame: &GridFrame,
+    window: GridWindow,
+    config: &FrontierConfig,
+) -> Vec<FrontierCluster> {
+    let mut frontiers = Frontiers::default();
+    update_frontiers(&mut frontiers, explored, obstacle, frame, window, config);
+    frontiers.clusters
+}
+
+/// The bounding window of some cells.
+fn bounds_of(cells: &[Cell]) -> Option<GridWindow> {
+    let first = cells.first()?;
+    let (mut r0, mut r1, mut c0, mut c1) = (first.r, first.r, first.c, first.c);
+    for c in cells {
+        (r0, r1, c0, c1) = (r0.min(c.r), r1.max(c.r), c0.min(c.c), c1.max(c.c));
+    }
+    Some(GridWindow {
+        r0,
+        c0,
+        rows: r1 - r0 + 1,
+        cols: c1 - c0 + 1,
+    })
+}
+
+/// Frontier cells of a window: free explored cells (after closing the explored layer and
+/// removing dilated obstacles) with a 4-neighbour outside the closed explored set. The
+/// filters run on the window grown by their reach, so every cell of it is exact.
+pub fn frontier_mask(
+    explored: &TiledGrid<bool>,
+    obstacle: &TiledGrid<bool>,
+    window: GridWindow,
+    config: &FrontierConfig,
+) -> Vec<bool> {
+    let pad = reach(config);
+    let w = grown(window, pad);
+    let (rows, cols) = (w.rows as usize, w.cols as usize);
+    let mut out = vec![false; window.area()];
+    if window.rows <= 0 || window.cols <= 0 {
+        return out;
+    }
+    let dilated = box_filter(&explored.dense(&w), rows, cols, config.close_explored, true);
+    let closed = box_filter(&dilated, rows, cols, config.close_explored, false);
+    let blocked = box_filter(
+        &obstacle.dense(&w),
+        rows,
+        cols,
+        config.dilate_obstacle,
+        true,
+    );
+    let pad = pad as usize;
+    for r in 0..window.rows as usize {
+        for c in 0..window.cols as usize {
+            let k = (r + pad) * cols + c + pad;
+            out[r * window.cols as usize + c] = closed[k]
+                && !blocked[k]
+                && (!closed[k - 1] || !closed[k + 1] || !closed[k - cols] || !closed[k + cols]);
+        }
+    }
+    out
+}
+
+/// Binary dilation (any set) or erosion (all set) with a k × k box, separable, by running
+/// counts. Outside the array counts as not set for dilation and as set for erosion.
+fn box_filter(m: &[bool], rows: usize, cols: usize, k: i32, dilate: bool) -> Vec<bool> {
+    let h = (k / 2).max(0) as usize;
+    let span = 2 * h + 1;
+    // One pass along lines of `len` cells, `step` apart, starting at `start(line)`.
+    let pass = |src: &[bool], lines: usize, len: usize, at: &dyn Fn(usize, usize) -> usize| {
+        let mut out = vec![false; src.len()];
+        let mut prefix = vec![0u32; len + 1];
+        for line in 0..lines {
+            for i in 0..len {
+                prefix[i + 1] = prefix[i] + src[at(line, i)] as u32;
+            }
+            for i in 0..len {
+                let (lo, hi) = (i.saturating_sub(h), (i + h).min(len - 1));
+                let set = (prefix[hi + 1] - prefix[lo]) as usize;
+                let outside = span - (hi + 1 - lo);
+                out[at(line, i)] = if dilate {
+                    set > 0
+                } else {
+                    set + outside == span
+                };
+            }
+        }
+        out
+    };
+    let along_rows = pass(m, rows, cols, &|r, c| r * cols + c);
+    pass(&along_rows, cols, rows, &|c, r| r * cols + c)
+}
+
+/// The 8-connected component of `start` among the set cells of a window's dense layer, as
+/// sorted cells; marks them seen.
+fn flood8(layer: &[bool], seen: &mut [bool], w: GridWindow, start: usize) -> Vec<Cell> {
+    let mut members = vec![start];
+    seen[start] = true;
+    let mut i = 0;
+    while i < members.len() {
+        let k = members[i];
+        i += 1;
+        for m in neighbours8(k, w.rows as usize, w.cols as usize) {
+            if layer[m] && !seen[m] {
+                seen[m] = true;
+                members.push(m);
+            }
+        }
+    }
+    members.sort_unstable();
+    members.into_iter().map(|k| w.cell(k)).collect()
+}
+
+/// A cluster's size, centroid, waypoint and arc midpoint from its sorted cells.
+fn cluster_of(members: Vec<Cell>, frame: &GridFrame) -> FrontierCluster {
+    let centres: Vec<Vec2> = members.iter().map(|&c| frame.centre_xz(c)).collect();
+    let centroid = centres.iter().copied().sum::<Vec2>() / centres.len() as f32;
+    let nearest = (0..members.len())
+        .min_by(|&a, &b| {
+            centres[a]
+                .distance_squared(centroid)
+                .total_cmp(&centres[b].distance_squared(centroid))
+        })
+        .unwrap_or(0);
+    FrontierCluster {
+        cells: members.len() as u32,
+        centroid,
+        waypoint: members[nearest],
+        midpoint: members[arc_midpoint(&members)],
+        members,
+    }
+}
+
+/// The 8-neighbours of cell `k` inside a `rows × cols` window (row-major indices).
+fn neighbours8(k: usize, rows: usize, cols: usize) -> impl Iterator<Item = usize> {
+    let (r, c) = ((k / cols) as i32, (k % cols) as i32);
+    (-1..=1i32)
+        .flat_map(move |dr| (-1..=1i32).map(move |dc| (r + dr, c + dc)))
+        .filter(move |&(rr, cc)| {
+            (rr, cc) != (r, c) && rr >= 0 && cc >= 0 && rr < rows as i32 && cc < cols as i32
+        })
+        .map(move |(rr, cc)| rr as usize * cols + cc as usize)
+}
+
+/// The index of the member halfway along a cluster (sorted cells): BFS to find its two ends,
+/// then the member whose distances to both are most nearly equal.
+fn arc_midpoint(members: &[Cell]) -> usize {
+    let bfs = |from: usize| -> Vec<u32> {
+        let mut dist = vec![u32::MAX; members.len()];
+        dist[from] = 0;
+        let mut queue = VecDeque::from([from]);
+        while let Some(i) = queue.pop_front() {
+            let at = members[i];
+            for dr in -1..=1 {
+                for dc in -1..=1 {
+                    if let Ok(j) = members.binary_search(&Cell::new(at.r + dr, at.c + dc))
+                        && dist[j] == u32::MAX
+                    {
+                        dist[j] = dist[i] + 1;
+                        queue.push_back(j);
+                    }
+                }
+            }
+        }
+        dist
+    };
+    let far = |d: &[u32]| {
+        (0..members.len())
+            .max_by_key(|&i| (d[i], usize::MAX - i))
+            .unwrap_or(0)
+    };
+    let a = far(&bfs(0));
+    let da = bfs(a);
+    let b = far(&da);
+    let db = bfs(b);
+    (0..members.len())
+        .min_by_key(|&i| (da[i].abs_diff(db[i]), i))
+        .unwrap_or(0)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ferret_components::grid::Cell;
+    use rand::{Rng, SeedableRng};
 
     fn rect(g: &mut TiledGrid<bool>, r0: i32, r1: i32, c0: i32, c1: i32) {
         for r in r0..r1 {
@@ -269,7 +349,12 @@ mod tests {
             &explored,
             &obstacle,
             &frame,
-            (-4, 24, -4, 34),
+            GridWindow {
+                r0: -4,
+                c0: -4,
+                rows: 28,
+                cols: 38,
+            },
             &FrontierConfig::default(),
         );
         assert_eq!(clusters.len(), 2, "{clusters:?}");
@@ -291,10 +376,70 @@ mod tests {
             &explored,
             &obstacle,
             &frame,
-            (-4, 24, -4, 34),
+            GridWindow {
+                r0: -4,
+                c0: -4,
+                rows: 28,
+                cols: 38,
+            },
             &FrontierConfig::default(),
         );
         assert_eq!(clusters.len(), 1);
         assert_eq!(clusters[0].cells, 28 + 28 + 18);
+    }
+
+    #[test]
+    fn updating_near_each_change_gives_the_clusters_of_a_full_extraction() {
+        // Grow a random map in small patches; after each patch the incrementally kept
+        // clusters equal the ones extracted from scratch over the whole map.
+        let frame = GridFrame {
+            origin: Vec2::ZERO,
+            cell_m: 0.05,
+        };
+        let config = FrontierConfig::default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (mut explored, mut obstacle) = (TiledGrid::new(), TiledGrid::new());
+        let mut frontiers = Frontiers::default();
+        let mut touched_somewhere_else = false;
+        for step in 0..60 {
+            let (r, c) = (rng.random_range(0..80), rng.random_range(0..80));
+            let (h, w) = (rng.random_range(2..14), rng.random_range(2..14));
+            let wall = rng.random_bool(0.3);
+            let layer = if wall { &mut obstacle } else { &mut explored };
+            rect(layer, r, r + h, c, c + w);
+            let changed = GridWindow {
+                r0: r,
+                c0: c,
+                rows: h,
+                cols: w,
+            };
+            let before = frontiers.clusters.clone();
+            update_frontiers(
+                &mut frontiers,
+                &explored,
+                &obstacle,
+                &frame,
+                changed,
+                &config,
+            );
+            let full = frontier_clusters(
+                &explored,
+                &obstacle,
+                &frame,
+                GridWindow {
+                    r0: -10,
+                    c0: -10,
+                    rows: 110,
+                    cols: 110,
+                },
+                &config,
+            );
+            assert_eq!(frontiers.clusters, full, "after patch {step}");
+            // Some clusters must survive untouched, or nothing incremental was tested.
+            touched_somewhere_else |=
+                !before.is_empty() && before.iter().any(|b| frontiers.clusters.contains(b));
+        }
+        assert!(touched_somewhere_else);
+        assert!(frontiers.clusters.len() > 2, "{}", frontiers.clusters.len());
     }
 }

@@ -13,7 +13,7 @@ use ferret_components::planning::{
     CollisionMap, CollisionRule, NavGoal, PessimisticCollisionMap, PlannerConfig, PlannerState,
     VisitedMap, VisitedRule,
 };
-use ferret_scenes::geodesic::march_from;
+use ferret_scenes::geodesic::{Until, march_from};
 use glam::{Vec2, Vec3};
 
 use crate::mapping::project_depth;
@@ -161,14 +161,14 @@ pub fn traversable(
     trav
 }
 
-/// Distance in cells from the goal (dilated by disk(k)) over the traversable window; with
-/// `until = (cell, margin)` only out to `margin` cells beyond `cell`'s distance.
+/// Distance in cells from the goal (dilated by disk(k)) over the traversable window, marched
+/// as far as `until` asks (window indices).
 pub fn goal_field(
     window: GridWindow,
     trav: &[bool],
     goal: &[Cell],
     goal_disk: i32,
-    until: Option<(Cell, f32)>,
+    until: Until,
 ) -> Vec<f32> {
     let stamp = disk(goal_disk);
     let mut seeds = Vec::new();
@@ -183,7 +183,6 @@ pub fn goal_field(
     }
     seeds.sort_unstable_by_key(|s| s.0);
     seeds.dedup_by_key(|s| s.0);
-    let until = until.and_then(|(c, m)| window.index(c).map(|k| (k, m)));
     march_from(
         window.cols as usize,
         window.rows as usize,
@@ -209,13 +208,10 @@ fn march_field(
     let mut optimistic = maps.pessimistic.is_none() || state.optimistic_left > 0;
     loop {
         let trav = traversable(window, maps, optimistic, config, agent);
-        state.field = goal_field(
-            window,
-            &trav,
-            &goal.cells,
-            config.goal_disk,
-            Some((agent, margin)),
-        );
+        let until = window
+            .index(agent)
+            .map_or(Until::Done, |cell| Until::Past { cell, margin });
+        state.field = goal_field(window, &trav, &goal.cells, config.goal_disk, until);
         state.replans += 1;
         if optimistic {
             break;
@@ -626,7 +622,7 @@ mod tests {
             trajectory: &empty,
         };
         let trav = traversable(window, &maps, false, &config, Cell::new(45, 10));
-        let field = goal_field(window, &trav, &[Cell::new(10, 10)], 0, None);
+        let field = goal_field(window, &trav, &[Cell::new(10, 10)], 0, Until::Done);
         let d = field[window.index(Cell::new(45, 10)).unwrap()];
         // Around the wall's end at column 51: ≈ |(45,10)→(30,51)| + |(30,51)→(10,10)| cells.
         let around =

@@ -21,6 +21,7 @@ use serde::Deserialize;
 use crate::mapping::map_components;
 use crate::planning::{PlanMaps, goal_field, planner_components, traversable};
 use crate::schedule::{Step, StepSet};
+use ferret_scenes::geodesic::Until;
 
 /// FBE parameters and state.
 #[derive(Component, Deserialize, Clone, Debug, PartialEq)]
@@ -161,16 +162,30 @@ pub fn decide_fbe(
             // Nearest frontier waypoint by FMM from the agent on its own traversable map.
             let maps = PlanMaps::of(obstacle, collision, None, visited);
             let trav = traversable(window, &maps, true, config, agent);
-            let from_agent = goal_field(window, &trav, &[agent], 0, None);
-            let best = frontiers
+            // The march stops at the nearest candidate, so the field is only as large as
+            // the distance to it.
+            let candidates: Vec<Cell> = frontiers
                 .clusters
                 .iter()
-                .filter_map(|f| {
-                    let d = from_agent[window.index(f.waypoint)?];
-                    (d.is_finite()
-                        && d >= fbe.min_distance_cells
-                        && Some(f.waypoint) != current.filter(|_| state.at_goal))
-                    .then_some((d, f.waypoint))
+                .map(|f| f.waypoint)
+                .filter(|&w| Some(w) != current.filter(|_| state.at_goal))
+                .collect();
+            let mut targets = vec![false; window.area()];
+            for &w in &candidates {
+                if let Some(k) = window.index(w) {
+                    targets[k] = true;
+                }
+            }
+            let until = Until::Nearest {
+                targets: &targets,
+                min: fbe.min_distance_cells,
+            };
+            let from_agent = goal_field(window, &trav, &[agent], 0, until);
+            let best = candidates
+                .iter()
+                .filter_map(|&w| {
+                    let d = from_agent[window.index(w)?];
+                    (d.is_finite() && d >= fbe.min_distance_cells).then_some((d, w))
                 })
                 .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             fbe.chosen_at = odometry.steps;

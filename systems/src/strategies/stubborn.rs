@@ -33,6 +33,7 @@ use serde::Deserialize;
 use crate::mapping::{map_components, project_depth};
 use crate::planning::{PlanMaps, disk, goal_field, plan_step, planner_components, traversable};
 use crate::schedule::{Step, StepSet};
+use ferret_scenes::geodesic::Until;
 
 /// How a candidate is judged at the planner's STOP; named in RON as `"classifier"`,
 /// `"max_confidence"` or `"collect"` (strategy parameters pass through `ron::Value`, which
@@ -503,8 +504,12 @@ fn magnify(
     let trav = traversable(window, maps, state.field_optimistic, config, agent);
     let stamp = disk(2);
     for _ in 0..MAGNIFY_TIMES {
-        let field = goal_field(window, &trav, &cells, config.goal_disk, Some((agent, 0.0)));
-        let d = window.index(agent).map_or(f32::INFINITY, |k| field[k]);
+        let Some(at) = window.index(agent) else { break };
+        let until = Until::Past {
+            cell: at,
+            margin: 0.0,
+        };
+        let d = goal_field(window, &trav, &cells, config.goal_disk, until)[at];
         if d <= beyond {
             break;
         }
