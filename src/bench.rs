@@ -176,6 +176,7 @@ pub fn run(threads: Option<usize>, steps: u32) -> Result<()> {
                         progress: false,
                         render_frames: frames,
                         on_step: Some(record_peak),
+                        ..Default::default()
                     };
                     let report = run_prepared(&suite, run_set, &out, &options, |_| {})?;
                     let peak_live = PEAK_LIVE.load(Relaxed).max(1);

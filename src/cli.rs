@@ -107,6 +107,53 @@ pub struct RunArgs {
     /// Suite seed.
     #[arg(long)]
     pub seed: Option<u64>,
+    /// VLM backend: `simulated` (default), `openai`, or a profile RON file.
+    #[arg(long, default_value = "simulated")]
+    pub vlm: String,
+    /// Base URL of an OpenAI-compatible server (up to `/v1`), overriding the profile's.
+    #[arg(long)]
+    pub vlm_base_url: Option<String>,
+    /// Model name, overriding the profile's.
+    #[arg(long)]
+    pub vlm_model: Option<String>,
+    /// Content-addressed answer cache folder: reruns answer from it without calling the model.
+    #[arg(long)]
+    pub vlm_cache: Option<PathBuf>,
+    /// Write every picture sent to the VLM as PNG into this folder.
+    #[arg(long)]
+    pub save_vlm_images: Option<PathBuf>,
+}
+
+/// The VLM settings of `ferret run`: a profile by name or file, with the command line's
+/// overrides.
+pub fn vlm_options(args: &RunArgs) -> Result<crate::runner::VlmOptions> {
+    use ferret_components::vlm::VlmProfile;
+    let mut profile = match VlmProfile::builtin(&args.vlm) {
+        Some(p) => p,
+        None => {
+            let path = PathBuf::from(&args.vlm);
+            if !path.exists() {
+                anyhow::bail!(
+                    "--vlm {}: not \"simulated\", \"openai\" or a profile file",
+                    args.vlm
+                );
+            }
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            ferret_scenes::io::parse_ron::<VlmProfile>(&text, &path)?
+        }
+    };
+    if let Some(url) = &args.vlm_base_url {
+        profile.base_url = url.clone();
+    }
+    if let Some(model) = &args.vlm_model {
+        profile.model = model.clone();
+    }
+    Ok(crate::runner::VlmOptions {
+        profile,
+        cache: args.vlm_cache.clone(),
+        save_images: args.save_vlm_images.clone(),
+    })
 }
 
 /// `ferret episodes …`
@@ -301,6 +348,7 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
     let options = crate::runner::RunOptions {
         parallel: args.parallel,
         progress: true,
+        vlm: vlm_options(args)?,
         ..Default::default()
     };
     let t = std::time::Instant::now();

@@ -184,6 +184,8 @@ pub struct StrategySummary {
     pub failure_modes: BTreeMap<String, usize>,
     /// VLM calls, summed.
     pub vlm_calls: u64,
+    /// Failed VLM calls, summed.
+    pub vlm_failures: u64,
     /// VLM latency, summed (s).
     pub vlm_latency_s: f64,
     /// Tokens in and out, summed.
@@ -239,6 +241,7 @@ pub fn summarise(results: &[EpisodeResult], seed: u64) -> BTreeMap<String, Strat
                 wrong_stop: mean(&|r| r.wrong_stop as u8 as f64),
                 failure_modes: modes,
                 vlm_calls: ok.iter().map(|r| r.vlm_calls as u64).sum(),
+                vlm_failures: ok.iter().map(|r| r.vlm_failures as u64).sum(),
                 vlm_latency_s: ok.iter().map(|r| r.vlm_latency_s).sum(),
                 vlm_tokens: (
                     ok.iter().map(|r| r.vlm_tokens_in).sum(),
@@ -312,6 +315,26 @@ pub fn format_table(summaries: &BTreeMap<String, StrategySummary>) -> String {
         s.push_str(&format!("\n  {label:<0$} {list}", w - 2));
     }
     s.push('\n');
+    // Model use, for the strategies that asked (latency is simulated time for `simulated`).
+    let asked: Vec<_> = summaries.iter().filter(|(_, m)| m.vlm_calls > 0).collect();
+    if !asked.is_empty() {
+        s.push_str(
+            "\nvlm                calls/ep  failed  latency s/ep  tokens in/ep  tokens out/ep",
+        );
+        for (label, m) in asked {
+            let n = m.episodes.max(1) as f64;
+            s.push_str(&format!(
+                "\n  {label:<lw$} {:>8.2}  {:>6}  {:>12.2}  {:>12.0}  {:>13.0}",
+                m.vlm_calls as f64 / n,
+                m.vlm_failures,
+                m.vlm_latency_s / n,
+                m.vlm_tokens.0 as f64 / n,
+                m.vlm_tokens.1 as f64 / n,
+                lw = w - 2,
+            ));
+        }
+        s.push('\n');
+    }
     s
 }
 
@@ -349,6 +372,7 @@ mod tests {
                 wrong_stop: 0.0,
                 failure_modes: modes,
                 vlm_calls: 0,
+                vlm_failures: 0,
                 vlm_latency_s: 0.0,
                 vlm_tokens: (0, 0),
             },

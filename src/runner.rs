@@ -171,6 +171,19 @@ pub struct RunOptions {
     pub render_frames: bool,
     /// Called after every step with the number of live episodes (for benchmarks).
     pub on_step: Option<fn(usize)>,
+    /// Which VLM answers the strategies' requests.
+    pub vlm: VlmOptions,
+}
+
+/// The VLM of a run: its profile, an optional answer cache and picture folder.
+#[derive(Debug, Clone, Default)]
+pub struct VlmOptions {
+    /// Backend settings (`config/vlm/*.ron`).
+    pub profile: ferret_components::vlm::VlmProfile,
+    /// Content-addressed answer cache folder.
+    pub cache: Option<std::path::PathBuf>,
+    /// Folder the request pictures are written to as PNG.
+    pub save_images: Option<std::path::PathBuf>,
 }
 
 /// Runs a suite into `out`, resuming what is already there.
@@ -201,6 +214,13 @@ pub fn run_prepared(
         eprintln!("warning: {p}");
     }
     let mut app = build_app(suite, library, extra)?;
+    let service = ferret_systems::vlm::VlmService::new(
+        &options.vlm.profile,
+        options.vlm.cache.clone(),
+        options.vlm.save_images.clone(),
+    )
+    .map_err(|e| anyhow!("{e}"))?;
+    app.insert_resource(service);
     // Unknown strategies are an error before anything runs.
     {
         let registry = app.world().resource::<StrategyRegistry>();
@@ -288,6 +308,10 @@ pub fn run_prepared(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    let (service_name, cache_hits, backend_calls) = {
+        let s = app.world().resource::<ferret_systems::vlm::VlmService>();
+        (s.backend_name().to_string(), s.cache_hits, s.backend_calls)
+    };
     let all = read_finished(&out.join(crate::results::EPISODES_FILE))?;
     let summaries = summarise(&all, suite.seed);
     let table = format_table(&summaries);
@@ -297,8 +321,15 @@ pub fn run_prepared(
         "success_rule": suite.task.success.name(),
         "episodes": all.len(),
         "strategies": summaries,
+        "vlm_backend": service_name,
+        "vlm_model": options.vlm.profile.model,
         "vlm_calls": summaries.values().map(|s| s.vlm_calls).sum::<u64>(),
+        "vlm_failures": summaries.values().map(|s| s.vlm_failures).sum::<u64>(),
         "vlm_latency_s": summaries.values().map(|s| s.vlm_latency_s).sum::<f64>(),
+        "vlm_tokens_in": summaries.values().map(|s| s.vlm_tokens.0).sum::<u64>(),
+        "vlm_tokens_out": summaries.values().map(|s| s.vlm_tokens.1).sum::<u64>(),
+        "vlm_cache_hits_this_run": cache_hits,
+        "vlm_backend_calls_this_run": backend_calls,
         "problems": problems,
     });
     let path = out.join("summary.json");

@@ -90,3 +90,9 @@ pub struct Trajectory(pub Vec<Vec3>);
 /// The agent waits for a model's answer: planning and physics skip it, steps do not advance.
 #[derive(Component, Clone, Copy, Debug, Default)]
 pub struct AwaitingVlm;
+
+/// Query filter of the agents that take part in this step: live and not waiting for a model.
+pub type Stepping = (
+    bevy_ecs::query::Without<AwaitingVlm>,
+    bevy_ecs::query::Without<crate::episode::EpisodeEnded>,
+);

@@ -136,6 +136,8 @@ pub struct Measures {
     pub ticks: u32,
     /// Scratch frame of the GT probe (instance ids), kept so no step allocates.
     pub probe: Vec<u32>,
+    /// VLM calls made so far.
+    pub vlm: crate::vlm::VlmStats,
 }
 
 /// Marks an agent whose episode has ended; the runner collects and despawns it.
@@ -217,6 +219,9 @@ pub struct EpisodeResult {
     pub failure_mode: Option<FailureMode>,
     /// VLM calls made.
     pub vlm_calls: u32,
+    /// Of those, calls that failed for good (transport, timeout, invalid answer).
+    #[serde(default)]
+    pub vlm_failures: u32,
     /// Summed VLM latency (s, simulated for the simulated backend).
     pub vlm_latency_s: f64,
     /// Prompt tokens.

@@ -10,6 +10,7 @@
 //! | [`frontiers::FrontierPlugin`] | Map | `extract_frontiers` (after `project_depth`) |
 //! | [`objects::ObjectTrackingPlugin`] | Map | `track_object_instances` (after `project_depth`) |
 //! | [`planning::PlannerPlugin`] | Map, Plan | `mark_visited_and_collisions`, `plan_local_path` |
+//! | [`vlm::VlmPlugin`] | Reason | `dispatch_vlm_requests`, `collect_vlm_replies` |
 //! | [`physics::PhysicsPlugin`] | Act | `apply_actions` |
 //! | [`measure::MeasurePlugin`] | Measure | `end_episodes` |
 //! | [`strategies::RandomPlugin`] | Decide | `decide_random` |
@@ -27,6 +28,7 @@ pub mod planning;
 pub mod schedule;
 pub mod sense;
 pub mod strategies;
+pub mod vlm;
 
 use bevy_app::{App, Plugin, PluginGroup, PluginGroupBuilder};
 
@@ -46,6 +48,7 @@ impl PluginGroup for SimPlugins {
             .add(objects::ObjectTrackingPlugin)
             .add(planning::PlannerPlugin)
             .add(physics::PhysicsPlugin)
+            .add(vlm::VlmPlugin)
             .add(measure::MeasurePlugin)
     }
 }

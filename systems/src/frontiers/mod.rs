@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::episode::EpisodeEnded;
+use ferret_components::agent::Stepping;
 use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
 use ferret_components::maps::{
     ExploredMap, FrontierCluster, FrontierConfig, Frontiers, MapChanges, MapFrame, ObstacleMap,
@@ -41,7 +41,7 @@ pub fn extract_frontiers(
             &FrontierConfig,
             &mut Frontiers,
         ),
-        Without<EpisodeEnded>,
+        Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(

@@ -4,8 +4,8 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use ferret_components::agent::Stepping;
 use ferret_components::agent::{AgentPose, CameraPitch};
-use ferret_components::episode::EpisodeEnded;
 use ferret_components::grid::{Cell, GridFrame};
 use ferret_components::maps::{
     ExploredMap, ExploredMode, FrontierConfig, Frontiers, MapChanges, MapFrame, MapScratch,
@@ -235,7 +235,7 @@ pub fn project_depth(
             Option<&Detections>,
             Option<&mut SemanticMaps>,
         ),
-        Without<EpisodeEnded>,
+        Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(

@@ -3,6 +3,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use ferret_components::agent::AwaitingVlm;
 use ferret_components::agent::{AgentPose, Odometry, Trajectory};
 use ferret_components::episode::{
     Episode, EpisodeEnded, EpisodeResult, FailureMode, Measures, SuccessRule, TaskConfig,
@@ -141,10 +142,11 @@ pub fn episode_result(
         distance_to_object: d_obj as f64,
         travel_stairs: false,
         failure_mode,
-        vlm_calls: 0,
-        vlm_latency_s: 0.0,
-        vlm_tokens_in: 0,
-        vlm_tokens_out: 0,
+        vlm_calls: measures.vlm.calls,
+        vlm_failures: measures.vlm.failures,
+        vlm_latency_s: measures.vlm.latency_s,
+        vlm_tokens_in: measures.vlm.tokens_in,
+        vlm_tokens_out: measures.vlm.tokens_out,
     }
 }
 
@@ -165,12 +167,14 @@ pub fn end_episodes(
             &Odometry,
             &Trajectory,
             &mut Measures,
+            Has<AwaitingVlm>,
         ),
         Without<EpisodeEnded>,
     >,
 ) {
-    for (entity, episode, pose, odometry, trajectory, mut measures) in &mut agents {
-        measures.ticks += 1;
+    for (entity, episode, pose, odometry, trajectory, mut measures, waiting) in &mut agents {
+        // Waiting for a model is not stalling: a slow server must not end the episode.
+        measures.ticks += !waiting as u32;
         let stalled = measures.ticks >= STALL_FACTOR * task.step_limit;
         if !(odometry.stopped || odometry.steps >= task.step_limit || stalled) {
             continue;

@@ -4,7 +4,7 @@
 use bevy_app::{App, Plugin};
 use bevy_ecs::hierarchy::ChildOf;
 use bevy_ecs::prelude::*;
-use ferret_components::episode::EpisodeEnded;
+use ferret_components::agent::Stepping;
 use ferret_components::grid::Cell;
 use ferret_components::maps::MapScratch;
 use ferret_components::objects::{KnownObjects, ObjectBelief};
@@ -44,7 +44,7 @@ fn near(sorted: &[Cell], cells: &[Cell], reach: i32) -> bool {
 /// Merges this frame's detections into the agent's beliefs, spawning new ones as needed.
 pub fn track_object_instances(
     mut commands: Commands,
-    mut agents: Query<(Entity, &Detections, &MapScratch, &mut KnownObjects), Without<EpisodeEnded>>,
+    mut agents: Query<(Entity, &Detections, &MapScratch, &mut KnownObjects), Stepping>,
     mut beliefs: Query<&mut ObjectBelief>,
 ) {
     for (agent, detections, scratch, mut known) in &mut agents {

@@ -4,7 +4,8 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::episode::{Episode, EpisodeEnded, EpisodeRng};
+use ferret_components::agent::Stepping;
+use ferret_components::episode::{Episode, EpisodeRng};
 use ferret_components::perception::{BetaParams, Detection, Detections, Detector, DetectorProfile};
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::{CameraRig, DepthFrame, SemanticFrame};
@@ -188,7 +189,7 @@ pub fn detect_objects(
             &mut EpisodeRng,
             &mut Detections,
         ),
-        Without<EpisodeEnded>,
+        Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(

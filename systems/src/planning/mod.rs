@@ -5,6 +5,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use ferret_components::agent::Stepping;
 use ferret_components::agent::{Action, AgentPose, AwaitingVlm, NextAction, Odometry};
 use ferret_components::episode::EpisodeEnded;
 use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
@@ -335,7 +336,7 @@ pub fn mark_visited_and_collisions(
             Option<&mut PessimisticCollisionMap>,
             &mut PlannerState,
         ),
-        Without<EpisodeEnded>,
+        Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(

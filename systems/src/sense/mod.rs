@@ -3,8 +3,9 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use ferret_components::agent::Stepping;
 use ferret_components::agent::{AgentPose, CameraPitch, Odometry};
-use ferret_components::episode::{Episode, EpisodeEnded, Measures, TaskConfig};
+use ferret_components::episode::{Episode, Measures, TaskConfig};
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::{
     CameraRig, DepthFrame, GpsCompass, RgbFrame, RgbRequest, SemanticFrame,
@@ -103,7 +104,7 @@ pub fn render_camera_frames(
             Option<&mut RgbFrame>,
             Has<RgbRequest>,
         ),
-        Without<EpisodeEnded>,
+        Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(
@@ -151,9 +152,7 @@ pub fn wrap_angle(a: f32) -> f32 {
 }
 
 /// Habitat's GPS+compass relative to the episode start (TASK.md §1).
-pub fn update_gps_compass(
-    mut agents: Query<(&Episode, &AgentPose, &mut GpsCompass), Without<EpisodeEnded>>,
-) {
+pub fn update_gps_compass(mut agents: Query<(&Episode, &AgentPose, &mut GpsCompass), Stepping>) {
     agents.par_iter_mut().for_each(|(episode, pose, mut gps)| {
         let d = pose.position - episode.spec.start_position;
         // Rotate by the inverse start rotation (−ψ0 about +Y), then report [−z, x].
@@ -169,10 +168,7 @@ pub fn update_gps_compass(
 pub fn probe_gt_semantics(
     library: Res<SceneLibrary>,
     task: Res<TaskConfig>,
-    mut agents: Query<
-        (&Episode, &AgentPose, &CameraPitch, &Odometry, &mut Measures),
-        Without<EpisodeEnded>,
-    >,
+    mut agents: Query<(&Episode, &AgentPose, &CameraPitch, &Odometry, &mut Measures), Stepping>,
 ) {
     let (w, h) = task.gt_probe;
     let rig = CameraRig {

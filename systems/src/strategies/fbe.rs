@@ -1,26 +1,33 @@
 //! `fbe`: frontier-based exploration (METHODS.md §2.2). SemExp mapping, default frontiers, goal
 //! = the frontier waypoint nearest by FMM on the agent's own map, re-chosen every 25 steps, on
 //! arrival or when it disappears; once the detector has put the target on the map, go there
-//! and STOP.
+//! and STOP. `fbe_verify` (PEANUT-LLM's validation idea) is FBE with `verify: true`: at the
+//! target it asks the VLM "is there a <target> in this image?" with the current view and the
+//! detection's box before it STOPs, and keeps exploring with those cells blacklisted on a "no".
 
 use std::sync::Arc;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::agent::{AgentPose, AwaitingVlm, Odometry};
+use ferret_components::agent::{AgentPose, AwaitingVlm, CameraPitch, Odometry};
 use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::grid::{Cell, GridWindow};
 use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps};
 use ferret_components::objects::KnownObjects;
 use ferret_components::perception::{Detections, Detector, DetectorProfile};
 use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, PlannerState, VisitedMap};
+use ferret_components::scene_library::SceneLibrary;
+use ferret_components::sensors::CameraRig;
 use ferret_components::sensors::{DepthFrame, SemanticFrame, SuiteCamera};
 use ferret_components::strategy::{StrategyRegistry, parse_params};
+use ferret_components::vlm::{VlmAnswer, VlmQuery, VlmReply, VlmRequest};
+use glam::Vec2;
 use serde::Deserialize;
 
 use crate::mapping::map_components;
 use crate::planning::{PlanMaps, goal_field, planner_components, traversable};
 use crate::schedule::{Step, StepSet};
+use crate::vlm::views::capture_view;
 use ferret_scenes::geodesic::Until;
 
 /// FBE parameters and state.
@@ -33,10 +40,33 @@ pub struct Fbe {
     pub reselect_every: u32,
     /// Frontiers closer than this (cells) are skipped (METHODS.md §1.4: 0.5 m).
     pub min_distance_cells: f32,
+    /// Ask the VLM to verify the target before STOP (`fbe_verify`).
+    pub verify: bool,
     /// Step of the last choice.
     #[serde(skip)]
     pub chosen_at: u32,
+    /// Verification in flight: the request entity.
+    #[serde(skip)]
+    pub asking: Option<Entity>,
+    /// The VLM said yes (or could not answer): STOP at the target.
+    #[serde(skip)]
+    pub confirmed: bool,
+    /// Turns taken at the target without the detector seeing it.
+    #[serde(skip)]
+    pub turns_at_target: u32,
+    /// The goal handed to the planner is the mapped target (not a frontier).
+    #[serde(skip)]
+    pub on_target: bool,
 }
+
+/// Targets a verifier rejected: their centres (world `(x, z)`, m). Target cells within 1 m of
+/// one are no longer the target; a re-detection farther away may be verified again
+/// (METHODS.md §2.6, our choice, as HuLE-Nav).
+#[derive(Component, Clone, Debug, Default)]
+pub struct RejectedTargets(pub Vec<Vec2>);
+
+/// How far around a rejected target's centre cells stay rejected (m).
+const REJECTED_RADIUS_M: f32 = 1.0;
 
 impl Default for Fbe {
     fn default() -> Self {
@@ -44,7 +74,12 @@ impl Default for Fbe {
             detector: "noisy".into(),
             reselect_every: 25,
             min_distance_cells: 10.0,
+            verify: false,
             chosen_at: 0,
+            asking: None,
+            confirmed: false,
+            turns_at_target: 0,
+            on_target: false,
         }
     }
 }
@@ -56,40 +91,53 @@ impl Plugin for FbePlugin {
     fn build(&self, app: &mut App) {
         app.world_mut()
             .resource_mut::<StrategyRegistry>()
-            .register("fbe", |agent, params| {
-                let fbe = parse_params::<Fbe>(params)?;
-                let profile = DetectorProfile::builtin(&fbe.detector).ok_or_else(|| {
-                    format!(
-                        "detector: unknown profile `{}` (known: ground_truth, noisy)",
-                        fbe.detector
-                    )
-                })?;
-                let rig = agent.world().resource::<SuiteCamera>().0;
-                let start = agent
-                    .get::<AgentPose>()
-                    .ok_or("agent has no pose")?
-                    .position;
-                let target = agent
-                    .get::<Episode>()
-                    .ok_or("agent has no episode")?
-                    .spec
-                    .category;
-                agent.insert((
-                    fbe,
-                    rig,
-                    DepthFrame::default(),
-                    SemanticFrame::default(),
-                    Detector(Arc::new(profile)),
-                    Detections::default(),
-                    KnownObjects::default(),
-                    SemanticMaps::new(&[target]),
-                ));
-                agent.insert(map_components(start, MappingConfig::default()));
-                agent.insert(planner_components(PlannerConfig::default()));
-                Ok(())
-            });
-        app.add_systems(Step, decide_fbe.in_set(StepSet::Decide));
+            .register("fbe", |agent, params| spawn_fbe(agent, params, false));
+        app.world_mut()
+            .resource_mut::<StrategyRegistry>()
+            .register("fbe_verify", |agent, params| spawn_fbe(agent, params, true));
+        app.add_systems(
+            Step,
+            (verify_fbe_target, decide_fbe)
+                .chain()
+                .in_set(StepSet::Decide),
+        );
     }
+}
+
+/// Inserts FBE's components; `verify` is the registered name's default for the parameter.
+fn spawn_fbe(agent: &mut EntityWorldMut, params: &ron::Value, verify: bool) -> Result<(), String> {
+    let mut fbe = parse_params::<Fbe>(params)?;
+    fbe.verify |= verify;
+    let profile = DetectorProfile::builtin(&fbe.detector).ok_or_else(|| {
+        format!(
+            "detector: unknown profile `{}` (known: ground_truth, noisy)",
+            fbe.detector
+        )
+    })?;
+    let rig = agent.world().resource::<SuiteCamera>().0;
+    let start = agent
+        .get::<AgentPose>()
+        .ok_or("agent has no pose")?
+        .position;
+    let target = agent
+        .get::<Episode>()
+        .ok_or("agent has no episode")?
+        .spec
+        .category;
+    agent.insert((
+        fbe,
+        rig,
+        DepthFrame::default(),
+        SemanticFrame::default(),
+        Detector(Arc::new(profile)),
+        Detections::default(),
+        KnownObjects::default(),
+        SemanticMaps::new(&[target]),
+    ));
+    agent.insert(map_components(start, MappingConfig::default()));
+    agent.insert(planner_components(PlannerConfig::default()));
+    agent.insert(RejectedTargets::default());
+    Ok(())
 }
 
 /// A chosen frontier is kept while some frontier waypoint lies within this many cells of it.
@@ -107,7 +155,7 @@ pub fn decide_fbe(
             &SemanticMaps,
             &Frontiers,
             &ObstacleMap,
-            (&CollisionMap, &VisitedMap),
+            (&CollisionMap, &VisitedMap, &RejectedTargets),
             &PlannerConfig,
             &PlannerState,
             &Odometry,
@@ -125,7 +173,7 @@ pub fn decide_fbe(
             semantic,
             frontiers,
             obstacle,
-            (collision, visited),
+            (collision, visited, rejected),
             config,
             state,
             odometry,
@@ -137,15 +185,20 @@ pub fn decide_fbe(
             let mut target = Vec::new();
             if let Some(layer) = semantic.layer(episode.spec.category) {
                 layer.for_each_in_window(&window, |cell, v| {
-                    if v > 0 {
+                    let p = frame.0.centre_xz(cell);
+                    if v > 0 && rejected.0.iter().all(|r| r.distance(p) > REJECTED_RADIUS_M) {
                         target.push(cell);
                     }
                 });
             }
             if !target.is_empty() {
-                goal.set(target, true);
+                // Verifying agents only STOP once the VLM agreed.
+                goal.set(target, !fbe.verify || fbe.confirmed);
+                fbe.on_target = true;
                 return;
             }
+            fbe.confirmed = false;
+            fbe.on_target = false;
             let current = goal.cells.first().copied();
             // Frontiers are re-extracted whenever the map grows and their waypoints shift by a
             // few cells; the chosen one is still there while a waypoint stays within 0.5 m.
@@ -199,4 +252,96 @@ pub fn decide_fbe(
             }
         },
     );
+}
+
+/// Full turns' worth of 30° turns spent looking for the target at the goal before asking
+/// without a box.
+const TURNS_BEFORE_ASKING: u32 = 12;
+
+/// `fbe_verify` (Decide, before `decide_fbe`): at the target (the planner reached it without
+/// stopping) asks the VLM to verify it with the current view and the target detection's box;
+/// on "yes", or when the call failed (unverified FBE's behaviour), lets the agent STOP; on
+/// "no", blacklists the target cells so exploration goes on.
+#[allow(clippy::type_complexity)]
+pub fn verify_fbe_target(
+    mut commands: Commands,
+    library: Res<SceneLibrary>,
+    replies: Query<&VlmReply>,
+    mut agents: Query<
+        (
+            Entity,
+            &mut Fbe,
+            &Episode,
+            (&CameraRig, &CameraPitch, &AgentPose, &Odometry),
+            &Detections,
+            &NavGoal,
+            &PlannerState,
+            &MapFrame,
+            &mut RejectedTargets,
+        ),
+        (Without<AwaitingVlm>, Without<EpisodeEnded>),
+    >,
+) {
+    for (
+        entity,
+        mut fbe,
+        episode,
+        (rig, pitch, pose, odometry),
+        detections,
+        goal,
+        state,
+        frame,
+        mut rejected,
+    ) in &mut agents
+    {
+        if !fbe.verify {
+            continue;
+        }
+        if let Some(request) = fbe.asking {
+            let Ok(reply) = replies.get(request) else {
+                continue;
+            };
+            match &reply.answer {
+                Some(VlmAnswer::Verify { yes: false, .. }) if !goal.cells.is_empty() => {
+                    let sum: Vec2 = goal.cells.iter().map(|&c| frame.0.centre_xz(c)).sum();
+                    rejected.0.push(sum / goal.cells.len() as f32);
+                    fbe.confirmed = false;
+                }
+                // "yes", or no usable answer: fall back to trusting the detector.
+                _ => fbe.confirmed = true,
+            }
+            fbe.asking = None;
+            fbe.turns_at_target = 0;
+            commands.entity(request).despawn();
+            continue;
+        }
+        if !fbe.on_target || fbe.confirmed || !state.at_goal {
+            fbe.turns_at_target = 0;
+            continue;
+        }
+        // The planner turns the agent in place at the goal: ask once the target is in view.
+        let seen = detections
+            .list
+            .iter()
+            .filter(|d| d.category == episode.spec.category)
+            .max_by_key(|d| d.pixels);
+        fbe.turns_at_target += 1;
+        if seen.is_none() && fbe.turns_at_target < TURNS_BEFORE_ASKING {
+            continue;
+        }
+        let scene = library.get(episode.spec.scene);
+        let request = commands
+            .spawn(VlmRequest {
+                agent: entity,
+                query: VlmQuery::VerifyTarget {
+                    target: episode.spec.category,
+                    view: capture_view(scene, rig, pose, pitch.0),
+                    region: seen.map(|d| d.bbox),
+                },
+                issued_at_step: odometry.steps,
+                seed: episode.seed,
+            })
+            .id();
+        fbe.asking = Some(request);
+    }
 }

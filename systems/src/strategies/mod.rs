@@ -6,7 +6,7 @@ mod oracle;
 mod random;
 mod stubborn;
 
-pub use fbe::{Fbe, FbePlugin, decide_fbe};
+pub use fbe::{Fbe, FbePlugin, RejectedTargets, decide_fbe, verify_fbe_target};
 pub use oracle::{Oracle, OraclePlugin, decide_oracle};
 pub use random::{RandomPlugin, RandomWalker, decide_random};
 pub use stubborn::{

@@ -8,6 +8,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use ferret_components::agent::Stepping;
 use ferret_components::agent::{Action, AgentPose, AwaitingVlm, NextAction, Odometry};
 use ferret_components::episode::{Episode, EpisodeEnded, TaskConfig};
 use ferret_components::grid::{Cell, GridWindow};
@@ -273,10 +274,7 @@ pub fn load_classifier(path: Option<&str>) -> Result<Arc<StubbornClassifier>, St
 
 /// Accumulates this frame's goal and conflict evidence (METHODS.md §2.3 channels and blocks).
 pub fn accumulate_stubborn_evidence(
-    mut agents: Query<
-        (&Episode, &Detections, &MapScratch, &mut StubbornEvidence),
-        Without<EpisodeEnded>,
-    >,
+    mut agents: Query<(&Episode, &Detections, &MapScratch, &mut StubbornEvidence), Stepping>,
 ) {
     agents
         .par_iter_mut()
