@@ -113,7 +113,7 @@ fn unknown_strategies_and_broken_suites_are_one_line_errors_with_exit_code_2() {
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("teleporter") && err.contains("known: fbe, oracle, random"),
+        err.contains("teleporter") && err.contains("known: fbe, fbe_verify, oracle, random"),
         "{err}"
     );
     assert_eq!(err.trim().lines().count(), 1, "{err}");

@@ -228,6 +228,11 @@ impl SimulatedVlm {
         }
     }
 
+    /// The answer to a request, with its own noise stream.
+    pub fn answer_request(&self, request: &VlmRequest) -> VlmAnswer {
+        self.answer(&request.query, &mut self.rng(request))
+    }
+
     /// The noise stream of a request: a hash of what it shows and the episode seed.
     fn rng(&self, request: &VlmRequest) -> ChaCha8Rng {
         let digest = Sha256::digest(self.key_extra(request));
@@ -267,7 +272,7 @@ impl VlmBackend for SimulatedVlm {
     }
 
     fn call(&self, request: &VlmRequest, _prompt: &Prompt) -> Result<RawReply, String> {
-        let answer = self.answer(&request.query, &mut self.rng(request));
+        let answer = self.answer_request(request);
         let images = request.query.images().len() as u32;
         Ok(RawReply {
             json: answer.to_json().to_string(),

@@ -1,0 +1,510 @@
+//! The VLM layer end to end: the simulated backend cannot see what a request does not show;
+//! the OpenAI-compatible backend against an in-process chat-completions server that answers
+//! well, slowly, with 500s, 429s or malformed JSON; the cache; `fbe_verify` runs on both.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use bevy_app::App;
+use bevy_ecs::prelude::*;
+use ferret::components::agent::{AgentPose, AwaitingVlm};
+use ferret::components::episode::{EpisodeResult, Measures};
+use ferret::components::scene_library::LoadedScene;
+use ferret::components::sensors::CameraRig;
+use ferret::components::vlm::{VlmAnswer, VlmProfile, VlmQuery, VlmReply, VlmRequest, VlmView};
+use ferret::runner::{RunOptions, VlmOptions, run_suite};
+use ferret::suite::Suite;
+use ferret::systems::vlm::simulated::SimulatedVlm;
+use ferret::systems::vlm::{VlmBackend, VlmPlugin, VlmService};
+use ferret::systems::{Step, StepPlugin};
+use ferret_scenes::{AgentBody, Category, Scene, SceneGeometry};
+use glam::Vec3;
+use serde_json::{Value, json};
+
+fn loaded(scene: &Scene) -> LoadedScene {
+    let geometry = SceneGeometry::build(scene, Default::default(), AgentBody::default());
+    LoadedScene::new(scene.clone(), geometry)
+}
+
+fn rig() -> CameraRig {
+    CameraRig::FAST
+}
+
+/// Every view-based answer of the simulated backend, with the bytes its noise is drawn from.
+fn answers(views: &[VlmView], seed: u64) -> Vec<(VlmAnswer, Vec<u8>)> {
+    let sim = SimulatedVlm::new(VlmProfile::default()).unwrap();
+    let target = Category::Sofa;
+    let mut queries = vec![VlmQuery::DirectionScores {
+        target,
+        views: views.to_vec(),
+    }];
+    for v in views {
+        queries.push(VlmQuery::ViewScore {
+            target,
+            view: v.clone(),
+        });
+        queries.push(VlmQuery::VerifyTarget {
+            target,
+            view: v.clone(),
+            region: None,
+        });
+        queries.push(VlmQuery::EscapePlan {
+            target,
+            view: v.clone(),
+            recent: Vec::new(),
+        });
+    }
+    queries
+        .into_iter()
+        .map(|query| {
+            let request = VlmRequest {
+                agent: Entity::PLACEHOLDER,
+                query,
+                issued_at_step: 7,
+                seed,
+            };
+            (sim.answer_request(&request), sim.key_extra(&request))
+        })
+        .collect()
+}
+
+fn views_at(scene: &LoadedScene, position: Vec3, yaws: &[f32]) -> Vec<VlmView> {
+    yaws.iter()
+        .map(|&yaw| {
+            ferret::systems::vlm::views::capture_view(
+                scene,
+                &rig(),
+                &AgentPose { position, yaw },
+                0.0,
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn moving_an_unseen_target_changes_no_answer_of_the_simulated_vlm() {
+    let scene = ferret_scenes::assets::hand_made("two_room_apartment")
+        .unwrap()
+        .unwrap();
+    let mut moved = scene.clone();
+    let sofa = moved
+        .objects
+        .iter_mut()
+        .find(|o| o.category == Category::Sofa)
+        .unwrap();
+    sofa.bounds.centre.x += 0.8;
+    let (a, b) = (loaded(&scene), loaded(&moved));
+    // From the bedroom's south-west corner: keep the headings from which the sofa is not in
+    // view in either house.
+    let at = Vec3::new(0.8, 0.0, 0.8);
+    let yaws: Vec<f32> = (0..12)
+        .map(|k| k as f32 * std::f32::consts::PI / 6.0)
+        .collect();
+    let unseen: Vec<f32> = yaws
+        .iter()
+        .copied()
+        .filter(|&y| {
+            [&a, &b].iter().all(|s| {
+                !views_at(s, at, &[y])[0]
+                    .category
+                    .contains(&Some(Category::Sofa))
+            })
+        })
+        .collect();
+    assert!(unseen.len() >= 6, "{unseen:?}");
+    let before = answers(&views_at(&a, at, &unseen), 11);
+    let after = answers(&views_at(&b, at, &unseen), 11);
+    assert_eq!(before, after);
+    // The check can fail: moving the bed, which is in view, changes what is shown.
+    let mut bed_moved = scene.clone();
+    bed_moved
+        .objects
+        .iter_mut()
+        .find(|o| o.category == Category::Bed)
+        .unwrap()
+        .bounds
+        .centre
+        .z += 1.0;
+    let c = loaded(&bed_moved);
+    assert_ne!(before, answers(&views_at(&c, at, &unseen), 11));
+}
+
+/// How the test server answers a request, chosen by the target named in the prompt.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Mode {
+    Good,
+    Http500,
+    TooManyThenGood,
+    Slow,
+    Malformed,
+    OffSchema,
+}
+
+fn mode_of(prompt: &str) -> Mode {
+    if prompt.contains(" bed") {
+        Mode::Http500
+    } else if prompt.contains("plant") {
+        Mode::TooManyThenGood
+    } else if prompt.contains("toilet") {
+        Mode::Slow
+    } else if prompt.contains("sofa") {
+        Mode::Malformed
+    } else if prompt.contains("tv monitor") {
+        Mode::OffSchema
+    } else {
+        Mode::Good
+    }
+}
+
+/// A valid answer for the schema a request sent; verification says `verdict`.
+fn good_answer(body: &Value, verdict: &str) -> Value {
+    let name = body["response_format"]["json_schema"]["name"]
+        .as_str()
+        .unwrap_or_default();
+    match name {
+        "verify_target" => json!({"answer": verdict, "confidence": 0.8}),
+        "view_score" => json!({"score": 0.5}),
+        _ => json!({}),
+    }
+}
+
+/// An in-process chat-completions server: its base URL and the requests it has seen, by mode.
+struct TestServer {
+    url: String,
+    seen: Arc<Mutex<BTreeMap<String, usize>>>,
+    total: Arc<AtomicUsize>,
+}
+
+/// `scripted`: the mode follows the target named in the prompt (else always good);
+/// verifications answer `verdict`.
+fn test_server(scripted: bool, verdict: &'static str) -> TestServer {
+    let server = tiny_http::Server::http("127.0.0.1:0").unwrap();
+    let url = format!("http://{}/v1", server.server_addr().to_ip().unwrap());
+    let seen: Arc<Mutex<BTreeMap<String, usize>>> = Arc::default();
+    let total = Arc::new(AtomicUsize::new(0));
+    let (seen2, total2) = (seen.clone(), total.clone());
+    let server = Arc::new(server);
+    for _ in 0..4 {
+        let (server, seen, total) = (server.clone(), seen2.clone(), total2.clone());
+        std::thread::spawn(move || {
+            for mut req in server.incoming_requests() {
+                let mut text = String::new();
+                let _ = std::io::Read::read_to_string(req.as_reader(), &mut text);
+                let body: Value = serde_json::from_str(&text).unwrap_or(Value::Null);
+                assert_eq!(req.url(), "/v1/chat/completions");
+                if req.headers().iter().any(|h| {
+                    h.field.equiv("Authorization") && h.value.as_str() == "Bearer sk-test-secret"
+                }) {
+                    seen.lock().unwrap().entry("with key".into()).or_insert(0);
+                }
+                let prompt = body["messages"][1]["content"][0]["text"]
+                    .as_str()
+                    .unwrap_or_default()
+                    .to_string();
+                let mode = if scripted {
+                    mode_of(&prompt)
+                } else {
+                    Mode::Good
+                };
+                let n = {
+                    let mut s = seen.lock().unwrap();
+                    let e = s.entry(format!("{mode:?}")).or_insert(0);
+                    *e += 1;
+                    *e
+                };
+                total.fetch_add(1, Ordering::SeqCst);
+                let content = match mode {
+                    Mode::Http500 => {
+                        let _ = req.respond(
+                            tiny_http::Response::from_string("boom").with_status_code(500),
+                        );
+                        continue;
+                    }
+                    Mode::TooManyThenGood if n % 2 == 1 => {
+                        let _ = req.respond(
+                            tiny_http::Response::from_string("slow down").with_status_code(429),
+                        );
+                        continue;
+                    }
+                    Mode::Slow => {
+                        std::thread::sleep(Duration::from_millis(600));
+                        good_answer(&body, verdict).to_string()
+                    }
+                    Mode::Malformed => "{\"answer\": yes".to_string(),
+                    Mode::OffSchema => json!({"score": 7.0, "answer": "maybe"}).to_string(),
+                    _ => good_answer(&body, verdict).to_string(),
+                };
+                let reply = json!({
+                    "id": "test", "object": "chat.completion",
+                    "choices": [{"index": 0, "message": {"role": "assistant", "content": content},
+                                 "finish_reason": "stop"}],
+                    "usage": {"prompt_tokens": 100, "completion_tokens": 10},
+                });
+                let _ = req.respond(
+                    tiny_http::Response::from_string(reply.to_string()).with_header(
+                        "Content-Type: application/json"
+                            .parse::<tiny_http::Header>()
+                            .unwrap(),
+                    ),
+                );
+            }
+        });
+    }
+    TestServer { url, seen, total }
+}
+
+fn openai_profile(url: &str) -> VlmProfile {
+    // SAFETY: every test of this file sets the same value; nothing else reads it.
+    unsafe { std::env::set_var("FERRET_TEST_VLM_KEY", "sk-test-secret") };
+    VlmProfile {
+        backend: "openai".into(),
+        model: "test-model".into(),
+        base_url: url.into(),
+        api_key_env: "FERRET_TEST_VLM_KEY".into(),
+        max_concurrency: 3,
+        timeout_s: 0.3,
+        retries: 2,
+        backoff_s: 0.01,
+        ..VlmProfile::default()
+    }
+}
+
+fn tiny_view() -> VlmView {
+    VlmView {
+        width: 4,
+        height: 3,
+        rgb: vec![128; 36],
+        depth: vec![1.0; 12],
+        category: vec![None; 12],
+        room: vec![None; 12],
+        ..Default::default()
+    }
+}
+
+#[test]
+fn the_openai_backend_answers_retries_and_fails_cleanly_without_losing_a_request() {
+    let server = test_server(true, "yes");
+    let mut app = App::new();
+    app.add_plugins((StepPlugin, VlmPlugin));
+    app.insert_resource(VlmService::new(&openai_profile(&server.url), None, None).unwrap());
+    let targets = [
+        Category::Chair,
+        Category::Bed,
+        Category::Plant,
+        Category::Toilet,
+        Category::Sofa,
+        Category::TvMonitor,
+    ];
+    let mut asked = Vec::new();
+    for (k, &target) in targets.iter().enumerate() {
+        let agent = app.world_mut().spawn(Measures::default()).id();
+        let query = if k % 2 == 0 {
+            VlmQuery::ViewScore {
+                target,
+                view: tiny_view(),
+            }
+        } else {
+            VlmQuery::VerifyTarget {
+                target,
+                view: tiny_view(),
+                region: Some([0, 0, 2, 2]),
+            }
+        };
+        let request = app
+            .world_mut()
+            .spawn(VlmRequest {
+                agent,
+                query,
+                issued_at_step: 0,
+                seed: 1,
+            })
+            .id();
+        asked.push((target, agent, request));
+    }
+    let started = Instant::now();
+    loop {
+        app.world_mut().run_schedule(Step);
+        let answered = asked
+            .iter()
+            .filter(|(_, _, r)| app.world().get::<VlmReply>(*r).is_some())
+            .count();
+        if answered == asked.len() {
+            break;
+        }
+        assert!(started.elapsed() < Duration::from_secs(30), "requests lost");
+    }
+    let reply = |t: Category| {
+        let (_, _, r) = asked.iter().find(|(c, _, _)| *c == t).unwrap();
+        app.world().get::<VlmReply>(*r).unwrap().clone()
+    };
+    assert_eq!(
+        reply(Category::Chair).answer,
+        Some(VlmAnswer::ViewScore(0.5))
+    );
+    assert_eq!(reply(Category::Chair).tokens_in, 100);
+    let e = reply(Category::Bed).error.unwrap();
+    assert!(e.contains("HTTP 500") && e.contains("3 attempts"), "{e}");
+    assert_eq!(
+        reply(Category::Plant).answer,
+        Some(VlmAnswer::ViewScore(0.5)),
+        "a 429 is retried"
+    );
+    let e = reply(Category::Toilet).error.unwrap();
+    assert!(e.contains("transport"), "a timeout: {e}");
+    assert!(reply(Category::Sofa).error.unwrap().starts_with("invalid"));
+    assert!(
+        reply(Category::TvMonitor)
+            .error
+            .unwrap()
+            .starts_with("invalid")
+    );
+    let seen = server.seen.lock().unwrap().clone();
+    assert_eq!(seen["Http500"], 3, "{seen:?}");
+    assert_eq!(seen["TooManyThenGood"], 2, "{seen:?}");
+    for (_, agent, _) in &asked {
+        let m = app.world().get::<Measures>(*agent).unwrap();
+        assert_eq!(m.vlm.calls, 1);
+        assert!(app.world().get::<AwaitingVlm>(*agent).is_none());
+    }
+    let failures: u32 = asked
+        .iter()
+        .map(|(_, a, _)| app.world().get::<Measures>(*a).unwrap().vlm.failures)
+        .sum();
+    assert_eq!(failures, 4);
+}
+
+fn verify_suite(dir: &Path) -> Suite {
+    let text = r#"(
+  name: "verify_check",
+  seed: 3,
+  scenes: HandMade(["two_room_apartment"]),
+  episodes_per_scene: 3,
+  categories: [sofa, bed],
+  strategies: [(name: "fbe_verify", params: (detector: "ground_truth"))],
+  task: (step_limit: 300),
+  sensor: "fast",
+  max_live_episodes: 3,
+)"#;
+    let path = dir.join("verify.ron");
+    std::fs::write(&path, text).unwrap();
+    Suite::load(path.to_str().unwrap()).unwrap()
+}
+
+fn results(path: &Path) -> Vec<EpisodeResult> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn summary(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn fbe_verify_runs_on_the_http_backend_and_a_cached_rerun_calls_nothing() {
+    ferret::runner::init_thread_pools(None);
+    let server = test_server(false, "yes");
+    let dir = tempfile::tempdir().unwrap();
+    let suite = verify_suite(dir.path());
+    let cache = dir.path().join("cache");
+    let options = |cache: Option<&Path>| RunOptions {
+        vlm: VlmOptions {
+            profile: openai_profile(&server.url),
+            cache: cache.map(Path::to_path_buf),
+            save_images: Some(dir.path().join("images")),
+        },
+        ..RunOptions::default()
+    };
+    let first = dir.path().join("first");
+    run_suite(&suite, &first, &options(Some(&cache)), |_| {}).unwrap();
+    let rs = results(&first.join("episodes.jsonl"));
+    assert_eq!(rs.len(), 3);
+    let calls: u32 = rs.iter().map(|r| r.vlm_calls).sum();
+    assert!(calls >= 2, "{rs:?}");
+    assert!(rs.iter().all(|r| r.vlm_failures == 0));
+    // The server said yes: every episode stops next to its target.
+    assert!(
+        rs.iter()
+            .all(|r| r.stop_called && r.distance_to_object < 1.0),
+        "{:#?}",
+        rs.iter()
+            .map(|r| (
+                r.stop_called,
+                r.distance_to_object,
+                r.num_steps,
+                r.vlm_calls,
+                &r.object_category
+            ))
+            .collect::<Vec<_>>()
+    );
+    let s = summary(&first);
+    assert_eq!(s["vlm_backend"], "openai");
+    assert_eq!(s["vlm_calls"], calls as u64);
+    assert_eq!(s["vlm_backend_calls_this_run"], calls as u64);
+    let served = server.total.load(Ordering::SeqCst);
+    assert_eq!(served, calls as usize);
+    let pictures = std::fs::read_dir(dir.path().join("images"))
+        .unwrap()
+        .count();
+    assert_eq!(pictures, calls as usize);
+    // The rerun answers from the cache: no request reaches the server, results are identical.
+    let second = dir.path().join("second");
+    run_suite(&suite, &second, &options(Some(&cache)), |_| {}).unwrap();
+    assert_eq!(server.total.load(Ordering::SeqCst), served);
+    assert_eq!(
+        std::fs::read(first.join("episodes.jsonl")).unwrap(),
+        std::fs::read(second.join("episodes.jsonl")).unwrap()
+    );
+    assert_eq!(summary(&second)["vlm_cache_hits_this_run"], calls as u64);
+    assert_eq!(summary(&second)["vlm_backend_calls_this_run"], 0);
+    // The simulated backend gives results in the same format.
+    let third = dir.path().join("simulated");
+    run_suite(&suite, &third, &RunOptions::default(), |_| {}).unwrap();
+    let sim = results(&third.join("episodes.jsonl"));
+    assert_eq!(sim.len(), 3);
+    assert!(sim.iter().any(|r| r.vlm_calls > 0));
+    let keys = |v: &Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
+    assert_eq!(keys(&summary(&third)), keys(&s));
+    assert!(
+        sim.iter()
+            .all(|r| (r.vlm_latency_s - 2.6 * r.vlm_calls as f64).abs() < 1e-9)
+    );
+    // The API key went to the server and nowhere else.
+    assert!(server.seen.lock().unwrap().contains_key("with key"));
+    for run in [&first, &second] {
+        for file in ["episodes.jsonl", "summary.json"] {
+            let text = std::fs::read_to_string(run.join(file)).unwrap();
+            assert!(!text.contains("sk-test-secret"));
+        }
+    }
+}
+
+#[test]
+fn fbe_verify_keeps_exploring_when_the_model_says_no() {
+    ferret::runner::init_thread_pools(None);
+    let server = test_server(false, "no");
+    let dir = tempfile::tempdir().unwrap();
+    let suite = verify_suite(dir.path());
+    let options = RunOptions {
+        vlm: VlmOptions {
+            profile: openai_profile(&server.url),
+            ..VlmOptions::default()
+        },
+        ..RunOptions::default()
+    };
+    run_suite(&suite, &dir.path().join("out"), &options, |_| {}).unwrap();
+    let rs = results(&dir.path().join("out/episodes.jsonl"));
+    assert_eq!(rs.len(), 3);
+    // Every target was rejected, so nobody stops; the episodes run to the step limit.
+    for r in &rs {
+        assert!(
+            r.vlm_calls >= 1 && !r.stop_called && r.num_steps == 300,
+            "{r:?}"
+        );
+    }
+}
