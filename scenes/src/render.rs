@@ -68,7 +68,7 @@ fn mix(a: [u8; 3], b: [u8; 3], t: f32) -> Rgb<u8> {
 }
 
 /// Draws `text` with the 8 × 8 bitmap font, top-left at pixel `(x, y)`, on a light box.
-fn draw_label(img: &mut RgbImage, x: i64, y: i64, text: &str) {
+pub fn draw_label(img: &mut RgbImage, x: i64, y: i64, text: &str) {
     let (w, h) = (img.width() as i64, img.height() as i64);
     let len = text.chars().count() as i64;
     for py in y - 1..y + 9 {

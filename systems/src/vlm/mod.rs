@@ -13,12 +13,14 @@
 //! - [`prompts`]: the prompt templates of `config/prompts/`.
 //! - [`schema`]: the JSON-schema check of returned answers.
 //! - [`views`]: the pictures requests carry, and writing them to PNG.
+//! - [`topview`]: the top-view map picture with visual prompts (TopV-Nav) and its legend.
 
 pub mod cache;
 pub mod openai;
 pub mod prompts;
 pub mod schema;
 pub mod simulated;
+pub mod topview;
 pub mod views;
 
 use std::path::PathBuf;
