@@ -136,8 +136,11 @@ impl SemanticMaps {
 /// Per-frame point counts, kept between frames so no step allocates.
 #[derive(Component, Clone, Default)]
 pub struct MapScratch {
-    /// (cell, obstacle points, explored points) of this frame.
+    /// (cell, obstacle point, explored point) of each of this frame's points.
     pub counts: Vec<(Cell, u16, u16)>,
+    /// Per-cell (obstacle, explored) point counts over the bounds of this frame's points,
+    /// row-major (reused between frames).
+    pub dense: Vec<(u16, u16)>,
     /// (cell, semantic layer index) of this frame's labelled points.
     pub semantic: Vec<(Cell, u8)>,
     /// (detection label, cell) of every detected pixel this frame, any confidence.

@@ -40,15 +40,18 @@ fn solve(terms: &[Term]) -> Option<f64> {
     (a > 0.0 && disc >= 0.0).then(|| (-b + disc.sqrt()) / (2.0 * a))
 }
 
-/// Solves the upwind Eikonal update at one cell from its known neighbours (unit speed).
-fn update(width: usize, depth: usize, h: f32, values: &[f32], known: &[bool], k: usize) -> f32 {
+/// Solves the upwind Eikonal update at one cell from its settled neighbours (unit speed);
+/// `settled` is +∞ where a cell is not settled.
+fn update(width: usize, depth: usize, h: f32, settled: &[f32], k: usize) -> f32 {
     let h = h as f64;
     let (w, d) = (width as i64, depth as i64);
     let (i, j) = ((k % width) as i64, (k / width) as i64);
     let at = |x: i64, z: i64| -> Option<f64> {
-        let inside = x >= 0 && z >= 0 && x < w && z < d;
-        let m = (z * w + x) as usize;
-        (inside && known[m]).then(|| values[m] as f64)
+        if x < 0 || z < 0 || x >= w || z >= d {
+            return None;
+        }
+        let v = settled[(z * w + x) as usize];
+        v.is_finite().then_some(v as f64)
     };
     // Per axis, the upwind side with the smaller value: the term of its squared difference
     // quotient and its anchor value; second order when two upwind cells are known.
@@ -137,17 +140,18 @@ fn march(
             heap.push(key(v, k));
         }
     }
-    let mut known = vec![false; width * depth];
+    // Settled distances (+∞ until settled); `values` keeps the tentative ones.
+    let mut settled = vec![f32::INFINITY; width * depth];
     let mut limit = f32::INFINITY;
     while let Some(top) = heap.pop() {
         let (t, k) = unkey(top);
-        if known[k] || t > values[k] {
+        if settled[k].is_finite() || t > values[k] {
             continue;
         }
         if t > limit {
             break;
         }
-        known[k] = true;
+        settled[k] = t;
         match until {
             Until::Past { cell, margin } if cell == k => limit = limit.min(t + margin),
             Until::Nearest { targets, min } if targets[k] && t >= min => limit = limit.min(t),
@@ -168,10 +172,10 @@ fn march(
             neighbours[3] = k + width;
         }
         for m in neighbours {
-            if m == usize::MAX || known[m] || !passable(m) {
+            if m == usize::MAX || settled[m].is_finite() || !passable(m) {
                 continue;
             }
-            let v = update(width, depth, h, values, &known, m);
+            let v = update(width, depth, h, &settled, m);
             if v < values[m] {
                 values[m] = v;
                 label[m] = label[k];
@@ -179,13 +183,7 @@ fn march(
             }
         }
     }
-    if !matches!(until, Until::Done) {
-        for (v, &k) in values.iter_mut().zip(&known) {
-            if !k {
-                *v = f32::INFINITY;
-            }
-        }
-    }
+    values.copy_from_slice(&settled);
 }
 
 /// Fast marching from seed cells `(index, distance)` over a passable mask (row-major,

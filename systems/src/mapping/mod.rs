@@ -6,7 +6,7 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::Stepping;
 use ferret_components::agent::{AgentPose, CameraPitch};
-use ferret_components::grid::{Cell, GridFrame};
+use ferret_components::grid::{Cell, GridFrame, TiledGrid};
 use ferret_components::maps::{
     ExploredMap, ExploredMode, FrontierConfig, Frontiers, MapChanges, MapFrame, MapScratch,
     MappingConfig, ObstacleMap, SemanticMaps,
@@ -109,26 +109,39 @@ pub fn project_frame(
             }
         }
     }
-    // Per-frame counts per cell, then thresholds, then max-fusion.
-    scratch.counts.sort_unstable_by_key(|e| e.0);
-    let mut k = 0;
-    while k < scratch.counts.len() {
-        let cell = scratch.counts[k].0;
-        let (mut o, mut e) = (0u16, 0u16);
-        while k < scratch.counts.len() && scratch.counts[k].0 == cell {
-            o += scratch.counts[k].1;
-            e += scratch.counts[k].2;
-            k += 1;
+    // Per-frame counts per cell (a dense window over the points' bounds: the frame covers a
+    // few metres, and counting there is linear where sorting was not), then thresholds, then
+    // max-fusion.
+    if let Some(&(first, _, _)) = scratch.counts.first() {
+        let (mut r0, mut r1, mut c0, mut c1) = (first.r, first.r, first.c, first.c);
+        for &(c, _, _) in &scratch.counts {
+            (r0, r1, c0, c1) = (r0.min(c.r), r1.max(c.r), c0.min(c.c), c1.max(c.c));
         }
-        if o >= config.obstacle_threshold && !obstacle.0.get(cell) {
-            obstacle.0.set(cell, true);
-            changes.add_obstacle(cell);
+        let cols = (c1 - c0 + 1) as usize;
+        let area = (r1 - r0 + 1) as usize * cols;
+        let MapScratch { counts, dense, .. } = &mut *scratch;
+        dense.clear();
+        dense.resize(area, (0, 0));
+        for &(c, o, e) in counts.iter() {
+            let k = (c.r - r0) as usize * cols + (c.c - c0) as usize;
+            dense[k].0 += o;
+            dense[k].1 += e;
         }
-        if config.explored == ExploredMode::PointSplat
-            && e >= config.explored_threshold
-            && explored.mark(cell)
-        {
-            changes.add(cell);
+        for (k, &(o, e)) in dense.iter().enumerate() {
+            if o == 0 && e == 0 {
+                continue;
+            }
+            let cell = Cell::new(r0 + (k / cols) as i32, c0 + (k % cols) as i32);
+            if o >= config.obstacle_threshold && !obstacle.0.get(cell) {
+                obstacle.0.set(cell, true);
+                changes.add_obstacle(cell);
+            }
+            if config.explored == ExploredMode::PointSplat
+                && e >= config.explored_threshold
+                && explored.mark(cell)
+            {
+                changes.add(cell);
+            }
         }
     }
     if let Some((_, maps)) = semantic.as_mut() {
@@ -178,20 +191,67 @@ fn fog_of_war(
     changes: &mut MapChanges,
 ) {
     let stride = (rig.width / config.target_width.max(1)).max(1);
-    let f = rig.focal_px();
+    visible_cells(
+        rig,
+        depth,
+        pose,
+        stride,
+        ColumnCut::Nearest,
+        frame,
+        &obstacle.0,
+        |cell| {
+            for dr in -1..=1 {
+                for dc in -1..=1 {
+                    let c = Cell::new(cell.r + dr, cell.c + dc);
+                    if explored.mark(c) {
+                        changes.add(c);
+                    }
+                }
+            }
+        },
+    );
+}
+
+/// Where a depth column's floor-plane ray ends.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ColumnCut {
+    /// At the column's nearest reading (VLFM's explored area).
+    Nearest,
+    /// At the column's farthest reading (VLFM's value-map cone).
+    Farthest,
+}
+
+/// Calls `f` for every cell crossed by one floor-plane ray per `stride`-th depth column, from
+/// the agent's cell out to the column's cut range (the vision range, 5 m, when it reads
+/// nothing), stopping at the first obstacle cell. Cells may repeat across columns.
+#[allow(clippy::too_many_arguments)]
+pub fn visible_cells(
+    rig: &CameraRig,
+    depth: &[f32],
+    pose: &AgentPose,
+    stride: u32,
+    cut: ColumnCut,
+    frame: &GridFrame,
+    obstacle: &TiledGrid<bool>,
+    mut f: impl FnMut(Cell),
+) {
+    let f_px = rig.focal_px();
     let cx = 0.5 * rig.width as f32;
     let vision_m = 100.0 * frame.cell_m;
     let at = frame.centre_xz(frame.cell_of(pose.position));
-    for i in 0..rig.width / stride {
+    for i in 0..rig.width / stride.max(1) {
         let u = i * stride + stride / 2;
-        // The column's nearest valid planar depth, as a floor-plane range along its ray.
-        let x = (u as f32 + 0.5 - cx) / f;
-        let nearest = (0..rig.height)
+        // The column's cut planar depth, as a floor-plane range along its ray.
+        let x = (u as f32 + 0.5 - cx) / f_px;
+        let readings = (0..rig.height)
             .map(|v| depth[(v * rig.width + u) as usize])
-            .filter(|&d| d > 0.0)
-            .fold(f32::INFINITY, f32::min);
-        let range = if nearest.is_finite() {
-            (nearest * (1.0 + x * x).sqrt()).min(vision_m)
+            .filter(|&d| d > 0.0);
+        let reading = match cut {
+            ColumnCut::Nearest => readings.fold(f32::INFINITY, f32::min),
+            ColumnCut::Farthest => readings.fold(f32::NEG_INFINITY, f32::max),
+        };
+        let range = if reading.is_finite() {
+            (reading * (1.0 + x * x).sqrt()).min(vision_m)
         } else {
             vision_m
         };
@@ -202,17 +262,10 @@ fn fog_of_war(
         for k in 0..=steps {
             let p = at + dir * (k as f32 * 0.5 * frame.cell_m).min(range);
             let cell = frame.cell_of(Vec3::new(p.x, 0.0, p.y));
-            if obstacle.0.get(cell) {
+            if obstacle.get(cell) {
                 break;
             }
-            for dr in -1..=1 {
-                for dc in -1..=1 {
-                    let c = Cell::new(cell.r + dr, cell.c + dc);
-                    if explored.mark(c) {
-                        changes.add(c);
-                    }
-                }
-            }
+            f(cell);
         }
     }
 }
