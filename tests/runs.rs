@@ -113,7 +113,8 @@ fn unknown_strategies_and_broken_suites_are_one_line_errors_with_exit_code_2() {
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("teleporter") && err.contains("known: fbe, fbe_verify, oracle, random"),
+        err.contains("teleporter")
+            && err.contains("known: fbe, fbe_verify, oracle, random, stubborn, vlfm"),
         "{err}"
     );
     assert_eq!(err.trim().lines().count(), 1, "{err}");
@@ -311,6 +312,22 @@ fn two_room_ground_truth(strategy: &str) -> (tempfile::TempDir, Suite, Vec<Episo
 #[test]
 fn fbe_explores_its_own_map_and_stops_at_a_ground_truth_detection() {
     let (_dir, _, rs) = two_room_ground_truth("fbe");
+    assert!(
+        rs.iter().filter(|r| r.success == 1.0).count() >= 2,
+        "{rs:?}"
+    );
+}
+
+#[test]
+fn vlfm_asks_a_view_score_every_step_and_stops_at_a_ground_truth_detection() {
+    let (_dir, _, rs) = two_room_ground_truth("vlfm");
+    for r in &rs {
+        // One view score per step taken after the 12 start turns at least.
+        assert!(
+            r.vlm_calls >= r.num_steps.min(12) && r.vlm_calls <= r.num_steps + 1,
+            "{r:?}"
+        );
+    }
     assert!(
         rs.iter().filter(|r| r.success == 1.0).count() >= 2,
         "{rs:?}"

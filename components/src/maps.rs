@@ -179,6 +179,16 @@ impl MapChanges {
     }
 }
 
+/// A strategy's value map (VLFM, Chain-of-Search): a value and its confidence per cell, both
+/// in [0, 1], on the agent's map grid.
+#[derive(Component, Clone, Default)]
+pub struct ValueLayers {
+    /// Fused value.
+    pub value: TiledGrid<f32>,
+    /// Confidence of the fused value.
+    pub confidence: TiledGrid<f32>,
+}
+
 /// One frontier cluster (METHODS.md §1.4).
 #[derive(Clone, Debug, PartialEq)]
 pub struct FrontierCluster {

@@ -16,6 +16,7 @@
 //! | [`strategies::RandomPlugin`] | Decide | `decide_random` |
 //! | [`strategies::OraclePlugin`] | Decide | `decide_oracle` |
 //! | [`strategies::FbePlugin`] | Decide | `decide_fbe` |
+//! | [`strategies::VlfmPlugin`] | Reason, Decide | `ask_view_score_vlfm`, `fuse_view_scores_vlfm`, `decide_vlfm` |
 //! | [`strategies::StubbornPlugin`] | Map, Decide, Measure | `accumulate_stubborn_evidence`, `decide_stubborn`, `label_stubborn_candidates` (training only) |
 
 pub mod frontiers;
@@ -63,6 +64,7 @@ impl Plugin for BuiltinStrategies {
             strategies::OraclePlugin,
             strategies::FbePlugin,
             strategies::StubbornPlugin,
+            strategies::VlfmPlugin,
         ));
     }
 }

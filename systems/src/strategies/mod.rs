@@ -1,10 +1,12 @@
 //! Built-in strategies, each a plugin: `random`, `oracle` (the check on the whole chain),
-//! `fbe` (frontier-based exploration on the agent's own maps) and `stubborn` (Luo et al. 2022).
+//! `fbe` (frontier-based exploration on the agent's own maps), `fbe_verify`, `stubborn` (Luo
+//! et al. 2022) and `vlfm` (VLFM-like value-map exploration).
 
 mod fbe;
 mod oracle;
 mod random;
 mod stubborn;
+mod vlfm;
 
 pub use fbe::{Fbe, FbePlugin, RejectedTargets, decide_fbe, verify_fbe_target};
 pub use oracle::{Oracle, OraclePlugin, decide_oracle};
@@ -12,4 +14,8 @@ pub use random::{RandomPlugin, RandomWalker, decide_random};
 pub use stubborn::{
     Identification, Stubborn, StubbornIdentifier, StubbornPlugin, StubbornSamples,
     accumulate_stubborn_evidence, decide_stubborn, label_stubborn_candidates, load_classifier,
+};
+pub use vlfm::{
+    Fusion, Vlfm, VlfmPlugin, ask_view_score_vlfm, choose_frontier, decide_vlfm, frontier_value,
+    fuse, fuse_view_scores_vlfm, view_confidence,
 };

@@ -32,6 +32,18 @@ pub fn capture_view(scene: &LoadedScene, rig: &CameraRig, pose: &AgentPose, pitc
         Some(&mut ids),
         Some(&mut rgb),
     );
+    view_from_frames(scene, rig, pose.yaw, &depth, &ids, &rgb)
+}
+
+/// The view of frames the sensor already rendered this step (depth, instance ids, RGB).
+pub fn view_from_frames(
+    scene: &LoadedScene,
+    rig: &CameraRig,
+    yaw: f32,
+    depth: &[f32],
+    ids: &[u32],
+    rgb: &[u8],
+) -> VlmView {
     let max_id = scene.category_of.len();
     let mut room_of: Vec<Option<RoomType>> = vec![None; max_id];
     for r in &scene.scene.rooms {
@@ -54,11 +66,11 @@ pub fn capture_view(scene: &LoadedScene, rig: &CameraRig, pose: &AgentPose, pitc
     VlmView {
         width: rig.width,
         height: rig.height,
-        yaw: pose.yaw,
+        yaw,
         category: ids.iter().map(|&id| look(&scene.category_of, id)).collect(),
         room: ids.iter().map(|&id| look(&room_of, id)).collect(),
-        rgb,
-        depth,
+        rgb: rgb.to_vec(),
+        depth: depth.to_vec(),
     }
 }
 
