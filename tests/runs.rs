@@ -129,6 +129,36 @@ fn unknown_strategies_and_broken_suites_are_one_line_errors_with_exit_code_2() {
 }
 
 #[test]
+fn bad_vlm_profiles_and_backends_are_one_line_errors_naming_the_file_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let profile = dir.path().join("vlm.ron");
+    std::fs::write(&profile, "(\n  backend: \"openai\",\n  timeout: 3.0,\n)").unwrap();
+    let out = ferret()
+        .args(["run", "smoke", "--strategies", "oracle", "--vlm"])
+        .arg(&profile)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("vlm.ron:3:") && err.contains("timeout"), "{err}");
+    let out = ferret()
+        .args(["run", "smoke", "--strategies", "oracle", "--vlm", "gemini"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--vlm gemini"));
+    std::fs::write(&profile, "(backend: \"openai\", base_url: \"localhost:8000\")").unwrap();
+    let out = ferret()
+        .args(["run", "smoke", "--strategies", "oracle", "--vlm"])
+        .arg(&profile)
+        .args(["--vlm-base-url", "ftp://nowhere"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("ftp://nowhere"));
+}
+
+#[test]
 fn the_object_distance_rule_is_selectable_and_recorded() {
     ferret::runner::init_thread_pools(None);
     let dir = tempfile::tempdir().unwrap();
