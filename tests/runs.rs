@@ -140,14 +140,21 @@ fn bad_vlm_profiles_and_backends_are_one_line_errors_naming_the_file_and_field()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("vlm.ron:3:") && err.contains("timeout"), "{err}");
+    assert!(
+        err.contains("vlm.ron:3:") && err.contains("timeout"),
+        "{err}"
+    );
     let out = ferret()
         .args(["run", "smoke", "--strategies", "oracle", "--vlm", "gemini"])
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--vlm gemini"));
-    std::fs::write(&profile, "(backend: \"openai\", base_url: \"localhost:8000\")").unwrap();
+    std::fs::write(
+        &profile,
+        "(backend: \"openai\", base_url: \"localhost:8000\")",
+    )
+    .unwrap();
     let out = ferret()
         .args(["run", "smoke", "--strategies", "oracle", "--vlm"])
         .arg(&profile)

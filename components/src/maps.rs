@@ -189,6 +189,45 @@ pub struct ValueLayers {
     pub confidence: TiledGrid<f32>,
 }
 
+/// How a view's confidence falls off with a cell's angle θ off the heading (inside the view).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConeConfidence {
+    /// 0.25 + 0.75·cos²((θ / (hfov/2))·π/2) (VLFM, METHODS.md §2.4).
+    #[default]
+    VlfmCos2,
+    /// cos²((π/2)·θ / (hfov/2)): 1 on the heading, 0 at the edge (CoS eq. 3).
+    Cos2,
+    /// 1 everywhere in the view (CoS ablation "w/o confidence map, averaged").
+    Uniform,
+}
+
+/// How a new reading is fused into a value-map cell.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ValueFusion {
+    /// Confidence-weighted, but a reading under 0.35 confidence never lowers a better-seen
+    /// cell (VLFM, METHODS.md §2.4 step 4).
+    #[default]
+    Vlfm,
+    /// Confidence-weighted, every reading (CoS eqs. 2 and 4).
+    Weighted,
+    /// Replace when the new confidence is higher.
+    MaxConfidence,
+}
+
+/// An agent whose value map is fed by a view-score request every step: the rules, and the
+/// request in flight with the pose it was asked from.
+#[derive(Component, Clone, Debug, Default)]
+pub struct ViewScoring {
+    /// Confidence across the view.
+    pub confidence: ConeConfidence,
+    /// Fusion into the layers.
+    pub fusion: ValueFusion,
+    /// The request in flight and the agent's pose when it asked.
+    pub asking: Option<(Entity, crate::agent::AgentPose)>,
+}
+
 /// One frontier cluster (METHODS.md §1.4).
 #[derive(Clone, Debug, PartialEq)]
 pub struct FrontierCluster {

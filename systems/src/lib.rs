@@ -16,7 +16,8 @@
 //! | [`strategies::RandomPlugin`] | Decide | `decide_random` |
 //! | [`strategies::OraclePlugin`] | Decide | `decide_oracle` |
 //! | [`strategies::FbePlugin`] | Decide | `decide_fbe` |
-//! | [`strategies::VlfmPlugin`] | Reason, Decide | `ask_view_score_vlfm`, `fuse_view_scores_vlfm`, `decide_vlfm` |
+//! | [`values::ValueMapPlugin`] | Reason | `ask_view_scores`, `fuse_view_scores` (agents with `ViewScoring`) |
+//! | [`strategies::VlfmPlugin`] | Decide | `decide_vlfm` |
 //! | [`strategies::StubbornPlugin`] | Map, Decide, Measure | `accumulate_stubborn_evidence`, `decide_stubborn`, `label_stubborn_candidates` (training only) |
 
 pub mod frontiers;
@@ -29,6 +30,7 @@ pub mod planning;
 pub mod schedule;
 pub mod sense;
 pub mod strategies;
+pub mod values;
 pub mod vlm;
 
 use bevy_app::{App, Plugin, PluginGroup, PluginGroupBuilder};
@@ -50,6 +52,7 @@ impl PluginGroup for SimPlugins {
             .add(planning::PlannerPlugin)
             .add(physics::PhysicsPlugin)
             .add(vlm::VlmPlugin)
+            .add(values::ValueMapPlugin)
             .add(measure::MeasurePlugin)
     }
 }

@@ -15,7 +15,4 @@ pub use stubborn::{
     Identification, Stubborn, StubbornIdentifier, StubbornPlugin, StubbornSamples,
     accumulate_stubborn_evidence, decide_stubborn, label_stubborn_candidates, load_classifier,
 };
-pub use vlfm::{
-    Fusion, Vlfm, VlfmPlugin, ask_view_score_vlfm, choose_frontier, decide_vlfm, frontier_value,
-    fuse, fuse_view_scores_vlfm, view_confidence,
-};
+pub use vlfm::{Vlfm, VlfmPlugin, choose_frontier, decide_vlfm, frontier_value};

@@ -13,29 +13,22 @@ use ferret_components::agent::{Action, AgentPose, AwaitingVlm, NextAction, Odome
 use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::grid::{Cell, GridWindow, TiledGrid};
 use ferret_components::maps::{
-    ExploredMode, Frontiers, MapFrame, MapScratch, MappingConfig, ObstacleMap, ValueLayers,
+    ConeConfidence, ExploredMode, Frontiers, MapFrame, MapScratch, MappingConfig, ObstacleMap,
+    SemanticMaps, ValueFusion, ValueLayers, ViewScoring,
 };
 use ferret_components::objects::KnownObjects;
 use ferret_components::perception::{Detections, Detector, DetectorProfile};
 use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, VisitedMap};
-use ferret_components::scene_library::SceneLibrary;
-use ferret_components::sensors::{
-    CameraRig, DepthFrame, RgbFrame, RgbRequest, SemanticFrame, SuiteCamera,
-};
+use ferret_components::sensors::{DepthFrame, RgbFrame, RgbRequest, SemanticFrame, SuiteCamera};
 use ferret_components::strategy::{StrategyRegistry, parse_params};
-use ferret_components::vlm::{VlmAnswer, VlmQuery, VlmReply, VlmRequest};
 use ferret_scenes::geodesic::Until;
 use glam::{Vec2, Vec3};
 use serde::Deserialize;
 
-use crate::mapping::{ColumnCut, map_components, visible_cells};
-use crate::planning::{PlanMaps, goal_field, planner_components, signed_angle, traversable};
+use crate::mapping::map_components;
+use crate::planning::{PlanMaps, goal_field, planner_components, traversable};
 use crate::schedule::{Step, StepSet};
-use crate::vlm::views::view_from_frames;
-use crate::vlm::{collect_vlm_replies, dispatch_vlm_requests};
 
-/// A new reading below this confidence never lowers a better-seen cell (VLFM value_map.py).
-const LOW_CONFIDENCE: f32 = 0.35;
 /// Frontier value: cells within this radius of the waypoint (cells; 0.5 m).
 const FRONTIER_RADIUS_CELLS: i32 = 10;
 /// The previous frontier is kept while its value has not dropped by more than this.
@@ -47,16 +40,6 @@ const STOP_RADIUS_M: f32 = 0.9;
 /// Detections of COCO classes count from this confidence (METHODS.md §1.8, YOLOv7).
 const DETECTION_CONFIDENCE: f32 = 0.8;
 
-/// How a new view-score reading is fused into a cell (METHODS.md §2.4 step 4).
-#[derive(Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum Fusion {
-    /// Confidence-weighted average (VLFM's default).
-    #[default]
-    Weighted,
-    /// Replace when the new confidence is higher.
-    MaxConfidence,
-}
-
 /// VLFM parameters and state.
 #[derive(Component, Deserialize, Clone, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -67,9 +50,6 @@ pub struct Vlfm {
     pub initial_turns: u32,
     /// `"weighted"` or `"max_confidence"`.
     pub fusion: String,
-    /// The view-score request in flight and the pose it was asked from.
-    #[serde(skip)]
-    pub asking: Option<(Entity, AgentPose)>,
     /// The frontier chosen last and its value then.
     #[serde(skip)]
     pub last: Option<(Cell, f32)>,
@@ -87,7 +67,6 @@ impl Default for Vlfm {
             detector: "noisy".into(),
             initial_turns: 12,
             fusion: "weighted".into(),
-            asking: None,
             last: None,
             guard: BTreeSet::new(),
             point_goal: None,
@@ -96,11 +75,11 @@ impl Default for Vlfm {
 }
 
 impl Vlfm {
-    fn fusion(&self) -> Fusion {
+    fn fusion(&self) -> ValueFusion {
         if self.fusion == "max_confidence" {
-            Fusion::MaxConfidence
+            ValueFusion::MaxConfidence
         } else {
-            Fusion::Weighted
+            ValueFusion::Vlfm
         }
     }
 }
@@ -136,6 +115,11 @@ impl Plugin for VlfmPlugin {
                     .ok_or("agent has no episode")?
                     .spec
                     .category;
+                let scoring = ViewScoring {
+                    confidence: ConeConfidence::VlfmCos2,
+                    fusion: vlfm.fusion(),
+                    asking: None,
+                };
                 agent.insert((
                     vlfm,
                     rig,
@@ -146,9 +130,10 @@ impl Plugin for VlfmPlugin {
                     Detector(Arc::new(profile)),
                     Detections::default(),
                     KnownObjects::default(),
-                    ferret_components::maps::SemanticMaps::new(&[target]),
+                    SemanticMaps::new(&[target]),
                     ValueLayers::default(),
                 ));
+                agent.insert(scoring);
                 let mapping = MappingConfig {
                     explored: ExploredMode::FogOfWar,
                     ..MappingConfig::default()
@@ -164,159 +149,7 @@ impl Plugin for VlfmPlugin {
                 }));
                 Ok(())
             });
-        app.add_systems(
-            Step,
-            (
-                ask_view_score_vlfm.before(dispatch_vlm_requests),
-                fuse_view_scores_vlfm.after(collect_vlm_replies),
-            )
-                .in_set(StepSet::Reason),
-        );
         app.add_systems(Step, decide_vlfm.in_set(StepSet::Decide));
-    }
-}
-
-/// Asks the view score of this step's RGB frame (Reason, before dispatch).
-#[allow(clippy::type_complexity)]
-pub fn ask_view_score_vlfm(
-    mut commands: Commands,
-    library: Res<SceneLibrary>,
-    mut agents: Query<
-        (
-            Entity,
-            &mut Vlfm,
-            &Episode,
-            &CameraRig,
-            &AgentPose,
-            &Odometry,
-            (&DepthFrame, &SemanticFrame, &RgbFrame),
-        ),
-        (Without<AwaitingVlm>, Without<EpisodeEnded>),
-    >,
-) {
-    for (entity, mut vlfm, episode, rig, pose, odometry, (depth, ids, rgb)) in &mut agents {
-        if vlfm.asking.is_some() || depth.0.len() != rig.pixels() || rgb.0.len() != 3 * rig.pixels()
-        {
-            continue;
-        }
-        let scene = library.get(episode.spec.scene);
-        let view = view_from_frames(scene, rig, pose.yaw, &depth.0, &ids.0, &rgb.0);
-        let request = commands
-            .spawn(VlmRequest {
-                agent: entity,
-                query: VlmQuery::ViewScore {
-                    target: episode.spec.category,
-                    view,
-                },
-                issued_at_step: odometry.steps,
-                seed: episode.seed,
-            })
-            .id();
-        vlfm.asking = Some((request, *pose));
-    }
-}
-
-/// Confidence of a cell `theta` rad off the heading of a camera with horizontal field of view
-/// `hfov` rad: 0.25 + 0.75·cos²((θ / (hfov/2))·π/2) inside the view, 0 outside (§2.4 step 3).
-pub fn view_confidence(theta: f32, hfov: f32) -> f32 {
-    let t = theta.abs() / (0.5 * hfov);
-    if t > 1.0 {
-        return 0.0;
-    }
-    let c = (t * std::f32::consts::FRAC_PI_2).cos();
-    0.25 + 0.75 * c * c
-}
-
-/// Fuses a reading `(v_new, c_new)` into a cell holding `(v_old, c_old)` (§2.4 step 4).
-pub fn fuse(old: (f32, f32), new: (f32, f32), fusion: Fusion) -> (f32, f32) {
-    let ((v_old, c_old), (v_new, c_new)) = (old, new);
-    match fusion {
-        Fusion::MaxConfidence => {
-            if c_new > c_old {
-                new
-            } else {
-                old
-            }
-        }
-        Fusion::Weighted => {
-            if c_new < LOW_CONFIDENCE && c_new < c_old {
-                return old;
-            }
-            let sum = c_old + c_new;
-            if sum <= 0.0 {
-                return (0.0, 0.0);
-            }
-            let w = c_new / sum;
-            (
-                (1.0 - w) * v_old + w * v_new,
-                (c_old * c_old + c_new * c_new) / sum,
-            )
-        }
-    }
-}
-
-/// Projects a view-score reply onto the cone seen from the pose it was asked at (Reason, after
-/// the replies are collected).
-#[allow(clippy::type_complexity)]
-pub fn fuse_view_scores_vlfm(
-    mut commands: Commands,
-    replies: Query<&VlmReply>,
-    mut agents: Query<
-        (
-            &mut Vlfm,
-            &CameraRig,
-            &DepthFrame,
-            &MappingConfig,
-            &MapFrame,
-            &ObstacleMap,
-            &mut ValueLayers,
-        ),
-        Without<EpisodeEnded>,
-    >,
-) {
-    for (mut vlfm, rig, depth, mapping, frame, obstacle, mut layers) in &mut agents {
-        let Some((request, pose)) = vlfm.asking else {
-            continue;
-        };
-        let Ok(reply) = replies.get(request) else {
-            continue;
-        };
-        vlfm.asking = None;
-        commands.entity(request).despawn();
-        // A failed call leaves the map as it was (the value is unknown, not zero).
-        let Some(VlmAnswer::ViewScore(v)) = reply.answer else {
-            continue;
-        };
-        let stride = (rig.width / mapping.target_width.max(1)).max(1);
-        let mut cells = Vec::new();
-        visible_cells(
-            rig,
-            &depth.0,
-            &pose,
-            stride,
-            ColumnCut::Farthest,
-            &frame.0,
-            &obstacle.0,
-            |c| cells.push(c),
-        );
-        cells.sort_unstable();
-        cells.dedup();
-        let at = Vec2::new(pose.position.x, pose.position.z);
-        let hfov = rig.hfov_deg.to_radians();
-        let fusion = vlfm.fusion();
-        for cell in cells {
-            let d = frame.0.centre_xz(cell) - at;
-            let theta = if d.length_squared() > 1e-9 {
-                signed_angle(pose.yaw, d)
-            } else {
-                0.0
-            };
-            let c = view_confidence(theta, hfov);
-            let old = (layers.value.get(cell), layers.confidence.get(cell));
-            let (nv, nc) = fuse(old, (v, c), fusion);
-            layers.value.set(cell, nv);
-            layers.confidence.set(cell, nc);
-        }
     }
 }
 
@@ -482,35 +315,6 @@ pub fn decide_vlfm(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn confidence_is_cos_squared_across_the_view_and_zero_outside() {
-        let hfov = 79f32.to_radians();
-        assert!((view_confidence(0.0, hfov) - 1.0).abs() < 1e-6);
-        assert!((view_confidence(0.5 * hfov, hfov) - 0.25).abs() < 1e-6);
-        assert!((view_confidence(0.25 * hfov, hfov) - 0.625).abs() < 1e-5);
-        assert_eq!(view_confidence(0.51 * hfov, hfov), 0.0);
-    }
-
-    #[test]
-    fn two_overlapping_views_fuse_by_confidence() {
-        // A cell seen head-on (c = 1) with value 0.8, then at the view's edge (c = 0.25) with
-        // 0.2: the edge reading is ignored (below 0.35 and below the old confidence).
-        let first = fuse((0.0, 0.0), (0.8, 1.0), Fusion::Weighted);
-        assert_eq!(first, (0.8, 1.0));
-        assert_eq!(fuse(first, (0.2, 0.25), Fusion::Weighted), first);
-        // Seen again at c = 0.5 with 0.2: w = 1/3, v = 0.6, c = (1 + 0.25) / 1.5.
-        let (v, c) = fuse(first, (0.2, 0.5), Fusion::Weighted);
-        assert!(
-            (v - 0.6).abs() < 1e-6 && (c - 1.25 / 1.5).abs() < 1e-6,
-            "{v} {c}"
-        );
-        assert_eq!(fuse(first, (0.2, 0.5), Fusion::MaxConfidence), first);
-        assert_eq!(
-            fuse((0.8, 0.4), (0.2, 0.5), Fusion::MaxConfidence),
-            (0.2, 0.5)
-        );
-    }
 
     #[test]
     fn frontier_values_are_medians_and_the_choice_keeps_a_frontier_that_holds_its_value() {

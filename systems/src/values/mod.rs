@@ -1,0 +1,240 @@
+//! Reason: value maps fed by a view score every step (VLFM, Chain-of-Search). Any agent with a
+//! [`ViewScoring`] component and [`ValueLayers`] asks the VLM's view score of its current RGB
+//! frame; when the reply is back the score is spread over the visible cone with the cone
+//! confidence and fused into the layers.
+
+use bevy_app::{App, Plugin};
+use bevy_ecs::prelude::*;
+use ferret_components::agent::{AgentPose, Odometry, Stepping};
+use ferret_components::episode::{Episode, EpisodeEnded};
+use ferret_components::maps::{
+    ConeConfidence, MapFrame, MappingConfig, ObstacleMap, ValueFusion, ValueLayers, ViewScoring,
+};
+use ferret_components::scene_library::SceneLibrary;
+use ferret_components::sensors::{CameraRig, DepthFrame, RgbFrame, SemanticFrame};
+use ferret_components::vlm::{VlmAnswer, VlmQuery, VlmReply, VlmRequest};
+use glam::Vec2;
+
+use crate::mapping::{ColumnCut, visible_cells};
+use crate::planning::signed_angle;
+use crate::schedule::{Step, StepSet};
+use crate::vlm::views::view_from_frames;
+use crate::vlm::{collect_vlm_replies, dispatch_vlm_requests};
+
+/// Adds `ask_view_scores` (before dispatch) and `fuse_view_scores` (after collection).
+pub struct ValueMapPlugin;
+
+impl Plugin for ValueMapPlugin {
+    fn build(&self, app: &mut App) {
+        app.add_systems(
+            Step,
+            (
+                ask_view_scores.before(dispatch_vlm_requests),
+                fuse_view_scores.after(collect_vlm_replies),
+            )
+                .in_set(StepSet::Reason),
+        );
+    }
+}
+
+/// A new reading below this confidence never lowers a better-seen cell (VLFM value_map.py).
+const LOW_CONFIDENCE: f32 = 0.35;
+
+/// Confidence of a cell `theta` rad off the heading of a camera with horizontal field of view
+/// `hfov` rad; 0 outside the view.
+pub fn view_confidence(theta: f32, hfov: f32, rule: ConeConfidence) -> f32 {
+    let t = theta.abs() / (0.5 * hfov);
+    if t > 1.0 {
+        return 0.0;
+    }
+    let c = (t * std::f32::consts::FRAC_PI_2).cos();
+    match rule {
+        ConeConfidence::VlfmCos2 => 0.25 + 0.75 * c * c,
+        ConeConfidence::Cos2 => c * c,
+        ConeConfidence::Uniform => 1.0,
+    }
+}
+
+/// Fuses a reading `(v_new, c_new)` into a cell holding `(v_old, c_old)`: v ← (c_old·v_old +
+/// c_new·v_new) / (c_old + c_new), c ← (c_old² + c_new²) / (c_old + c_new) (0/0 → 0).
+pub fn fuse(old: (f32, f32), new: (f32, f32), rule: ValueFusion) -> (f32, f32) {
+    let ((v_old, c_old), (v_new, c_new)) = (old, new);
+    match rule {
+        ValueFusion::MaxConfidence => {
+            if c_new > c_old {
+                new
+            } else {
+                old
+            }
+        }
+        ValueFusion::Vlfm if c_new < LOW_CONFIDENCE && c_new < c_old => old,
+        ValueFusion::Vlfm | ValueFusion::Weighted => {
+            let sum = c_old + c_new;
+            if sum <= 0.0 {
+                return (0.0, 0.0);
+            }
+            (
+                (c_old * v_old + c_new * v_new) / sum,
+                (c_old * c_old + c_new * c_new) / sum,
+            )
+        }
+    }
+}
+
+/// Asks the view score of this step's RGB frame.
+#[allow(clippy::type_complexity)]
+pub fn ask_view_scores(
+    mut commands: Commands,
+    library: Res<SceneLibrary>,
+    mut agents: Query<
+        (
+            Entity,
+            &mut ViewScoring,
+            &Episode,
+            &CameraRig,
+            &AgentPose,
+            &Odometry,
+            (&DepthFrame, &SemanticFrame, &RgbFrame),
+        ),
+        Stepping,
+    >,
+) {
+    for (entity, mut scoring, episode, rig, pose, odometry, (depth, ids, rgb)) in &mut agents {
+        let n = rig.pixels();
+        if scoring.asking.is_some() || depth.0.len() != n || rgb.0.len() != 3 * n {
+            continue;
+        }
+        let scene = library.get(episode.spec.scene);
+        let view = view_from_frames(scene, rig, pose.yaw, &depth.0, &ids.0, &rgb.0);
+        let request = commands
+            .spawn(VlmRequest {
+                agent: entity,
+                query: VlmQuery::ViewScore {
+                    target: episode.spec.category,
+                    view,
+                },
+                issued_at_step: odometry.steps,
+                seed: episode.seed,
+            })
+            .id();
+        scoring.asking = Some((request, *pose));
+    }
+}
+
+/// Spreads a returned view score over the cone seen from the pose it was asked at (cut at
+/// each depth column's farthest reading) and fuses it into the value layers; a failed call
+/// leaves the layers as they were (the value is unknown, not zero).
+#[allow(clippy::type_complexity)]
+pub fn fuse_view_scores(
+    mut commands: Commands,
+    replies: Query<&VlmReply>,
+    mut agents: Query<
+        (
+            &mut ViewScoring,
+            &CameraRig,
+            &DepthFrame,
+            &MappingConfig,
+            &MapFrame,
+            &ObstacleMap,
+            &mut ValueLayers,
+        ),
+        Without<EpisodeEnded>,
+    >,
+) {
+    for (mut scoring, rig, depth, mapping, frame, obstacle, mut layers) in &mut agents {
+        let Some((request, pose)) = scoring.asking else {
+            continue;
+        };
+        let Ok(reply) = replies.get(request) else {
+            continue;
+        };
+        scoring.asking = None;
+        commands.entity(request).despawn();
+        let Some(VlmAnswer::ViewScore(v)) = reply.answer else {
+            continue;
+        };
+        let stride = (rig.width / mapping.target_width.max(1)).max(1);
+        let mut cells = Vec::new();
+        visible_cells(
+            rig,
+            &depth.0,
+            &pose,
+            stride,
+            ColumnCut::Farthest,
+            &frame.0,
+            &obstacle.0,
+            |c| cells.push(c),
+        );
+        cells.sort_unstable();
+        cells.dedup();
+        let at = Vec2::new(pose.position.x, pose.position.z);
+        let hfov = rig.hfov_deg.to_radians();
+        for cell in cells {
+            let d = frame.0.centre_xz(cell) - at;
+            let theta = if d.length_squared() > 1e-9 {
+                signed_angle(pose.yaw, d)
+            } else {
+                0.0
+            };
+            let c = view_confidence(theta, hfov, scoring.confidence);
+            let old = (layers.value.get(cell), layers.confidence.get(cell));
+            let (nv, nc) = fuse(old, (v, c), scoring.fusion);
+            layers.value.set(cell, nv);
+            layers.confidence.set(cell, nc);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cone_confidence_follows_each_rule() {
+        let hfov = 79f32.to_radians();
+        assert!((view_confidence(0.0, hfov, ConeConfidence::VlfmCos2) - 1.0).abs() < 1e-6);
+        assert!((view_confidence(0.5 * hfov, hfov, ConeConfidence::VlfmCos2) - 0.25).abs() < 1e-6);
+        assert!(
+            (view_confidence(0.25 * hfov, hfov, ConeConfidence::VlfmCos2) - 0.625).abs() < 1e-5
+        );
+        assert!((view_confidence(0.25 * hfov, hfov, ConeConfidence::Cos2) - 0.5).abs() < 1e-5);
+        assert!(view_confidence(0.5 * hfov, hfov, ConeConfidence::Cos2) < 1e-6);
+        assert_eq!(
+            view_confidence(0.4 * hfov, hfov, ConeConfidence::Uniform),
+            1.0
+        );
+        for rule in [
+            ConeConfidence::VlfmCos2,
+            ConeConfidence::Cos2,
+            ConeConfidence::Uniform,
+        ] {
+            assert_eq!(view_confidence(0.51 * hfov, hfov, rule), 0.0);
+        }
+    }
+
+    #[test]
+    fn two_overlapping_views_fuse_by_confidence() {
+        // Seen head-on (c = 1) with 0.8, then at the view's edge (c = 0.25) with 0.2: VLFM
+        // ignores the edge reading (below 0.35 and below the old confidence); CoS's eqs. 2 and
+        // 4 take it: v = (0.8 + 0.05) / 1.25 = 0.68, c = (1 + 0.0625) / 1.25 = 0.85.
+        let first = fuse((0.0, 0.0), (0.8, 1.0), ValueFusion::Vlfm);
+        assert_eq!(first, (0.8, 1.0));
+        assert_eq!(fuse(first, (0.2, 0.25), ValueFusion::Vlfm), first);
+        let (v, c) = fuse(first, (0.2, 0.25), ValueFusion::Weighted);
+        assert!(
+            (v - 0.68).abs() < 1e-6 && (c - 0.85).abs() < 1e-6,
+            "{v} {c}"
+        );
+        // At c = 0.5 both weight it: v = 0.6, c = 1.25 / 1.5.
+        let (v, c) = fuse(first, (0.2, 0.5), ValueFusion::Vlfm);
+        assert!(
+            (v - 0.6).abs() < 1e-6 && (c - 1.25 / 1.5).abs() < 1e-6,
+            "{v} {c}"
+        );
+        assert_eq!(fuse(first, (0.2, 0.5), ValueFusion::MaxConfidence), first);
+        assert_eq!(
+            fuse((0.8, 0.4), (0.2, 0.5), ValueFusion::MaxConfidence),
+            (0.2, 0.5)
+        );
+    }
+}
