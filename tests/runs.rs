@@ -114,7 +114,9 @@ fn unknown_strategies_and_broken_suites_are_one_line_errors_with_exit_code_2() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         err.contains("teleporter")
-            && err.contains("known: fbe, fbe_verify, oracle, random, stubborn, vlfm"),
+            && err.contains(
+                "known: chain_of_search, fbe, fbe_verify, oracle, random, stubborn, vlfm"
+            ),
         "{err}"
     );
     assert_eq!(err.trim().lines().count(), 1, "{err}");
@@ -365,6 +367,21 @@ fn vlfm_asks_a_view_score_every_step_and_stops_at_a_ground_truth_detection() {
             "{r:?}"
         );
     }
+    assert!(
+        rs.iter().filter(|r| r.success == 1.0).count() >= 2,
+        "{rs:?}"
+    );
+}
+
+#[test]
+fn chain_of_search_verifies_its_candidate_and_stops_at_a_ground_truth_detection() {
+    let (_dir, _, rs) = two_room_ground_truth("chain_of_search");
+    // A view score every step, plus the verifications.
+    assert!(
+        rs.iter()
+            .all(|r| r.vlm_calls > r.num_steps.saturating_sub(2)),
+        "{rs:?}"
+    );
     assert!(
         rs.iter().filter(|r| r.success == 1.0).count() >= 2,
         "{rs:?}"

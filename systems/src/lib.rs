@@ -18,6 +18,7 @@
 //! | [`strategies::FbePlugin`] | Decide | `decide_fbe` |
 //! | [`values::ValueMapPlugin`] | Reason | `ask_view_scores`, `fuse_view_scores` (agents with `ViewScoring`) |
 //! | [`strategies::VlfmPlugin`] | Decide | `decide_vlfm` |
+//! | [`strategies::ChainOfSearchPlugin`] | Decide | `verify_cos_candidate`, `decide_cos` |
 //! | [`strategies::StubbornPlugin`] | Map, Decide, Measure | `accumulate_stubborn_evidence`, `decide_stubborn`, `label_stubborn_candidates` (training only) |
 
 pub mod frontiers;
@@ -68,6 +69,7 @@ impl Plugin for BuiltinStrategies {
             strategies::FbePlugin,
             strategies::StubbornPlugin,
             strategies::VlfmPlugin,
+            strategies::ChainOfSearchPlugin,
         ));
     }
 }
