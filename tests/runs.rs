@@ -115,7 +115,7 @@ fn unknown_strategies_and_broken_suites_are_one_line_errors_with_exit_code_2() {
     assert!(
         err.contains("teleporter")
             && err.contains(
-                "known: chain_of_search, fbe, fbe_verify, oracle, random, stubborn, vlfm"
+                "known: chain_of_search, fbe, fbe_verify, l3mvn, oracle, random, stubborn, vlfm"
             ),
         "{err}"
     );
@@ -389,6 +389,16 @@ fn chain_of_search_verifies_its_candidate_and_stops_at_a_ground_truth_detection(
 }
 
 #[test]
+fn l3mvn_asks_relevance_once_per_label_and_stops_at_a_ground_truth_detection() {
+    let (_dir, _, rs) = two_room_ground_truth("l3mvn");
+    assert!(rs.iter().all(|r| r.vlm_calls == 6), "{rs:?}");
+    assert!(
+        rs.iter().filter(|r| r.success == 1.0).count() >= 2,
+        "{rs:?}"
+    );
+}
+
+#[test]
 fn fbe_agents_hold_object_beliefs_built_from_their_detections() {
     use ferret::components::objects::{KnownObjects, ObjectBelief};
     use rand::SeedableRng;
@@ -474,4 +484,75 @@ fn stubborn_stops_at_true_objects_and_training_writes_a_model_that_loads() {
     let err =
         ferret::systems::strategies::load_classifier(Some("/nonexistent/nb.ron")).unwrap_err();
     assert!(err.contains("/nonexistent/nb.ron"), "{err}");
+}
+
+/// Poses of every agent at every step, recorded by a Measure-set system (test-only).
+static POSES: std::sync::Mutex<Vec<(String, u32, glam::Vec3, f32)>> =
+    std::sync::Mutex::new(Vec::new());
+
+fn record_poses(
+    agents: bevy_ecs::prelude::Query<(
+        &ferret::components::episode::Episode,
+        &ferret::components::agent::Odometry,
+        &ferret::components::agent::AgentPose,
+    )>,
+) {
+    let mut log = POSES.lock().unwrap();
+    for (e, o, p) in &agents {
+        log.push((
+            format!("{} {}", e.strategy, e.spec.key.id()),
+            o.steps,
+            p.position,
+            p.yaw,
+        ));
+    }
+}
+
+#[test]
+fn vlfm_and_chain_of_search_start_with_a_full_turn_in_place() {
+    use bevy_ecs::schedule::IntoScheduleConfigs;
+    ferret::runner::init_thread_pools(None);
+    let dir = tempfile::tempdir().unwrap();
+    let mut suite = Suite::load("smoke").unwrap();
+    suite.strategies = ["vlfm", "chain_of_search"]
+        .iter()
+        .map(|name| ferret::suite::StrategySpec {
+            name: name.to_string(),
+            label: None,
+            params: ron::Value::Unit,
+        })
+        .collect();
+    suite.episodes_per_scene = 1;
+    run_suite(&suite, dir.path(), &RunOptions::default(), |app| {
+        app.add_systems(
+            ferret::systems::Step,
+            record_poses.in_set(ferret::systems::StepSet::Measure),
+        );
+    })
+    .unwrap();
+    let log = POSES.lock().unwrap();
+    let runs: std::collections::BTreeSet<&String> = log.iter().map(|e| &e.0).collect();
+    assert_eq!(runs.len(), 4, "{runs:?}");
+    for strategy in runs {
+        // Measure sees the pose after each step's action: steps 1..=12 are the turn.
+        let first: Vec<_> = log
+            .iter()
+            .filter(|(s, steps, _, _)| s == strategy && *steps >= 1 && *steps <= 12)
+            .collect();
+        assert!(first.len() >= 12, "{strategy}: {}", first.len());
+        let one = first.iter().find(|e| e.1 == 1).unwrap();
+        let start = (one.2, one.3 - 30f32.to_radians());
+        for (_, steps, p, yaw) in &first {
+            assert!(
+                p.distance(start.0) < 1e-6,
+                "{strategy} moved during the turn"
+            );
+            let turned = ferret::systems::sense::wrap_angle(yaw - start.1);
+            let expected = ferret::systems::sense::wrap_angle(*steps as f32 * 30f32.to_radians());
+            assert!(
+                ferret::systems::sense::wrap_angle(turned - expected).abs() < 1e-3,
+                "{strategy} step {steps}: turned {turned}"
+            );
+        }
+    }
 }

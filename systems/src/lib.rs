@@ -19,6 +19,7 @@
 //! | [`values::ValueMapPlugin`] | Reason | `ask_view_scores`, `fuse_view_scores` (agents with `ViewScoring`) |
 //! | [`strategies::VlfmPlugin`] | Decide | `decide_vlfm` |
 //! | [`strategies::ChainOfSearchPlugin`] | Decide | `verify_cos_candidate`, `decide_cos` |
+//! | [`strategies::L3mvnPlugin`] | Decide | `ask_relevance_l3mvn`, `read_relevance_l3mvn`, `decide_l3mvn` |
 //! | [`strategies::StubbornPlugin`] | Map, Decide, Measure | `accumulate_stubborn_evidence`, `decide_stubborn`, `label_stubborn_candidates` (training only) |
 
 pub mod frontiers;
@@ -70,6 +71,7 @@ impl Plugin for BuiltinStrategies {
             strategies::StubbornPlugin,
             strategies::VlfmPlugin,
             strategies::ChainOfSearchPlugin,
+            strategies::L3mvnPlugin,
         ));
     }
 }
