@@ -167,6 +167,21 @@ pub enum EpisodesCommand {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Run one episode with one strategy and draw what the agent ended with: its map,
+    /// frontiers, value layer as a heat map, trajectory, last goal and the true target.
+    Render {
+        /// Suite: `default`, `smoke` or a RON file.
+        suite: String,
+        /// Episode id (`scene_id:index`, as in `episodes.jsonl`).
+        #[arg(long)]
+        episode: String,
+        /// Strategy label in the suite, or any built-in strategy name (default parameters).
+        #[arg(long)]
+        strategy: String,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 /// Arguments of `ferret scenes generate`.
@@ -255,6 +270,17 @@ pub fn init_logging(verbose: u8) {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(args) => crate::cli::run_command(&args),
+        Command::Episodes(EpisodesCommand::Render {
+            suite,
+            episode,
+            strategy,
+            out,
+        }) => {
+            let suite = crate::suite::Suite::load(&suite)?;
+            crate::render_episode::render_episode(&suite, &episode, &strategy, &out)?;
+            println!("wrote {}", out.display());
+            Ok(())
+        }
         Command::Episodes(EpisodesCommand::Generate { suite, out }) => {
             let suite = crate::suite::Suite::load(&suite)?;
             let prepared = crate::episodes::prepare(&suite);

@@ -556,3 +556,52 @@ fn vlfm_and_chain_of_search_start_with_a_full_turn_in_place() {
         }
     }
 }
+
+#[test]
+fn an_episode_picture_shows_the_agents_map_path_and_value_layer() {
+    ferret::runner::init_thread_pools(None);
+    let suite = Suite::load("smoke").unwrap();
+    let id = ferret::episodes::prepare(&suite).episodes[0].key.id();
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("episode.png");
+    let out = ferret()
+        .args([
+            "episodes",
+            "render",
+            "smoke",
+            "--episode",
+            &id,
+            "--strategy",
+            "fbe",
+            "--out",
+        ])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let img = image::open(&png).unwrap().to_rgb8();
+    assert!(img.width() > 40 && img.height() > 40);
+    // The trajectory's green and the explored floor's colour are both drawn.
+    let has = |c: [u8; 3]| img.pixels().any(|p| p.0 == c);
+    assert!(has([0, 160, 80]) && has(ferret::systems::vlm::topview::FREE));
+    let out = ferret()
+        .args([
+            "episodes",
+            "render",
+            "smoke",
+            "--episode",
+            "nowhere:9",
+            "--strategy",
+            "fbe",
+            "--out",
+        ])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nowhere:9"));
+}
