@@ -138,6 +138,7 @@ impl Plugin for L3mvnPlugin {
 }
 
 /// At the first step, asks the relevance of every map category to each goal label.
+#[allow(clippy::type_complexity)]
 pub fn ask_relevance_l3mvn(
     mut commands: Commands,
     mut agents: Query<

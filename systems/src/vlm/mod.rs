@@ -230,6 +230,7 @@ fn check(request: &VlmRequest, raw: &Result<RawReply, String>) -> VlmReply {
 
 /// Marks the asking agents as waiting and answers new requests from the cache or an inline
 /// backend, or queues them for the workers.
+#[allow(clippy::type_complexity)]
 pub fn dispatch_vlm_requests(
     mut commands: Commands,
     mut service: ResMut<VlmService>,

@@ -30,7 +30,7 @@ impl OpenAiVlm {
                 profile.base_url
             ));
         }
-        if !(profile.timeout_s > 0.0) {
+        if profile.timeout_s.is_nan() || profile.timeout_s <= 0.0 {
             return Err("VLM profile: timeout_s must be positive".into());
         }
         let agent = ureq::AgentBuilder::new()

@@ -54,7 +54,7 @@ impl SimulatedVlm {
         check("verify_fnr", profile.verify_fnr)?;
         check("verify_fpr", profile.verify_fpr)?;
         check("hallucination_rate", profile.hallucination_rate)?;
-        if !(profile.score_noise >= 0.0) {
+        if profile.score_noise.is_nan() || profile.score_noise < 0.0 {
             return Err(format!(
                 "VLM profile: score_noise = {} is negative",
                 profile.score_noise
