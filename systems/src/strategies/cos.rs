@@ -5,30 +5,24 @@
 //! while approaching a detection, returns to exploring on a "no", and after a "yes" drives to
 //! the centroid of the nearest 25 % of the object's points and STOPs within 0.9 m.
 
-use std::sync::Arc;
-
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::{Action, AgentPose, AwaitingVlm, CameraPitch, NextAction, Odometry};
 use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::grid::{Cell, GridFrame};
 use ferret_components::maps::{
-    ConeConfidence, ExploredMode, Frontiers, MapFrame, MapScratch, MappingConfig, SemanticMaps,
-    ValueFusion, ValueLayers, ViewScoring,
+    ConeConfidence, ExploredMode, Frontiers, MapFrame, MapScratch, MappingConfig, ValueFusion,
+    ValueLayers, ViewScoring,
 };
-use ferret_components::objects::KnownObjects;
-use ferret_components::perception::{Detections, Detector, DetectorProfile};
-use ferret_components::planning::{NavGoal, PlannerConfig};
+use ferret_components::perception::Detections;
+use ferret_components::planning::NavGoal;
 use ferret_components::scene_library::SceneLibrary;
-use ferret_components::sensors::{
-    CameraRig, DepthFrame, RgbFrame, RgbRequest, SemanticFrame, SuiteCamera,
-};
+use ferret_components::sensors::CameraRig;
 use ferret_components::strategy::{StrategyRegistry, parse_params};
 use ferret_components::vlm::{VlmAnswer, VlmQuery, VlmReply, VlmRequest};
 use glam::{Vec2, Vec3};
 use serde::Deserialize;
 
-use crate::mapping::map_components;
 use crate::planning::planner_components;
 use crate::schedule::{Step, StepSet};
 use crate::vlm::views::capture_view;
@@ -40,12 +34,6 @@ const COST_C: f32 = 1e-5;
 const COST_MIN_DIST_M: f32 = 0.5;
 /// A destination is kept unless another frontier beats it by more than this share (ours).
 const KEEP_SHARE: f32 = 0.10;
-/// Point goal: STOP closer than this (m, METHODS.md §1.8).
-const STOP_RADIUS_M: f32 = 0.9;
-/// Detections of COCO classes count from this confidence (METHODS.md §1.8, YOLOv7).
-const DETECTION_CONFIDENCE: f32 = 0.8;
-/// Rejected candidates: cells within this of a rejected centre are not candidates (m, ours).
-const REJECTED_RADIUS_M: f32 = 1.0;
 
 /// How a frontier's score combines the maps (CoS eq. 6 and our variants).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -149,51 +137,19 @@ impl Plugin for ChainOfSearchPlugin {
                     "uniform" => ConeConfidence::Uniform,
                     c => return Err(format!("confidence: `{c}` is not cos2 or uniform")),
                 };
-                let profile = DetectorProfile::builtin(&cos.detector).ok_or_else(|| {
-                    format!(
-                        "detector: unknown profile `{}` (known: ground_truth, noisy)",
-                        cos.detector
-                    )
-                })?;
-                let rig = agent.world().resource::<SuiteCamera>().0;
-                let start = agent
-                    .get::<AgentPose>()
-                    .ok_or("agent has no pose")?
-                    .position;
-                let target = agent
-                    .get::<Episode>()
-                    .ok_or("agent has no episode")?
-                    .spec
-                    .category;
-                agent.insert((
-                    cos,
-                    rig,
-                    DepthFrame::default(),
-                    SemanticFrame::default(),
-                    RgbFrame::default(),
-                    RgbRequest,
-                    Detector(Arc::new(profile)),
-                    Detections::default(),
-                    KnownObjects::default(),
-                    SemanticMaps::new(&[target]),
-                    ValueLayers::default(),
-                    ViewScoring {
-                        confidence,
-                        fusion: ValueFusion::Weighted,
-                        asking: None,
-                    },
-                ));
+                let detector = cos.detector.clone();
+                let scoring = ViewScoring {
+                    confidence,
+                    fusion: ValueFusion::Weighted,
+                    asking: None,
+                };
+                agent.insert((cos, scoring, ValueLayers::default()));
                 let mapping = MappingConfig {
                     explored: ExploredMode::FogOfWar,
                     ..MappingConfig::default()
                 };
-                agent.insert(map_components(start, mapping));
-                // As VLFM: the point goal lies on the object, inside the dilated obstacles.
-                let planner = PlannerConfig::default();
-                agent.insert(planner_components(PlannerConfig {
-                    goal_disk: planner.obstacle_disk + 2,
-                    ..planner
-                }));
+                super::insert_perception(agent, &detector, None, mapping, true)?;
+                agent.insert(planner_components(super::point_goal_planner()));
                 Ok(())
             },
         );
@@ -269,8 +225,7 @@ pub fn choose_destination(
     Some(best)
 }
 
-/// The target's points this frame (world x, z of confident detected pixels), with the box of
-/// the largest such detection.
+/// The target's points this frame, with the box of the largest confident target detection.
 fn target_points(
     episode: &Episode,
     detections: &Detections,
@@ -278,20 +233,11 @@ fn target_points(
     frame: &GridFrame,
     rejected: &[Vec2],
 ) -> (Vec<Vec2>, Option<[u32; 4]>) {
-    let ok = |d: &ferret_components::perception::Detection| {
-        d.category == episode.spec.category && d.confidence >= DETECTION_CONFIDENCE
-    };
-    let points: Vec<Vec2> = scratch
-        .detected
-        .iter()
-        .filter(|(label, _)| ok(&detections.list[*label as usize - 1]))
-        .map(|(_, cell)| frame.centre_xz(*cell))
-        .filter(|p| rejected.iter().all(|r| r.distance(*p) > REJECTED_RADIUS_M))
-        .collect();
+    let points = super::detected_target_points(episode, detections, scratch, frame, rejected);
     let bbox = detections
         .list
         .iter()
-        .filter(|d| ok(d))
+        .filter(|d| d.category == episode.spec.category && d.confidence >= super::COCO_CONFIDENCE)
         .max_by_key(|d| d.pixels)
         .map(|d| d.bbox);
     (points, bbox)
@@ -425,7 +371,7 @@ pub fn decide_cos(
                 }
             }
             if let Some(g) = cos.confirmed {
-                if at.distance(g) < STOP_RADIUS_M {
+                if at.distance(g) < super::POINT_GOAL_STOP_M {
                     next.0 = Some(Action::Stop);
                     return;
                 }

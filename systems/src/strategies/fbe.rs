@@ -5,26 +5,21 @@
 //! target it asks the VLM "is there a <target> in this image?" with the current view and the
 //! detection's box before it STOPs, and keeps exploring with those cells blacklisted on a "no".
 
-use std::sync::Arc;
-
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::{AgentPose, AwaitingVlm, CameraPitch, Odometry};
 use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::grid::{Cell, GridWindow};
 use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps};
-use ferret_components::objects::KnownObjects;
-use ferret_components::perception::{Detections, Detector, DetectorProfile};
+use ferret_components::perception::Detections;
 use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, PlannerState, VisitedMap};
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::CameraRig;
-use ferret_components::sensors::{DepthFrame, SemanticFrame, SuiteCamera};
 use ferret_components::strategy::{StrategyRegistry, parse_params};
 use ferret_components::vlm::{VlmAnswer, VlmQuery, VlmReply, VlmRequest};
 use glam::Vec2;
 use serde::Deserialize;
 
-use crate::mapping::map_components;
 use crate::planning::{PlanMaps, goal_field, planner_components, traversable};
 use crate::schedule::{Step, StepSet};
 use crate::vlm::views::capture_view;
@@ -64,9 +59,6 @@ pub struct Fbe {
 /// (METHODS.md §2.6, our choice, as HuLE-Nav).
 #[derive(Component, Clone, Debug, Default)]
 pub struct RejectedTargets(pub Vec<Vec2>);
-
-/// How far around a rejected target's centre cells stay rejected (m).
-const REJECTED_RADIUS_M: f32 = 1.0;
 
 impl Default for Fbe {
     fn default() -> Self {
@@ -108,33 +100,9 @@ impl Plugin for FbePlugin {
 fn spawn_fbe(agent: &mut EntityWorldMut, params: &ron::Value, verify: bool) -> Result<(), String> {
     let mut fbe = parse_params::<Fbe>(params)?;
     fbe.verify |= verify;
-    let profile = DetectorProfile::builtin(&fbe.detector).ok_or_else(|| {
-        format!(
-            "detector: unknown profile `{}` (known: ground_truth, noisy)",
-            fbe.detector
-        )
-    })?;
-    let rig = agent.world().resource::<SuiteCamera>().0;
-    let start = agent
-        .get::<AgentPose>()
-        .ok_or("agent has no pose")?
-        .position;
-    let target = agent
-        .get::<Episode>()
-        .ok_or("agent has no episode")?
-        .spec
-        .category;
-    agent.insert((
-        fbe,
-        rig,
-        DepthFrame::default(),
-        SemanticFrame::default(),
-        Detector(Arc::new(profile)),
-        Detections::default(),
-        KnownObjects::default(),
-        SemanticMaps::new(&[target]),
-    ));
-    agent.insert(map_components(start, MappingConfig::default()));
+    let detector = fbe.detector.clone();
+    agent.insert(fbe);
+    super::insert_perception(agent, &detector, None, MappingConfig::default(), false)?;
     agent.insert(planner_components(PlannerConfig::default()));
     agent.insert(RejectedTargets::default());
     Ok(())
@@ -186,7 +154,12 @@ pub fn decide_fbe(
             if let Some(layer) = semantic.layer(episode.spec.category) {
                 layer.for_each_in_window(&window, |cell, v| {
                     let p = frame.0.centre_xz(cell);
-                    if v > 0 && rejected.0.iter().all(|r| r.distance(p) > REJECTED_RADIUS_M) {
+                    if v > 0
+                        && rejected
+                            .0
+                            .iter()
+                            .all(|r| r.distance(p) > super::REJECTED_RADIUS_M)
+                    {
                         target.push(cell);
                     }
                 });

@@ -4,18 +4,13 @@
 //! softmax over the goal labels of Σ R(label, object), the target's entry), with L3MVN's
 //! thresholds; once the target is mapped, its largest component is the goal.
 
-use std::sync::Arc;
-
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::{Action, AgentPose, AwaitingVlm, NextAction, Odometry};
 use ferret_components::episode::{Episode, EpisodeEnded, EpisodeRng};
 use ferret_components::grid::{Cell, GridWindow, TiledGrid};
 use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps};
-use ferret_components::objects::KnownObjects;
-use ferret_components::perception::{Detections, Detector, DetectorProfile};
 use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, PlannerState, VisitedMap};
-use ferret_components::sensors::{DepthFrame, SemanticFrame, SuiteCamera};
 use ferret_components::strategy::{StrategyRegistry, parse_params};
 use ferret_components::vlm::{VlmAnswer, VlmQuery, VlmReply, VlmRequest};
 use ferret_scenes::Category;
@@ -23,7 +18,6 @@ use ferret_scenes::geodesic::Until;
 use rand::Rng;
 use serde::Deserialize;
 
-use crate::mapping::map_components;
 use crate::planning::{PlanMaps, goal_field, planner_components, traversable};
 use crate::schedule::{Step, StepSet};
 
@@ -103,28 +97,15 @@ impl Plugin for L3mvnPlugin {
             .resource_mut::<StrategyRegistry>()
             .register("l3mvn", |agent, params| {
                 let l3mvn = parse_params::<L3mvn>(params)?;
-                let profile = DetectorProfile::builtin(&l3mvn.detector).ok_or_else(|| {
-                    format!(
-                        "detector: unknown profile `{}` (known: ground_truth, noisy)",
-                        l3mvn.detector
-                    )
-                })?;
-                let rig = agent.world().resource::<SuiteCamera>().0;
-                let start = agent
-                    .get::<AgentPose>()
-                    .ok_or("agent has no pose")?
-                    .position;
-                agent.insert((
-                    l3mvn,
-                    rig,
-                    DepthFrame::default(),
-                    SemanticFrame::default(),
-                    Detector(Arc::new(profile)),
-                    Detections::default(),
-                    KnownObjects::default(),
-                    SemanticMaps::new(&MAP_CATEGORIES),
-                ));
-                agent.insert(map_components(start, MappingConfig::default()));
+                let detector = l3mvn.detector.clone();
+                agent.insert(l3mvn);
+                super::insert_perception(
+                    agent,
+                    &detector,
+                    Some(&MAP_CATEGORIES),
+                    MappingConfig::default(),
+                    false,
+                )?;
                 agent.insert(planner_components(PlannerConfig::default()));
                 Ok(())
             });

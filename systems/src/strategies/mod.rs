@@ -27,3 +27,104 @@ pub use stubborn::{
     accumulate_stubborn_evidence, decide_stubborn, label_stubborn_candidates, load_classifier,
 };
 pub use vlfm::{Vlfm, VlfmPlugin, choose_frontier, decide_vlfm, frontier_value};
+
+use std::sync::Arc;
+
+use bevy_ecs::world::EntityWorldMut;
+use ferret_components::agent::AgentPose;
+use ferret_components::episode::Episode;
+use ferret_components::grid::GridFrame;
+use ferret_components::maps::{MapScratch, MappingConfig, SemanticMaps};
+use ferret_components::objects::KnownObjects;
+use ferret_components::perception::{Detections, Detector, DetectorProfile};
+use ferret_components::planning::PlannerConfig;
+use ferret_components::sensors::{DepthFrame, RgbFrame, RgbRequest, SemanticFrame, SuiteCamera};
+use ferret_scenes::Category;
+use glam::Vec2;
+
+use crate::mapping::map_components;
+
+/// Point goal: STOP closer than this (m, VLFM `pointnav_stop_radius`, METHODS.md §1.8).
+const POINT_GOAL_STOP_M: f32 = 0.9;
+/// Detections of COCO classes count from this confidence (METHODS.md §1.8, YOLOv7).
+const COCO_CONFIDENCE: f32 = 0.8;
+/// Cells within this of a rejected candidate's centre are no longer the target (m; our
+/// choice: a re-detection farther away may be verified again, METHODS.md §2.6).
+const REJECTED_RADIUS_M: f32 = 1.0;
+
+/// A detector by profile name, or the error naming the field.
+fn detector(name: &str) -> Result<Detector, String> {
+    DetectorProfile::builtin(name)
+        .map(|p| Detector(Arc::new(p)))
+        .ok_or_else(|| format!("detector: unknown profile `{name}` (known: ground_truth, noisy)"))
+}
+
+/// Inserts what the detector-driven map strategies stand on: the suite camera with depth and
+/// semantic frames (and an RGB frame rendered every step when `rgb`), the named detector with
+/// its detections and object beliefs, semantic layers for `classes` (the target's alone when
+/// `None`) and the map layers with `mapping`.
+fn insert_perception(
+    agent: &mut EntityWorldMut,
+    detector_name: &str,
+    classes: Option<&[Category]>,
+    mapping: MappingConfig,
+    rgb: bool,
+) -> Result<(), String> {
+    let detector = detector(detector_name)?;
+    let rig = agent.world().resource::<SuiteCamera>().0;
+    let start = agent
+        .get::<AgentPose>()
+        .ok_or("agent has no pose")?
+        .position;
+    let target = agent
+        .get::<Episode>()
+        .ok_or("agent has no episode")?
+        .spec
+        .category;
+    agent.insert((
+        rig,
+        DepthFrame::default(),
+        SemanticFrame::default(),
+        detector,
+        Detections::default(),
+        KnownObjects::default(),
+        SemanticMaps::new(classes.unwrap_or(&[target])),
+    ));
+    if rgb {
+        agent.insert((RgbFrame::default(), RgbRequest));
+    }
+    agent.insert(map_components(start, mapping));
+    Ok(())
+}
+
+/// The planner of the point-goal routine (VLFM, CoS). METHODS.md §1.8 plans to a disk(2) goal,
+/// but a detected point lies on the object, inside the obstacles dilated by disk(3): disk(2)
+/// would never reach free space, disk(3 + 2) does (our correction).
+fn point_goal_planner() -> PlannerConfig {
+    let planner = PlannerConfig::default();
+    PlannerConfig {
+        goal_disk: planner.obstacle_disk + 2,
+        ..planner
+    }
+}
+
+/// The target's points this frame: world (x, z) of the pixels of confident target detections,
+/// away from rejected candidates.
+fn detected_target_points(
+    episode: &Episode,
+    detections: &Detections,
+    scratch: &MapScratch,
+    frame: &GridFrame,
+    rejected: &[Vec2],
+) -> Vec<Vec2> {
+    scratch
+        .detected
+        .iter()
+        .filter(|(label, _)| {
+            let d = detections.list[*label as usize - 1];
+            d.category == episode.spec.category && d.confidence >= COCO_CONFIDENCE
+        })
+        .map(|(_, cell)| frame.centre_xz(*cell))
+        .filter(|p| rejected.iter().all(|r| r.distance(*p) > REJECTED_RADIUS_M))
+        .collect()
+}

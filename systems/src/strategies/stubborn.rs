@@ -16,7 +16,7 @@ use ferret_components::maps::{
     FrontierConfig, Frontiers, MapChanges, MapFrame, MapScratch, MappingConfig, ObstacleMap,
     SemanticMaps,
 };
-use ferret_components::perception::{Detections, Detector, DetectorProfile};
+use ferret_components::perception::Detections;
 use ferret_components::planning::{
     CollisionMap, CollisionRule, NavGoal, PessimisticCollisionMap, PlannerConfig, PlannerState,
     VisitedMap, VisitedRule,
@@ -184,12 +184,7 @@ impl Plugin for StubbornPlugin {
             .resource_mut::<StrategyRegistry>()
             .register("stubborn", |agent, params| {
                 let stubborn = parse_params::<Stubborn>(params)?;
-                let profile = DetectorProfile::builtin(&stubborn.detector).ok_or_else(|| {
-                    format!(
-                        "detector: unknown profile `{}` (known: ground_truth, noisy)",
-                        stubborn.detector
-                    )
-                })?;
+                let detector = super::detector(&stubborn.detector)?;
                 let target = agent
                     .get::<Episode>()
                     .ok_or("agent has no episode")?
@@ -218,7 +213,7 @@ impl Plugin for StubbornPlugin {
                     rig,
                     DepthFrame::default(),
                     SemanticFrame::default(),
-                    Detector(Arc::new(profile)),
+                    detector,
                     Detections::default(),
                     StubbornEvidence::default(),
                     // No SemExp layers: its own goal layer replaces them, but the projection

@@ -5,7 +5,6 @@
 //! guard; 12 turns at the start; the point-goal routine once the target is detected.
 
 use std::collections::BTreeSet;
-use std::sync::Arc;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
@@ -14,18 +13,15 @@ use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::grid::{Cell, GridWindow, TiledGrid};
 use ferret_components::maps::{
     ConeConfidence, ExploredMode, Frontiers, MapFrame, MapScratch, MappingConfig, ObstacleMap,
-    SemanticMaps, ValueFusion, ValueLayers, ViewScoring,
+    ValueFusion, ValueLayers, ViewScoring,
 };
-use ferret_components::objects::KnownObjects;
-use ferret_components::perception::{Detections, Detector, DetectorProfile};
+use ferret_components::perception::Detections;
 use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, VisitedMap};
-use ferret_components::sensors::{DepthFrame, RgbFrame, RgbRequest, SemanticFrame, SuiteCamera};
 use ferret_components::strategy::{StrategyRegistry, parse_params};
 use ferret_scenes::geodesic::Until;
 use glam::{Vec2, Vec3};
 use serde::Deserialize;
 
-use crate::mapping::map_components;
 use crate::planning::{PlanMaps, goal_field, planner_components, traversable};
 use crate::schedule::{Step, StepSet};
 
@@ -35,10 +31,6 @@ const FRONTIER_RADIUS_CELLS: i32 = 10;
 const KEEP_MARGIN: f32 = 0.01;
 /// A frontier is "still there" while a waypoint lies within this many cells (0.5 m).
 const STILL_THERE_CELLS: i32 = 10;
-/// Point goal: STOP closer than this (m, VLFM `pointnav_stop_radius`).
-const STOP_RADIUS_M: f32 = 0.9;
-/// Detections of COCO classes count from this confidence (METHODS.md §1.8, YOLOv7).
-const DETECTION_CONFIDENCE: f32 = 0.8;
 
 /// VLFM parameters and state.
 #[derive(Component, Deserialize, Clone, Debug, PartialEq)]
@@ -99,54 +91,19 @@ impl Plugin for VlfmPlugin {
                         vlfm.fusion
                     ));
                 }
-                let profile = DetectorProfile::builtin(&vlfm.detector).ok_or_else(|| {
-                    format!(
-                        "detector: unknown profile `{}` (known: ground_truth, noisy)",
-                        vlfm.detector
-                    )
-                })?;
-                let rig = agent.world().resource::<SuiteCamera>().0;
-                let start = agent
-                    .get::<AgentPose>()
-                    .ok_or("agent has no pose")?
-                    .position;
-                let target = agent
-                    .get::<Episode>()
-                    .ok_or("agent has no episode")?
-                    .spec
-                    .category;
                 let scoring = ViewScoring {
                     confidence: ConeConfidence::VlfmCos2,
                     fusion: vlfm.fusion(),
                     asking: None,
                 };
-                agent.insert((
-                    vlfm,
-                    rig,
-                    DepthFrame::default(),
-                    SemanticFrame::default(),
-                    RgbFrame::default(),
-                    RgbRequest,
-                    Detector(Arc::new(profile)),
-                    Detections::default(),
-                    KnownObjects::default(),
-                    SemanticMaps::new(&[target]),
-                    ValueLayers::default(),
-                ));
-                agent.insert(scoring);
+                let detector = vlfm.detector.clone();
+                agent.insert((vlfm, scoring, ValueLayers::default()));
                 let mapping = MappingConfig {
                     explored: ExploredMode::FogOfWar,
                     ..MappingConfig::default()
                 };
-                agent.insert(map_components(start, mapping));
-                // METHODS.md §1.8 plans to a disk(2) goal, but a detected point lies on the
-                // object, inside the obstacles dilated by disk(3): disk(2) would never reach free
-                // space. disk(3 + 2) does (our correction).
-                let planner = PlannerConfig::default();
-                agent.insert(planner_components(PlannerConfig {
-                    goal_disk: planner.obstacle_disk + 2,
-                    ..planner
-                }));
+                super::insert_perception(agent, &detector, None, mapping, true)?;
+                agent.insert(planner_components(super::point_goal_planner()));
                 Ok(())
             });
         app.add_systems(Step, decide_vlfm.in_set(StepSet::Decide));
@@ -252,15 +209,10 @@ pub fn decide_vlfm(
             }
             let at = Vec2::new(pose.position.x, pose.position.z);
             // Point goal: the nearest detected target point, moved only when it shifts enough.
-            let nearest_point = scratch
-                .detected
-                .iter()
-                .filter(|(label, _)| {
-                    let d = detections.list[*label as usize - 1];
-                    d.category == episode.spec.category && d.confidence >= DETECTION_CONFIDENCE
-                })
-                .map(|(_, cell)| frame.0.centre_xz(*cell))
-                .min_by(|a, b| a.distance_squared(at).total_cmp(&b.distance_squared(at)));
+            let nearest_point =
+                super::detected_target_points(episode, detections, scratch, &frame.0, &[])
+                    .into_iter()
+                    .min_by(|a, b| a.distance_squared(at).total_cmp(&b.distance_squared(at)));
             if let Some(p) = nearest_point {
                 let moved = vlfm.point_goal.is_none_or(|g| {
                     let shift = g.distance(p);
@@ -271,7 +223,7 @@ pub fn decide_vlfm(
                 }
             }
             if let Some(g) = vlfm.point_goal {
-                if at.distance(g) < STOP_RADIUS_M {
+                if at.distance(g) < super::POINT_GOAL_STOP_M {
                     next.0 = Some(Action::Stop);
                     return;
                 }
