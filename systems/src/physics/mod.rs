@@ -3,10 +3,11 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use ferret_components::agent::Stepping;
 use ferret_components::agent::{
-    Action, AgentPose, AwaitingVlm, Body, CameraPitch, NextAction, Odometry, Trajectory,
+    Action, AgentPose, Body, CameraPitch, NextAction, Odometry, Trajectory,
 };
-use ferret_components::episode::{Episode, EpisodeEnded, TaskConfig};
+use ferret_components::episode::{Episode, TaskConfig};
 use ferret_components::scene_library::SceneLibrary;
 use ferret_scenes::SceneGeometry;
 use glam::Vec3;
@@ -94,7 +95,7 @@ pub fn apply_actions(
             &mut Odometry,
             &mut Trajectory,
         ),
-        (Without<AwaitingVlm>, Without<EpisodeEnded>),
+        Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(

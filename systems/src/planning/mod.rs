@@ -6,8 +6,7 @@
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::Stepping;
-use ferret_components::agent::{Action, AgentPose, AwaitingVlm, NextAction, Odometry};
-use ferret_components::episode::EpisodeEnded;
+use ferret_components::agent::{Action, AgentPose, NextAction, Odometry};
 use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
 use ferret_components::maps::{MapChanges, MapFrame, ObstacleMap};
 use ferret_components::planning::{
@@ -436,7 +435,7 @@ pub fn plan_local_path(
             &mut PlannerState,
             &mut NextAction,
         ),
-        (Without<AwaitingVlm>, Without<EpisodeEnded>),
+        Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(

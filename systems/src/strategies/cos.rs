@@ -7,8 +7,9 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::agent::{Action, AgentPose, AwaitingVlm, CameraPitch, NextAction, Odometry};
-use ferret_components::episode::{Episode, EpisodeEnded};
+use ferret_components::agent::Stepping;
+use ferret_components::agent::{Action, AgentPose, CameraPitch, NextAction, Odometry};
+use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, GridFrame};
 use ferret_components::maps::{
     ConeConfidence, ExploredMode, Frontiers, MapFrame, MapScratch, MappingConfig, ValueFusion,
@@ -269,7 +270,7 @@ pub fn verify_cos_candidate(
             (&CameraRig, &CameraPitch, &AgentPose, &Odometry),
             (&Detections, &MapScratch, &MapFrame),
         ),
-        (Without<AwaitingVlm>, Without<EpisodeEnded>),
+        Stepping,
     >,
 ) {
     for (entity, mut cos, episode, (rig, pitch, pose, odometry), (detections, scratch, frame)) in
@@ -339,7 +340,7 @@ pub fn decide_cos(
             &mut NavGoal,
             &mut NextAction,
         ),
-        (Without<AwaitingVlm>, Without<EpisodeEnded>),
+        Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(

@@ -7,8 +7,9 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::agent::{AgentPose, AwaitingVlm, CameraPitch, Odometry};
-use ferret_components::episode::{Episode, EpisodeEnded};
+use ferret_components::agent::Stepping;
+use ferret_components::agent::{AgentPose, CameraPitch, Odometry};
+use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, GridWindow};
 use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps};
 use ferret_components::perception::Detections;
@@ -129,7 +130,7 @@ pub fn decide_fbe(
             &Odometry,
             &mut NavGoal,
         ),
-        (Without<AwaitingVlm>, Without<EpisodeEnded>),
+        Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(
@@ -252,7 +253,7 @@ pub fn verify_fbe_target(
             &MapFrame,
             &mut RejectedTargets,
         ),
-        (Without<AwaitingVlm>, Without<EpisodeEnded>),
+        Stepping,
     >,
 ) {
     for (

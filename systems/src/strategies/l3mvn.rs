@@ -6,7 +6,8 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::agent::{Action, AgentPose, AwaitingVlm, NextAction, Odometry};
+use ferret_components::agent::Stepping;
+use ferret_components::agent::{Action, AgentPose, NextAction, Odometry};
 use ferret_components::episode::{Episode, EpisodeEnded, EpisodeRng};
 use ferret_components::grid::{Cell, GridWindow, TiledGrid};
 use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps};
@@ -122,10 +123,7 @@ impl Plugin for L3mvnPlugin {
 #[allow(clippy::type_complexity)]
 pub fn ask_relevance_l3mvn(
     mut commands: Commands,
-    mut agents: Query<
-        (Entity, &mut L3mvn, &Episode, &Odometry),
-        (Without<AwaitingVlm>, Without<EpisodeEnded>),
-    >,
+    mut agents: Query<(Entity, &mut L3mvn, &Episode, &Odometry), Stepping>,
 ) {
     for (entity, mut l3mvn, episode, odometry) in &mut agents {
         if l3mvn.asked {
@@ -285,7 +283,7 @@ pub fn decide_l3mvn(
             &mut NavGoal,
             &mut NextAction,
         ),
-        (Without<AwaitingVlm>, Without<EpisodeEnded>),
+        Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(

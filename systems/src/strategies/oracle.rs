@@ -4,8 +4,9 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::agent::{Action, AgentPose, AwaitingVlm, Body, NextAction};
-use ferret_components::episode::{Episode, EpisodeEnded, SuccessRule, TaskConfig};
+use ferret_components::agent::Stepping;
+use ferret_components::agent::{Action, AgentPose, Body, NextAction};
+use ferret_components::episode::{Episode, SuccessRule, TaskConfig};
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::strategy::{StrategyRegistry, parse_params};
 use ferret_scenes::viewpoints::yaw_towards;
@@ -57,10 +58,7 @@ const TURN_ORDER: [i32; 12] = [0, 1, -1, 2, -2, 3, -3, 4, -4, 5, -5, 6];
 pub fn decide_oracle(
     library: Res<SceneLibrary>,
     task: Res<TaskConfig>,
-    mut agents: Query<
-        (&Oracle, &Episode, &Body, &AgentPose, &mut NextAction),
-        (Without<AwaitingVlm>, Without<EpisodeEnded>),
-    >,
+    mut agents: Query<(&Oracle, &Episode, &Body, &AgentPose, &mut NextAction), Stepping>,
 ) {
     let turn = task.turn_deg.to_radians();
     let radius = match task.success {

@@ -9,8 +9,8 @@ use std::sync::{Arc, Mutex, OnceLock};
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::Stepping;
-use ferret_components::agent::{Action, AgentPose, AwaitingVlm, NextAction, Odometry};
-use ferret_components::episode::{Episode, EpisodeEnded, TaskConfig};
+use ferret_components::agent::{Action, AgentPose, NextAction, Odometry};
+use ferret_components::episode::{Episode, TaskConfig};
 use ferret_components::grid::{Cell, GridWindow};
 use ferret_components::maps::{
     FrontierConfig, Frontiers, MapChanges, MapFrame, MapScratch, MappingConfig, ObstacleMap,
@@ -373,7 +373,7 @@ pub fn decide_stubborn(
                 &mut NextAction,
             ),
         ),
-        (Without<AwaitingVlm>, Without<EpisodeEnded>),
+        Stepping,
     >,
 ) {
     let step_limit = task.step_limit;

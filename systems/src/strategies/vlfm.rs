@@ -8,8 +8,9 @@ use std::collections::BTreeSet;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::agent::{Action, AgentPose, AwaitingVlm, NextAction, Odometry};
-use ferret_components::episode::{Episode, EpisodeEnded};
+use ferret_components::agent::Stepping;
+use ferret_components::agent::{Action, AgentPose, NextAction, Odometry};
+use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, GridWindow, TiledGrid};
 use ferret_components::maps::{
     ConeConfidence, ExploredMode, Frontiers, MapFrame, MapScratch, MappingConfig, ObstacleMap,
@@ -189,7 +190,7 @@ pub fn decide_vlfm(
             &mut NavGoal,
             &mut NextAction,
         ),
-        (Without<AwaitingVlm>, Without<EpisodeEnded>),
+        Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(

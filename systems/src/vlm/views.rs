@@ -8,7 +8,7 @@ use bevy_ecs::entity::Entity;
 use ferret_components::agent::AgentPose;
 use ferret_components::scene_library::LoadedScene;
 use ferret_components::sensors::CameraRig;
-use ferret_components::vlm::{VlmQuery, VlmRequest, VlmView};
+use ferret_components::vlm::{VlmRequest, VlmView};
 use ferret_scenes::RoomType;
 use glam::Vec3;
 
@@ -91,11 +91,5 @@ pub fn save_request_images(dir: &Path, request: &VlmRequest, entity: Entity) {
         if let Err(e) = image::save_buffer(&path, rgb, w, h, image::ExtendedColorType::Rgb8) {
             tracing::warn!("{}: {e}", path.display());
         }
-    }
-    if let VlmQuery::VerifyTarget {
-        region: Some(b), ..
-    } = &request.query
-    {
-        tracing::debug!("verify region {b:?} for request {}", entity.index());
     }
 }
