@@ -399,6 +399,23 @@ fn l3mvn_asks_relevance_once_per_label_and_stops_at_a_ground_truth_detection() {
 }
 
 #[test]
+fn hule_nav_scans_verifies_and_stops_at_a_ground_truth_detection() {
+    let (_dir, _, rs) = two_room_ground_truth("hule_nav");
+    // The relevance table and the target's verification in every episode; the start scan's
+    // direction scores where the target was not in sight at the start.
+    assert!(rs.iter().all(|r| r.vlm_calls >= 2), "{rs:?}");
+    assert!(
+        rs.iter()
+            .any(|r| r.gt_first_seen_step > Some(0) && r.vlm_calls >= 3),
+        "{rs:?}"
+    );
+    assert!(
+        rs.iter().filter(|r| r.success == 1.0).count() >= 2,
+        "{rs:?}"
+    );
+}
+
+#[test]
 fn fbe_agents_hold_object_beliefs_built_from_their_detections() {
     use ferret::components::objects::{KnownObjects, ObjectBelief};
     use rand::SeedableRng;
@@ -509,13 +526,16 @@ fn record_poses(
 }
 
 #[test]
-fn vlfm_and_chain_of_search_start_with_a_full_turn_in_place() {
+fn vlfm_chain_of_search_and_hule_nav_start_with_a_turn_in_place() {
     use bevy_ecs::schedule::IntoScheduleConfigs;
     ferret::runner::init_thread_pools(None);
     let dir = tempfile::tempdir().unwrap();
     let mut suite = Suite::load("smoke").unwrap();
-    suite.strategies = ["vlfm", "chain_of_search"]
+    // The start turn of each: VLFM's and CoS's 12 turns, HuLE-Nav's six-view scan (10 turns).
+    let turns = [("vlfm", 12), ("chain_of_search", 12), ("hule_nav", 10)];
+    suite.strategies = turns
         .iter()
+        .map(|t| t.0)
         .map(|name| ferret::suite::StrategySpec {
             name: name.to_string(),
             label: None,
@@ -532,14 +552,19 @@ fn vlfm_and_chain_of_search_start_with_a_full_turn_in_place() {
     .unwrap();
     let log = POSES.lock().unwrap();
     let runs: std::collections::BTreeSet<&String> = log.iter().map(|e| &e.0).collect();
-    assert_eq!(runs.len(), 4, "{runs:?}");
+    assert_eq!(runs.len(), 2 * turns.len(), "{runs:?}");
     for strategy in runs {
-        // Measure sees the pose after each step's action: steps 1..=12 are the turn.
+        let n = turns
+            .iter()
+            .find(|t| strategy.starts_with(t.0))
+            .map(|t| t.1)
+            .unwrap();
+        // Measure sees the pose after each step's action: steps 1..=n are the turn.
         let first: Vec<_> = log
             .iter()
-            .filter(|(s, steps, _, _)| s == strategy && *steps >= 1 && *steps <= 12)
+            .filter(|(s, steps, _, _)| s == strategy && *steps >= 1 && *steps <= n)
             .collect();
-        assert!(first.len() >= 12, "{strategy}: {}", first.len());
+        assert!(first.len() >= n as usize, "{strategy}: {}", first.len());
         let one = first.iter().find(|e| e.1 == 1).unwrap();
         let start = (one.2, one.3 - 30f32.to_radians());
         for (_, steps, p, yaw) in &first {

@@ -20,6 +20,7 @@
 //! | [`strategies::VlfmPlugin`] | Decide | `decide_vlfm` |
 //! | [`strategies::ChainOfSearchPlugin`] | Decide | `verify_cos_candidate`, `decide_cos` |
 //! | [`strategies::L3mvnPlugin`] | Decide | `ask_relevance_l3mvn`, `read_relevance_l3mvn`, `decide_l3mvn` |
+//! | [`strategies::HuleNavPlugin`] | Decide | `read_hule_replies`, `ask_hule_queries`, `decide_hule_nav` |
 //! | [`strategies::StubbornPlugin`] | Map, Decide, Measure | `accumulate_stubborn_evidence`, `decide_stubborn`, `label_stubborn_candidates` (training only) |
 
 pub mod frontiers;
@@ -72,6 +73,7 @@ impl Plugin for BuiltinStrategies {
             strategies::VlfmPlugin,
             strategies::ChainOfSearchPlugin,
             strategies::L3mvnPlugin,
+            strategies::HuleNavPlugin,
         ));
     }
 }

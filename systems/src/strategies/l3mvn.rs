@@ -9,7 +9,7 @@ use bevy_ecs::prelude::*;
 use ferret_components::agent::Stepping;
 use ferret_components::agent::{Action, AgentPose, NextAction, Odometry};
 use ferret_components::episode::{Episode, EpisodeEnded, EpisodeRng};
-use ferret_components::grid::{Cell, GridWindow, TiledGrid};
+use ferret_components::grid::{Cell, GridWindow};
 use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps};
 use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, PlannerState, VisitedMap};
 use ferret_components::strategy::{StrategyRegistry, parse_params};
@@ -229,45 +229,6 @@ pub fn choose_l3mvn(scored: &[(Cell, f32)]) -> Option<Cell> {
         .map(|(c, _)| *c)
 }
 
-/// The largest 8-connected component of a layer's set cells in a window.
-fn largest_component(layer: &TiledGrid<u8>, window: &GridWindow) -> Vec<Cell> {
-    let mut cells = Vec::new();
-    layer.for_each_in_window(window, |c, v| {
-        if v > 0 {
-            cells.push(c);
-        }
-    });
-    cells.sort_unstable();
-    let mut seen = vec![false; cells.len()];
-    let mut best: Vec<Cell> = Vec::new();
-    for start in 0..cells.len() {
-        if seen[start] {
-            continue;
-        }
-        seen[start] = true;
-        let mut comp = vec![cells[start]];
-        let mut i = 0;
-        while i < comp.len() {
-            let at = comp[i];
-            i += 1;
-            for dr in -1..=1 {
-                for dc in -1..=1 {
-                    if let Ok(j) = cells.binary_search(&Cell::new(at.r + dr, at.c + dc))
-                        && !seen[j]
-                    {
-                        seen[j] = true;
-                        comp.push(cells[j]);
-                    }
-                }
-            }
-        }
-        if comp.len() > best.len() {
-            best = comp;
-        }
-    }
-    best
-}
-
 /// The target's largest mapped component, else a frontier by L3MVN's rule (Decide).
 #[allow(clippy::type_complexity)]
 pub fn decide_l3mvn(
@@ -307,7 +268,7 @@ pub fn decide_l3mvn(
             let window = GridWindow::centred(agent, config.window_cells);
             let target = episode.spec.category;
             if let Some(layer) = maps.layer(target) {
-                let comp = largest_component(layer, &window);
+                let comp = super::largest_component(layer, &window);
                 if !comp.is_empty() {
                     goal.set(comp, true);
                     return;

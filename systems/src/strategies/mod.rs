@@ -1,10 +1,12 @@
 //! Built-in strategies, each a plugin: `random`, `oracle` (the check on the whole chain),
 //! `fbe` (frontier-based exploration on the agent's own maps), `fbe_verify`, `stubborn` (Luo
 //! et al. 2022), `vlfm` (VLFM-like value-map exploration), `chain_of_search` and `l3mvn`
-//! (L3MVN-like frontier scoring by the objects near each frontier).
+//! (L3MVN-like frontier scoring by the objects near each frontier), `hule_nav` (HuLE-Nav's
+//! multi-dimensional semantic value map).
 
 mod cos;
 mod fbe;
+mod hule;
 mod l3mvn;
 mod oracle;
 mod random;
@@ -16,6 +18,11 @@ pub use cos::{
     frontier_score, nearest_quarter_centroid, verify_cos_candidate,
 };
 pub use fbe::{Fbe, FbePlugin, RejectedTargets, decide_fbe, verify_fbe_target};
+pub use hule::{
+    HuleNav, HuleNavPlugin, HuleState, HuleTerms, Scan, add_direction_score, ask_hule_queries,
+    choose_long_term_goal, decide_hule_nav, direction_value, is_observation_point, object_value,
+    read_hule_replies, trajectory_value,
+};
 pub use l3mvn::{
     L3mvn, L3mvnPlugin, MAP_CATEGORIES, ask_relevance_l3mvn, choose_l3mvn, decide_l3mvn,
     frontier_text_score, objects_near, read_relevance_l3mvn,
@@ -33,7 +40,7 @@ use std::sync::Arc;
 use bevy_ecs::world::EntityWorldMut;
 use ferret_components::agent::AgentPose;
 use ferret_components::episode::Episode;
-use ferret_components::grid::GridFrame;
+use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
 use ferret_components::maps::{MapScratch, MappingConfig, SemanticMaps};
 use ferret_components::objects::KnownObjects;
 use ferret_components::perception::{Detections, Detector, DetectorProfile};
@@ -127,4 +134,50 @@ fn detected_target_points(
         .map(|(_, cell)| frame.centre_xz(*cell))
         .filter(|p| rejected.iter().all(|r| r.distance(*p) > REJECTED_RADIUS_M))
         .collect()
+}
+
+/// The 8-connected components of a layer's set cells in a window (each row-major), in order of
+/// their first cell; an object instance on a semantic layer is one component.
+fn components(layer: &TiledGrid<u8>, window: &GridWindow) -> Vec<Vec<Cell>> {
+    let mut cells = Vec::new();
+    layer.for_each_in_window(window, |c, v| {
+        if v > 0 {
+            cells.push(c);
+        }
+    });
+    cells.sort_unstable();
+    let mut seen = vec![false; cells.len()];
+    let mut out = Vec::new();
+    for start in 0..cells.len() {
+        if seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        let mut comp = vec![cells[start]];
+        let mut i = 0;
+        while i < comp.len() {
+            let at = comp[i];
+            i += 1;
+            for dr in -1..=1 {
+                for dc in -1..=1 {
+                    if let Ok(j) = cells.binary_search(&Cell::new(at.r + dr, at.c + dc))
+                        && !seen[j]
+                    {
+                        seen[j] = true;
+                        comp.push(cells[j]);
+                    }
+                }
+            }
+        }
+        comp.sort_unstable();
+        out.push(comp);
+    }
+    out
+}
+
+/// The largest 8-connected component of a layer's set cells in a window (the first of equals).
+fn largest_component(layer: &TiledGrid<u8>, window: &GridWindow) -> Vec<Cell> {
+    components(layer, window)
+        .into_iter()
+        .fold(Vec::new(), |best, c| if c.len() > best.len() { c } else { best })
 }
