@@ -115,7 +115,7 @@ fn unknown_strategies_and_broken_suites_are_one_line_errors_with_exit_code_2() {
     assert!(
         err.contains("teleporter")
             && err.contains(
-                "known: chain_of_search, fbe, fbe_verify, l3mvn, oracle, random, stubborn, vlfm"
+                "known: chain_of_search, fbe, fbe_verify, hule_nav, l3mvn, oracle, random, stubborn, topv_nav, vlfm"
             ),
         "{err}"
     );
@@ -416,6 +416,18 @@ fn hule_nav_scans_verifies_and_stops_at_a_ground_truth_detection() {
 }
 
 #[test]
+fn topv_nav_asks_its_map_questions_and_stops_at_a_ground_truth_detection() {
+    let (_dir, _, rs) = two_room_ground_truth("topv_nav");
+    // The relevance table, then two questions (zoom, layout) per decision while the target is
+    // not yet mapped.
+    assert!(rs.iter().all(|r| r.vlm_calls % 2 == 1), "{rs:?}");
+    assert!(
+        rs.iter().filter(|r| r.success == 1.0).count() >= 2,
+        "{rs:?}"
+    );
+}
+
+#[test]
 fn fbe_agents_hold_object_beliefs_built_from_their_detections() {
     use ferret::components::objects::{KnownObjects, ObjectBelief};
     use rand::SeedableRng;
@@ -526,13 +538,19 @@ fn record_poses(
 }
 
 #[test]
-fn vlfm_chain_of_search_and_hule_nav_start_with_a_turn_in_place() {
+fn the_value_map_strategies_start_with_a_turn_in_place() {
     use bevy_ecs::schedule::IntoScheduleConfigs;
     ferret::runner::init_thread_pools(None);
     let dir = tempfile::tempdir().unwrap();
     let mut suite = Suite::load("smoke").unwrap();
-    // The start turn of each: VLFM's and CoS's 12 turns, HuLE-Nav's six-view scan (10 turns).
-    let turns = [("vlfm", 12), ("chain_of_search", 12), ("hule_nav", 10)];
+    // The start turn of each: VLFM's, CoS's and TopV-Nav's 12 turns, HuLE-Nav's six-view scan
+    // (10 turns).
+    let turns = [
+        ("vlfm", 12),
+        ("chain_of_search", 12),
+        ("hule_nav", 10),
+        ("topv_nav", 12),
+    ];
     suite.strategies = turns
         .iter()
         .map(|t| t.0)

@@ -21,6 +21,7 @@
 //! | [`strategies::ChainOfSearchPlugin`] | Decide | `verify_cos_candidate`, `decide_cos` |
 //! | [`strategies::L3mvnPlugin`] | Decide | `ask_relevance_l3mvn`, `read_relevance_l3mvn`, `decide_l3mvn` |
 //! | [`strategies::HuleNavPlugin`] | Decide | `read_hule_replies`, `ask_hule_queries`, `decide_hule_nav` |
+//! | [`strategies::TopvNavPlugin`] | Decide | `read_topv_replies`, `ask_topv_queries`, `decide_topv_nav` |
 //! | [`strategies::StubbornPlugin`] | Map, Decide, Measure | `accumulate_stubborn_evidence`, `decide_stubborn`, `label_stubborn_candidates` (training only) |
 
 pub mod frontiers;
@@ -74,6 +75,7 @@ impl Plugin for BuiltinStrategies {
             strategies::ChainOfSearchPlugin,
             strategies::L3mvnPlugin,
             strategies::HuleNavPlugin,
+            strategies::TopvNavPlugin,
         ));
     }
 }

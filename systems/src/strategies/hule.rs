@@ -342,30 +342,20 @@ pub fn read_hule_replies(
     mut commands: Commands,
     replies: Query<&VlmReply>,
     mut agents: Query<
-        (
-            &mut HuleNav,
-            &mut ValueLayers,
-            &mut RejectedTargets,
-        ),
+        (&mut HuleNav, &mut ValueLayers, &mut RejectedTargets),
         Without<EpisodeEnded>,
     >,
 ) {
     for (mut hule, mut layers, mut rejected) in &mut agents {
         let s = &mut hule.state;
-        let mut take = |asking: &mut Option<Entity>| -> Option<Option<VlmAnswer>> {
-            let request = (*asking)?;
-            let reply = replies.get(request).ok()?;
-            *asking = None;
-            commands.entity(request).despawn();
-            Some(reply.answer.clone())
-        };
-        if let Some(answer) = take(&mut s.relevance_asking) {
+        let mut take = |asking: Option<Entity>| super::take_reply(&mut commands, &replies, asking);
+        if let Some(answer) = take(s.relevance_asking) {
+            s.relevance_asking = None;
             if let Some(VlmAnswer::Relevance(r)) = answer {
                 s.relevance = r;
             }
         }
-        let mut scan_request = s.scan_asking.as_ref().map(|(e, _)| *e);
-        if let Some(answer) = take(&mut scan_request) {
+        if let Some(answer) = take(s.scan_asking.as_ref().map(|(e, _)| *e)) {
             let (_, cells) = s.scan_asking.take().expect("asked");
             // A failed call leaves the map as it was: the direction is unknown, not zero.
             if let Some(VlmAnswer::Directions(probs)) = answer
@@ -377,14 +367,14 @@ pub fn read_hule_replies(
             }
             s.choose_now = true;
         }
-        if let Some(answer) = take(&mut s.escape_asking) {
+        if let Some(answer) = take(s.escape_asking) {
+            s.escape_asking = None;
             // An unusable plan leaves the planner's brute-force untrap to it (§1.7).
             if let Some(VlmAnswer::Escape(actions)) = answer {
                 s.escape_plan = actions.into_iter().collect();
             }
         }
-        let mut verify_request = s.verify_asking.map(|(e, _)| e);
-        if let Some(answer) = take(&mut verify_request) {
+        if let Some(answer) = take(s.verify_asking.map(|(e, _)| e)) {
             let (_, centre) = s.verify_asking.take().expect("asked");
             match answer {
                 Some(VlmAnswer::Verify { yes: false, .. }) => {
@@ -441,8 +431,12 @@ pub fn ask_hule_queries(
                 .id()
         };
         let agent = frame.0.cell_of(pose.position);
-        let (verify, escape, direction_map, escape_after) =
-            (hule.verify, hule.escape, hule.direction_map, hule.escape_after);
+        let (verify, escape, direction_map, escape_after) = (
+            hule.verify,
+            hule.escape,
+            hule.direction_map,
+            hule.escape_after,
+        );
         let s = &mut hule.state;
         let at = Vec2::new(pose.position.x, pose.position.z);
         s.positions.push_back(at);
@@ -512,7 +506,11 @@ pub fn ask_hule_queries(
             let centroids: Vec<Cell> = frontiers
                 .clusters
                 .iter()
-                .map(|f| frame.0.cell_of(glam::Vec3::new(f.centroid.x, 0.0, f.centroid.y)))
+                .map(|f| {
+                    frame
+                        .0
+                        .cell_of(glam::Vec3::new(f.centroid.x, 0.0, f.centroid.y))
+                })
                 .collect();
             if is_observation_point(agent, &s.observation_points, &centroids, &obstacle.0) {
                 s.scan = Some(Scan::default());
@@ -704,11 +702,7 @@ pub fn decide_hule_nav(
             } else {
                 Vec::new()
             };
-            let path: Vec<Cell> = trajectory
-                .0
-                .iter()
-                .map(|p| frame.0.cell_of(*p))
-                .collect();
+            let path: Vec<Cell> = trajectory.0.iter().map(|p| frame.0.cell_of(*p)).collect();
             let candidates: Vec<(Cell, HuleTerms)> = reachable
                 .iter()
                 .map(|&(w, d)| {
@@ -788,7 +782,10 @@ mod tests {
             object_map: false,
             ..hule()
         };
-        assert_eq!(choose_long_term_goal(&no_object, &[(a, ta), (b, tb)]), Some(a));
+        assert_eq!(
+            choose_long_term_goal(&no_object, &[(a, ta), (b, tb)]),
+            Some(a)
+        );
         let no_trajectory = HuleNav {
             trajectory_map: false,
             ..hule()
@@ -803,10 +800,7 @@ mod tests {
     fn the_object_value_keeps_the_strongest_term_and_its_sign() {
         let p = Cell::new(0, 0);
         // A toilet (R = −0.6) 3 cells away outweighs a towel (R = 0.5) 15 cells away.
-        let objects = vec![
-            (0.5, vec![Cell::new(0, 15)]),
-            (-0.6, vec![Cell::new(0, 3)]),
-        ];
+        let objects = vec![(0.5, vec![Cell::new(0, 15)]), (-0.6, vec![Cell::new(0, 3)])];
         let v = object_value(&objects, p, 30.0);
         assert!((v + 0.6 * 0.9).abs() < 1e-6, "{v}");
         assert_eq!(object_value(&[(0.9, vec![Cell::new(0, 31)])], p, 30.0), 0.0);
@@ -861,6 +855,11 @@ mod tests {
             &obstacle
         ));
         // Farther than 100 cells is out of sight.
-        assert!(!is_observation_point(agent, &[], &[Cell::new(0, -101)], &obstacle));
+        assert!(!is_observation_point(
+            agent,
+            &[],
+            &[Cell::new(0, -101)],
+            &obstacle
+        ));
     }
 }

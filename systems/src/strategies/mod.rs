@@ -2,7 +2,7 @@
 //! `fbe` (frontier-based exploration on the agent's own maps), `fbe_verify`, `stubborn` (Luo
 //! et al. 2022), `vlfm` (VLFM-like value-map exploration), `chain_of_search` and `l3mvn`
 //! (L3MVN-like frontier scoring by the objects near each frontier), `hule_nav` (HuLE-Nav's
-//! multi-dimensional semantic value map).
+//! multi-dimensional semantic value map) and `topv_nav` (TopV-Nav's top-view map prompts).
 
 mod cos;
 mod fbe;
@@ -11,6 +11,7 @@ mod l3mvn;
 mod oracle;
 mod random;
 mod stubborn;
+mod topv;
 mod vlfm;
 
 pub use cos::{
@@ -33,10 +34,16 @@ pub use stubborn::{
     Identification, Stubborn, StubbornIdentifier, StubbornPlugin, StubbornSamples,
     accumulate_stubborn_evidence, decide_stubborn, label_stubborn_candidates, load_classifier,
 };
+pub use topv::{
+    DrawnMap, TopvNav, TopvNavPlugin, TopvState, ZOOM_RATIOS, ask_topv_queries, choose_marker,
+    dbscan, decide_topv_nav, key_area_markers, marker_scores, object_shown, position_score,
+    read_topv_replies,
+};
 pub use vlfm::{Vlfm, VlfmPlugin, choose_frontier, decide_vlfm, frontier_value};
 
 use std::sync::Arc;
 
+use bevy_ecs::prelude::{Commands, Entity, Query};
 use bevy_ecs::world::EntityWorldMut;
 use ferret_components::agent::AgentPose;
 use ferret_components::episode::Episode;
@@ -46,6 +53,7 @@ use ferret_components::objects::KnownObjects;
 use ferret_components::perception::{Detections, Detector, DetectorProfile};
 use ferret_components::planning::PlannerConfig;
 use ferret_components::sensors::{DepthFrame, RgbFrame, RgbRequest, SemanticFrame, SuiteCamera};
+use ferret_components::vlm::{VlmAnswer, VlmReply};
 use ferret_scenes::Category;
 use glam::Vec2;
 
@@ -179,5 +187,21 @@ fn components(layer: &TiledGrid<u8>, window: &GridWindow) -> Vec<Vec<Cell>> {
 fn largest_component(layer: &TiledGrid<u8>, window: &GridWindow) -> Vec<Cell> {
     components(layer, window)
         .into_iter()
-        .fold(Vec::new(), |best, c| if c.len() > best.len() { c } else { best })
+        .fold(
+            Vec::new(),
+            |best, c| if c.len() > best.len() { c } else { best },
+        )
+}
+
+/// The answer to `request` once its reply is in (`None` inside for a failed call), despawning
+/// the request; `None` while it is still out or when nothing was asked.
+fn take_reply(
+    commands: &mut Commands,
+    replies: &Query<&VlmReply>,
+    request: Option<Entity>,
+) -> Option<Option<VlmAnswer>> {
+    let request = request?;
+    let reply = replies.get(request).ok()?;
+    commands.entity(request).despawn();
+    Some(reply.answer.clone())
 }
