@@ -648,3 +648,31 @@ fn an_episode_picture_shows_the_agents_map_path_and_value_layer() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("nowhere:9"));
 }
+
+#[test]
+fn every_shipped_suite_runs_each_of_its_strategies_and_ablations() {
+    ferret::runner::init_thread_pools(None);
+    let mut files: Vec<_> =
+        std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/suites"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+    files.sort();
+    assert!(files.len() >= 7, "{files:?}");
+    for file in files {
+        let mut suite = Suite::load(file.to_str().unwrap()).unwrap();
+        // One short episode per strategy entry: every variant's parameters must spawn and step.
+        suite.scenes = ferret::suite::SceneSource::Generated { count: 1, seed: 5 };
+        suite.episodes_per_scene = 1;
+        suite.task.step_limit = 40;
+        let dir = tempfile::tempdir().unwrap();
+        run_suite(&suite, dir.path(), &RunOptions::default(), |_| {}).unwrap();
+        let rs = results(&dir.path().join("episodes.jsonl"));
+        assert_eq!(rs.len(), suite.strategies.len(), "{}", file.display());
+        assert!(
+            rs.iter().all(|r| r.status == "ok"),
+            "{}: {rs:?}",
+            file.display()
+        );
+    }
+}
