@@ -6,19 +6,21 @@
 use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
 use ferret_components::vlm::{MapMarker, MapObject, TopViewMap};
 use ferret_scenes::Category;
-use ferret_scenes::render::{category_colour, draw_label};
+use ferret_scenes::render::draw_label;
 use image::{Rgb, RgbImage};
 
-/// Colour of unexplored space.
-pub const UNKNOWN: [u8; 3] = [96, 96, 96];
-/// Colour of explored free floor.
-pub const FREE: [u8; 3] = [236, 236, 228];
-/// Colour of obstacles.
-pub const OBSTACLE: [u8; 3] = [30, 30, 30];
-/// Colour of key-area markers.
-pub const MARKER: [u8; 3] = [220, 30, 30];
+/// Colour of unexplored space (METHODS.md §2.8 palette: white).
+pub const UNKNOWN: [u8; 3] = [0xFF, 0xFF, 0xFF];
+/// Colour of explored navigable floor (pale green).
+pub const FREE: [u8; 3] = [0xCD, 0xE8, 0xC4];
+/// Colour of obstacles (dark grey).
+pub const OBSTACLE: [u8; 3] = [0x3C, 0x3C, 0x3C];
+/// Colour of key-area markers (black discs with their number).
+pub const MARKER: [u8; 3] = [0, 0, 0];
+/// Colour of object boxes and of the agent (red).
+pub const OBJECT: [u8; 3] = [0xD6, 0x27, 0x28];
 /// Colour of the agent.
-pub const AGENT: [u8; 3] = [20, 90, 230];
+pub const AGENT: [u8; 3] = OBJECT;
 
 /// What to draw, in map cells.
 pub struct TopViewSpec<'a> {
@@ -91,7 +93,7 @@ pub fn draw_top_view(spec: &TopViewSpec) -> TopViewMap {
         for c in cells {
             (r0, r1, c0, c1) = (r0.min(c.r), r1.max(c.r), c0.min(c.c), c1.max(c.c));
         }
-        let colour = category_colour(*category);
+        let colour = OBJECT;
         let (a, b) = (px_of(Cell::new(r0, c0)), px_of(Cell::new(r1, c1)));
         let half = s as f32 / 2.0;
         rectangle(
@@ -117,7 +119,7 @@ pub fn draw_top_view(spec: &TopViewSpec) -> TopViewMap {
     let mut markers = Vec::new();
     for &(id, cell, frontier_cells) in spec.markers {
         let p = px_of(cell);
-        disc(&mut img, p, 7.0, MARKER);
+        disc(&mut img, p, 9.0, MARKER);
         let text = id.to_string();
         draw_label(
             &mut img,
@@ -248,7 +250,7 @@ mod tests {
         assert_eq!(map.markers[0].px, [162.0, 82.0]);
         assert_eq!(at(162, 82 + 5), MARKER);
         assert_eq!(map.objects[0].category, Category::Bed);
-        assert_eq!(at(4 * 10, 4 * 12), category_colour(Category::Bed));
+        assert_eq!(at(4 * 10, 4 * 12), OBJECT);
         assert_eq!(map.agent_px, [22.0, 122.0]);
     }
 }
