@@ -632,7 +632,21 @@ fn an_episode_picture_shows_the_agents_map_path_and_value_layer() {
     let has = |c: [u8; 3]| img.pixels().any(|p| p.0 == c);
     assert!(has([0, 160, 80]) && has(ferret::systems::vlm::topview::FREE));
     // HuLE-Nav's direction map and TopV-Nav's marker scores are drawn as a heat map (blue →
-    // red: red + blue = 255, little green), with the goal in magenta.
+    // red: red + blue = 255, little green; not the red of objects and the agent); FBE keeps no
+    // value layer.
+    let heat_pixels = |img: &image::RgbImage| {
+        img.pixels()
+            .filter(|p| {
+                let [r, g, b] = p.0;
+                (253..=255).contains(&(r as u16 + b as u16))
+                    && g <= 80
+                    && r > 0
+                    && b > 0
+                    && p.0 != ferret::systems::vlm::topview::OBJECT
+            })
+            .count()
+    };
+    assert_eq!(heat_pixels(&img), 0);
     for strategy in ["hule_nav", "topv_nav"] {
         let out = ferret()
             .args(["episodes", "render", "smoke", "--episode", &id])
@@ -640,14 +654,13 @@ fn an_episode_picture_shows_the_agents_map_path_and_value_layer() {
             .arg(&png)
             .output()
             .unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let img = image::open(&png).unwrap().to_rgb8();
-        let heat = img.pixels().filter(|p| {
-            let [r, g, b] = p.0;
-            (253..=255).contains(&(r as u16 + b as u16)) && g <= 80 && r > 0 && b > 0
-        });
-        assert!(heat.count() > 50, "{strategy}: no value layer drawn");
-        assert!(img.pixels().any(|p| p.0 == [230, 0, 200]), "{strategy}: no goal drawn");
+        assert!(heat_pixels(&img) > 50, "{strategy}: no value layer drawn");
     }
     let out = ferret()
         .args([

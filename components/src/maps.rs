@@ -179,8 +179,9 @@ impl MapChanges {
     }
 }
 
-/// A strategy's value map (VLFM, Chain-of-Search): a value and its confidence per cell, both
-/// in [0, 1], on the agent's map grid.
+/// A strategy's value map on the agent's map grid: a value in [0, 1] and its weight per cell —
+/// the fused confidence (VLFM, Chain-of-Search), the number of readings averaged (HuLE-Nav's
+/// direction map) or 1 where a score was painted (TopV-Nav's markers).
 #[derive(Component, Clone, Default)]
 pub struct ValueLayers {
     /// Fused value.

@@ -803,7 +803,7 @@ mod tests {
     fn markers_are_snapped_and_numbered_by_distance() {
         let topv = TopvNav::default();
         let mut pts = blob(Cell::new(40, 40), 5);
-        pts.extend(blob(Cell::new(10, 10), 5));
+        pts.extend(blob(Cell::new(20, 20), 5));
         let frontier = {
             let mut f = blob(Cell::new(40, 40), 5);
             f.sort_unstable();
@@ -813,11 +813,17 @@ mod tests {
         let navigable = |c: Cell| c != Cell::new(42, 42);
         let markers = key_area_markers(&topv, &pts, &frontier, Cell::new(0, 0), &[], navigable);
         assert_eq!(markers.len(), 2);
-        assert_eq!(markers[0], (1, Cell::new(12, 12), 0));
+        assert_eq!(markers[0], (1, Cell::new(22, 22), 0));
         assert_eq!(markers[1].0, 2);
         assert_eq!(markers[1].2, 25);
         let m = markers[1].1;
         assert_eq!((m.r - 42).abs().max((m.c - 42).abs()), 1, "{m:?}");
+        // Within 1 m of the agent, or of a dropped moving location, an area is not offered.
+        let near = key_area_markers(&topv, &pts, &frontier, Cell::new(15, 15), &[], navigable);
+        assert_eq!(near.len(), 1);
+        let dropped = [Cell::new(40, 45)];
+        let left = key_area_markers(&topv, &pts, &frontier, Cell::new(0, 0), &dropped, navigable);
+        assert_eq!(left, vec![(1, Cell::new(22, 22), 0)]);
     }
 
     #[test]
