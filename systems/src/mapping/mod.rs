@@ -221,6 +221,33 @@ pub enum ColumnCut {
     Farthest,
 }
 
+/// The cells a view saw (a value map's cone): one ray per depth column the mapping samples,
+/// out to the column's farthest reading, stopping at the first obstacle; sorted, no repeats.
+pub fn view_cone_cells(
+    rig: &CameraRig,
+    depth: &[f32],
+    pose: &AgentPose,
+    mapping: &MappingConfig,
+    frame: &GridFrame,
+    obstacle: &TiledGrid<bool>,
+) -> Vec<Cell> {
+    let stride = (rig.width / mapping.target_width.max(1)).max(1);
+    let mut cells = Vec::new();
+    visible_cells(
+        rig,
+        depth,
+        pose,
+        stride,
+        ColumnCut::Farthest,
+        frame,
+        obstacle,
+        |c| cells.push(c),
+    );
+    cells.sort_unstable();
+    cells.dedup();
+    cells
+}
+
 /// Calls `f` for every cell crossed by one floor-plane ray per `stride`-th depth column, from
 /// the agent's cell out to the column's cut range (the vision range, 5 m, when it reads
 /// nothing), stopping at the first obstacle cell. Cells may repeat across columns.

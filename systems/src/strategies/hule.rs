@@ -31,7 +31,7 @@ use serde::Deserialize;
 
 use super::fbe::RejectedTargets;
 use super::l3mvn::MAP_CATEGORIES;
-use crate::mapping::{ColumnCut, visible_cells};
+use crate::mapping::view_cone_cells;
 use crate::planning::{PlanMaps, goal_field, line_cells, planner_components, traversable};
 use crate::schedule::{Step, StepSet};
 use crate::vlm::views::capture_view;
@@ -56,8 +56,6 @@ const STUCK_WINDOW_STEPS: usize = 20;
 const ESCAPE_COOLDOWN_STEPS: u32 = 20;
 /// Actions and collision flags the escape request carries.
 const ESCAPE_HISTORY: usize = 10;
-/// Frontiers nearer than this are skipped (cells; METHODS.md §1.4: 0.5 m).
-const MIN_DISTANCE_CELLS: f32 = 10.0;
 /// The long-term goal is still there while a frontier waypoint lies this close (cells).
 const STILL_THERE_CELLS: i32 = 10;
 
@@ -520,21 +518,14 @@ pub fn ask_hule_queries(
         }
         if let Some(mut scan) = s.scan.take() {
             if scan.turns % 2 == 0 {
-                let stride = (rig.width / mapping.target_width.max(1)).max(1);
-                let mut cells = Vec::new();
-                visible_cells(
+                scan.cells.push(view_cone_cells(
                     rig,
                     &depth.0,
                     pose,
-                    stride,
-                    ColumnCut::Farthest,
+                    mapping,
                     &frame.0,
                     &obstacle.0,
-                    |c| cells.push(c),
-                );
-                cells.sort_unstable();
-                cells.dedup();
-                scan.cells.push(cells);
+                ));
                 if direction_map {
                     scan.views.push(capture_view(scene, rig, pose, pitch.0));
                 }
@@ -681,7 +672,7 @@ pub fn decide_hule_nav(
                 .filter(|f| Some(f.waypoint) != reached)
                 .filter_map(|f| {
                     let d = field[window.index(f.waypoint)?];
-                    (d.is_finite() && d >= MIN_DISTANCE_CELLS).then_some((f.waypoint, d))
+                    (d.is_finite() && d >= super::MIN_FRONTIER_CELLS).then_some((f.waypoint, d))
                 })
                 .collect();
             let max_d = reachable.iter().map(|c| c.1).fold(0.0f32, f32::max);

@@ -43,8 +43,6 @@ pub const MAP_CATEGORIES: [Category; 17] = [
     Category::Table,
 ];
 
-/// Frontiers nearer than this are skipped (cells; METHODS.md §1.4: 0.5 m).
-const MIN_DISTANCE_CELLS: f32 = 10.0;
 /// Frontiers scored per decision (L3MVN).
 const MAX_FRONTIERS: usize = 4;
 /// Objects count for a frontier within this window around its waypoint (cells; 4 m).
@@ -287,7 +285,7 @@ pub fn decide_l3mvn(
                 .iter()
                 .filter_map(|f| {
                     let d = field[window.index(f.waypoint)?];
-                    (d.is_finite() && d >= MIN_DISTANCE_CELLS).then_some((d, f.waypoint))
+                    (d.is_finite() && d >= super::MIN_FRONTIER_CELLS).then_some((d, f.waypoint))
                 })
                 .collect();
             by_cost.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));

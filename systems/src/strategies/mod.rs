@@ -59,6 +59,8 @@ use glam::Vec2;
 
 use crate::mapping::map_components;
 
+/// Frontiers nearer than this by FMM are skipped (cells; METHODS.md §1.4: 0.5 m).
+const MIN_FRONTIER_CELLS: f32 = 10.0;
 /// Point goal: STOP closer than this (m, VLFM `pointnav_stop_radius`, METHODS.md §1.8).
 const POINT_GOAL_STOP_M: f32 = 0.9;
 /// Detections of COCO classes count from this confidence (METHODS.md §1.8, YOLOv7).

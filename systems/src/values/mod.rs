@@ -15,7 +15,7 @@ use ferret_components::sensors::{CameraRig, DepthFrame, RgbFrame, SemanticFrame}
 use ferret_components::vlm::{VlmAnswer, VlmQuery, VlmReply, VlmRequest};
 use glam::Vec2;
 
-use crate::mapping::{ColumnCut, visible_cells};
+use crate::mapping::view_cone_cells;
 use crate::planning::signed_angle;
 use crate::schedule::{Step, StepSet};
 use crate::vlm::views::view_from_frames;
@@ -153,20 +153,7 @@ pub fn fuse_view_scores(
         let Some(VlmAnswer::ViewScore(v)) = reply.answer else {
             continue;
         };
-        let stride = (rig.width / mapping.target_width.max(1)).max(1);
-        let mut cells = Vec::new();
-        visible_cells(
-            rig,
-            &depth.0,
-            &pose,
-            stride,
-            ColumnCut::Farthest,
-            &frame.0,
-            &obstacle.0,
-            |c| cells.push(c),
-        );
-        cells.sort_unstable();
-        cells.dedup();
+        let cells = view_cone_cells(rig, &depth.0, &pose, mapping, &frame.0, &obstacle.0);
         let at = Vec2::new(pose.position.x, pose.position.z);
         let hfov = rig.hfov_deg.to_radians();
         for cell in cells {
