@@ -54,6 +54,9 @@ pub struct TopvNav {
     pub detector: String,
     /// TURN_LEFTs at the start (12 = a full turn).
     pub initial_turns: u32,
+    /// Detections reach the semantic layers (and so become the target) from this confidence
+    /// (METHODS.md §1.8: 0.4, GroundingDINO's default).
+    pub detection_confidence: f32,
     /// Steps after which a decision is taken again at the latest (our choice: 40).
     pub decide_every: u32,
     /// Side of the full top-view map (cells; 800 = 40 m).
@@ -90,6 +93,7 @@ impl Default for TopvNav {
         TopvNav {
             detector: "noisy".into(),
             initial_turns: 12,
+            detection_confidence: 0.4,
             decide_every: 40,
             map_cells: 800,
             object_alpha: 0.4,
@@ -169,13 +173,16 @@ impl Plugin for TopvNavPlugin {
                 if topv.map_cells < 100 || topv.dbscan_min_points == 0 {
                     return Err("map_cells must be ≥ 100 and dbscan_min_points ≥ 1".into());
                 }
-                let detector = topv.detector.clone();
+                let (detector, confidence) = (topv.detector.clone(), topv.detection_confidence);
                 agent.insert((topv, ValueLayers::default()));
                 super::insert_perception(
                     agent,
                     &detector,
                     Some(&MAP_CATEGORIES),
-                    MappingConfig::default(),
+                    MappingConfig {
+                        semantic_confidence: confidence,
+                        ..MappingConfig::default()
+                    },
                     false,
                 )?;
                 agent.insert(planner_components(PlannerConfig::default()));
