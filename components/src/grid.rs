@@ -28,6 +28,12 @@ impl Cell {
     pub const fn new(r: i32, c: i32) -> Cell {
         Cell { r, c }
     }
+
+    /// Squared Euclidean distance to `other` (cells²).
+    pub const fn distance_sq(self, other: Cell) -> i32 {
+        let (dr, dc) = (self.r - other.r, self.c - other.c);
+        dr * dr + dc * dc
+    }
 }
 
 /// World ↔ cell conversion of an agent's maps.

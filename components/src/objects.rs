@@ -25,6 +25,12 @@ pub struct ObjectBelief {
     pub conflict: f32,
 }
 
+/// Targets a verifier rejected: their centres (world `(x, z)`, m). Target cells within 1 m of
+/// one are no longer the target; a re-detection farther away may be verified again
+/// (METHODS.md §2.6, our choice; fbe_verify, Chain-of-Search and HuLE-Nav).
+#[derive(Component, Clone, Debug, Default)]
+pub struct RejectedTargets(pub Vec<glam::Vec2>);
+
 /// The agent's object beliefs, by entity.
 #[derive(Component, Clone, Debug, Default, PartialEq)]
 pub struct KnownObjects(pub Vec<Entity>);

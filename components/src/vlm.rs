@@ -508,6 +508,23 @@ pub struct VlmRequest {
     pub seed: u64,
 }
 
+impl VlmRequest {
+    /// `agent`'s question at its step `step` of `episode` (whose seed it carries).
+    pub fn new(
+        agent: Entity,
+        episode: &crate::episode::Episode,
+        step: u32,
+        query: VlmQuery,
+    ) -> Self {
+        VlmRequest {
+            agent,
+            query,
+            issued_at_step: step,
+            seed: episode.seed,
+        }
+    }
+}
+
 /// The answer to a [`VlmRequest`], inserted on the request's entity.
 #[derive(Component, Clone, Debug)]
 pub struct VlmReply {

@@ -15,6 +15,7 @@ use ferret_components::maps::{
     ConeConfidence, ExploredMode, Frontiers, MapFrame, MapScratch, MappingConfig, ValueFusion,
     ValueLayers, ViewScoring,
 };
+use ferret_components::objects::RejectedTargets;
 use ferret_components::perception::Detections;
 use ferret_components::planning::NavGoal;
 use ferret_components::scene_library::SceneLibrary;
@@ -83,9 +84,6 @@ pub struct ChainOfSearch {
     /// The candidate the VLM said yes to (its goal point, world x, z).
     #[serde(skip)]
     pub confirmed: Option<Vec2>,
-    /// Centres of rejected candidates (world x, z).
-    #[serde(skip)]
-    pub rejected: Vec<Vec2>,
 }
 
 impl Default for ChainOfSearch {
@@ -105,7 +103,6 @@ impl Default for ChainOfSearch {
             asking: None,
             verified_at: None,
             confirmed: None,
-            rejected: Vec::new(),
         }
     }
 }
@@ -144,7 +141,12 @@ impl Plugin for ChainOfSearchPlugin {
                     fusion: ValueFusion::Weighted,
                     asking: None,
                 };
-                agent.insert((cos, scoring, ValueLayers::default()));
+                agent.insert((
+                    cos,
+                    scoring,
+                    ValueLayers::default(),
+                    RejectedTargets::default(),
+                ));
                 let mapping = MappingConfig {
                     explored: ExploredMode::FogOfWar,
                     ..MappingConfig::default()
@@ -215,10 +217,7 @@ pub fn choose_destination(
         .copied()
         .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))?;
     if let Some((p, _)) = previous
-        && let Some(&kept) = scored.iter().find(|(w, _)| {
-            let (dr, dc) = (w.r - p.r, w.c - p.c);
-            dr * dr + dc * dc <= 100
-        })
+        && let Some(&kept) = scored.iter().find(|(w, _)| super::still_there([*w], p))
         && best.1 <= kept.1 * (1.0 + KEEP_SHARE)
     {
         return Some(kept);
@@ -269,29 +268,35 @@ pub fn verify_cos_candidate(
             &Episode,
             (&CameraRig, &CameraPitch, &AgentPose, &Odometry),
             (&Detections, &MapScratch, &MapFrame),
+            &mut RejectedTargets,
         ),
         Stepping,
     >,
 ) {
-    for (entity, mut cos, episode, (rig, pitch, pose, odometry), (detections, scratch, frame)) in
-        &mut agents
+    for (
+        entity,
+        mut cos,
+        episode,
+        (rig, pitch, pose, odometry),
+        (detections, scratch, frame),
+        mut rejected,
+    ) in &mut agents
     {
         if !cos.rdv || odometry.steps < cos.initial_turns {
             continue;
         }
         let at = Vec2::new(pose.position.x, pose.position.z);
-        let (points, bbox) = target_points(episode, detections, scratch, &frame.0, &cos.rejected);
-        if let Some(request) = cos.asking {
-            let Ok(reply) = replies.get(request) else {
+        let (points, bbox) = target_points(episode, detections, scratch, &frame.0, &rejected.0);
+        if cos.asking.is_some() {
+            let Some(answer) = super::take_reply(&mut commands, &replies, cos.asking) else {
                 continue;
             };
             cos.asking = None;
-            commands.entity(request).despawn();
-            match &reply.answer {
+            match answer {
                 Some(VlmAnswer::Verify { yes: false, .. }) => {
                     // Back to exploring; the candidate's cells are blacklisted.
                     if let Some(c) = nearest_quarter_centroid(&points, at) {
-                        cos.rejected.push(c);
+                        rejected.0.push(c);
                     }
                     cos.confirmed = None;
                 }
@@ -311,16 +316,16 @@ pub fn verify_cos_candidate(
         }
         let scene = library.get(episode.spec.scene);
         let request = commands
-            .spawn(VlmRequest {
-                agent: entity,
-                query: VlmQuery::VerifyTarget {
+            .spawn(VlmRequest::new(
+                entity,
+                episode,
+                odometry.steps,
+                VlmQuery::VerifyTarget {
                     target: episode.spec.category,
                     view: capture_view(scene, rig, pose, pitch.0),
                     region: bbox,
                 },
-                issued_at_step: odometry.steps,
-                seed: episode.seed,
-            })
+            ))
             .id();
         cos.asking = Some(request);
         cos.verified_at = Some(odometry.steps);
@@ -337,6 +342,7 @@ pub fn decide_cos(
             &Episode,
             (&MapFrame, &AgentPose, &Odometry),
             (&Detections, &MapScratch, &Frontiers, &ValueLayers),
+            &RejectedTargets,
             &mut NavGoal,
             &mut NextAction,
         ),
@@ -349,6 +355,7 @@ pub fn decide_cos(
             episode,
             (frame, pose, odometry),
             (detections, scratch, frontiers, layers),
+            rejected,
             mut goal,
             mut next,
         )| {
@@ -365,7 +372,7 @@ pub fn decide_cos(
             } else if cos.asking.is_some() {
                 // Approach the candidate while the verifier thinks.
                 let (points, _) =
-                    target_points(episode, detections, scratch, &frame.0, &cos.rejected);
+                    target_points(episode, detections, scratch, &frame.0, &rejected.0);
                 if let Some(c) = nearest_quarter_centroid(&points, at) {
                     goal.set(vec![frame.0.cell_of(Vec3::new(c.x, 0.0, c.y))], false);
                     return;

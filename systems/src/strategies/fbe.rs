@@ -12,6 +12,7 @@ use ferret_components::agent::{AgentPose, CameraPitch, Odometry};
 use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, GridWindow};
 use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps};
+use ferret_components::objects::RejectedTargets;
 use ferret_components::perception::Detections;
 use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, PlannerState, VisitedMap};
 use ferret_components::scene_library::SceneLibrary;
@@ -54,12 +55,6 @@ pub struct Fbe {
     #[serde(skip)]
     pub on_target: bool,
 }
-
-/// Targets a verifier rejected: their centres (world `(x, z)`, m). Target cells within 1 m of
-/// one are no longer the target; a re-detection farther away may be verified again
-/// (METHODS.md §2.6, our choice, as HuLE-Nav).
-#[derive(Component, Clone, Debug, Default)]
-pub struct RejectedTargets(pub Vec<Vec2>);
 
 impl Default for Fbe {
     fn default() -> Self {
@@ -109,9 +104,6 @@ fn spawn_fbe(agent: &mut EntityWorldMut, params: &ron::Value, verify: bool) -> R
     Ok(())
 }
 
-/// A chosen frontier is kept while some frontier waypoint lies within this many cells of it.
-const STILL_THERE_CELLS: i32 = 10;
-
 /// Sets the planner's goal: the mapped target if any, else the nearest reachable frontier.
 #[allow(clippy::type_complexity)]
 pub fn decide_fbe(
@@ -151,20 +143,13 @@ pub fn decide_fbe(
             let agent = frame.0.cell_of(pose.position);
             let window = GridWindow::centred(agent, config.window_cells);
             // The target on the map: every cell of its layer in the window.
-            let mut target = Vec::new();
-            if let Some(layer) = semantic.layer(episode.spec.category) {
-                layer.for_each_in_window(&window, |cell, v| {
-                    let p = frame.0.centre_xz(cell);
-                    if v > 0
-                        && rejected
-                            .0
-                            .iter()
-                            .all(|r| r.distance(p) > super::REJECTED_RADIUS_M)
-                    {
-                        target.push(cell);
-                    }
-                });
-            }
+            let target = super::target_cells(
+                semantic,
+                episode.spec.category,
+                &window,
+                &frame.0,
+                &rejected.0,
+            );
             if !target.is_empty() {
                 // Verifying agents only STOP once the VLM agreed.
                 goal.set(target, !fbe.verify || fbe.confirmed);
@@ -174,13 +159,8 @@ pub fn decide_fbe(
             fbe.confirmed = false;
             fbe.on_target = false;
             let current = goal.cells.first().copied();
-            // Frontiers are re-extracted whenever the map grows and their waypoints shift by a
-            // few cells; the chosen one is still there while a waypoint stays within 0.5 m.
             let still_there = current.is_some_and(|c| {
-                frontiers.clusters.iter().any(|f| {
-                    let (dr, dc) = (f.waypoint.r - c.r, f.waypoint.c - c.c);
-                    dr * dr + dc * dc <= STILL_THERE_CELLS * STILL_THERE_CELLS
-                })
+                super::still_there(frontiers.clusters.iter().map(|f| f.waypoint), c)
             });
             let due = odometry.steps >= fbe.chosen_at + fbe.reselect_every;
             if current.is_some() && still_there && !due && !state.at_goal && !state.unreachable {
@@ -271,11 +251,11 @@ pub fn verify_fbe_target(
         if !fbe.verify {
             continue;
         }
-        if let Some(request) = fbe.asking {
-            let Ok(reply) = replies.get(request) else {
+        if fbe.asking.is_some() {
+            let Some(answer) = super::take_reply(&mut commands, &replies, fbe.asking) else {
                 continue;
             };
-            match &reply.answer {
+            match answer {
                 Some(VlmAnswer::Verify { yes: false, .. }) if !goal.cells.is_empty() => {
                     let sum: Vec2 = goal.cells.iter().map(|&c| frame.0.centre_xz(c)).sum();
                     rejected.0.push(sum / goal.cells.len() as f32);
@@ -286,7 +266,6 @@ pub fn verify_fbe_target(
             }
             fbe.asking = None;
             fbe.turns_at_target = 0;
-            commands.entity(request).despawn();
             continue;
         }
         if !fbe.on_target || fbe.confirmed || !state.at_goal {
@@ -305,16 +284,16 @@ pub fn verify_fbe_target(
         }
         let scene = library.get(episode.spec.scene);
         let request = commands
-            .spawn(VlmRequest {
-                agent: entity,
-                query: VlmQuery::VerifyTarget {
+            .spawn(VlmRequest::new(
+                entity,
+                episode,
+                odometry.steps,
+                VlmQuery::VerifyTarget {
                     target: episode.spec.category,
                     view: capture_view(scene, rig, pose, pitch.0),
                     region: seen.map(|d| d.bbox),
                 },
-                issued_at_step: odometry.steps,
-                seed: episode.seed,
-            })
+            ))
             .id();
         fbe.asking = Some(request);
     }

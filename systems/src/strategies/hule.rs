@@ -14,10 +14,11 @@ use ferret_components::agent::{
     Action, AgentPose, CameraPitch, NextAction, Odometry, Stepping, Trajectory,
 };
 use ferret_components::episode::{Episode, EpisodeEnded};
-use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
+use ferret_components::grid::{Cell, GridWindow, TiledGrid};
 use ferret_components::maps::{
     Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps, ValueLayers,
 };
+use ferret_components::objects::RejectedTargets;
 use ferret_components::perception::Detections;
 use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, PlannerState, VisitedMap};
 use ferret_components::scene_library::SceneLibrary;
@@ -29,7 +30,6 @@ use ferret_scenes::geodesic::Until;
 use glam::Vec2;
 use serde::Deserialize;
 
-use super::fbe::RejectedTargets;
 use super::l3mvn::MAP_CATEGORIES;
 use crate::mapping::view_cone_cells;
 use crate::planning::{PlanMaps, goal_field, line_cells, planner_components, traversable};
@@ -56,8 +56,6 @@ const STUCK_WINDOW_STEPS: usize = 20;
 const ESCAPE_COOLDOWN_STEPS: u32 = 20;
 /// Actions and collision flags the escape request carries.
 const ESCAPE_HISTORY: usize = 10;
-/// The long-term goal is still there while a frontier waypoint lies this close (cells).
-const STILL_THERE_CELLS: i32 = 10;
 
 /// HuLE-Nav parameters (the switches are the ablations) and state.
 #[derive(Component, Deserialize, Clone, Debug, PartialEq)]
@@ -152,8 +150,6 @@ pub struct HuleState {
     pub goal: Option<(Cell, u32)>,
     /// Step of the last choice.
     pub chosen_at: u32,
-    /// The agent's (x, z) after each of the last steps, newest last (m).
-    pub positions: VecDeque<Vec2>,
     /// The last actions and whether each collided, oldest first.
     pub recent: VecDeque<(Action, bool)>,
     /// The escape request in flight.
@@ -317,10 +313,7 @@ pub fn is_observation_point(
     centroids: &[Cell],
     obstacle: &TiledGrid<bool>,
 ) -> bool {
-    let within = |a: Cell, b: Cell, k: i32| {
-        let (dr, dc) = (a.r - b.r, a.c - b.c);
-        dr * dr + dc * dc <= k * k
-    };
+    let within = |a: Cell, b: Cell, k: i32| a.distance_sq(b) <= k * k;
     if earlier
         .iter()
         .any(|&o| within(o, agent, OBSERVATION_SPACING_CELLS - 1))
@@ -399,6 +392,7 @@ pub fn ask_hule_queries(
             &mut HuleNav,
             &Episode,
             (&CameraRig, &CameraPitch, &AgentPose, &Odometry, &DepthFrame),
+            &Trajectory,
             (&MapFrame, &MappingConfig, &ObstacleMap, &Frontiers),
             (&SemanticMaps, &Detections, &RejectedTargets, &PlannerConfig),
             &mut NextAction,
@@ -411,6 +405,7 @@ pub fn ask_hule_queries(
         mut hule,
         episode,
         (rig, pitch, pose, odometry, depth),
+        trajectory,
         (frame, mapping, obstacle, frontiers),
         (semantic, detections, rejected, config),
         mut next,
@@ -420,12 +415,7 @@ pub fn ask_hule_queries(
         let scene = library.get(episode.spec.scene);
         let ask = |commands: &mut Commands, query: VlmQuery| {
             commands
-                .spawn(VlmRequest {
-                    agent: entity,
-                    query,
-                    issued_at_step: odometry.steps,
-                    seed: episode.seed,
-                })
+                .spawn(VlmRequest::new(entity, episode, odometry.steps, query))
                 .id()
         };
         let agent = frame.0.cell_of(pose.position);
@@ -436,11 +426,6 @@ pub fn ask_hule_queries(
             hule.escape_after,
         );
         let s = &mut hule.state;
-        let at = Vec2::new(pose.position.x, pose.position.z);
-        s.positions.push_back(at);
-        if s.positions.len() > STUCK_WINDOW_STEPS + 1 {
-            s.positions.pop_front();
-        }
         if let Some(a) = odometry.last_action {
             s.recent.push_back((a, odometry.collided));
             if s.recent.len() > ESCAPE_HISTORY {
@@ -462,7 +447,7 @@ pub fn ask_hule_queries(
         }
         // A newly mapped target (away from rejected ones) is verified before anything else.
         let window = GridWindow::centred(agent, config.window_cells);
-        let candidate = target_cells(semantic, target, &window, &frame.0, &rejected.0);
+        let candidate = super::target_cells(semantic, target, &window, &frame.0, &rejected.0);
         if candidate.is_empty() {
             s.confirmed = false;
         } else if verify && !s.confirmed && s.verify_asking.is_none() {
@@ -551,9 +536,15 @@ pub fn ask_hule_queries(
             continue;
         }
         // Stuck: the goal has not changed for long and the agent has barely moved.
-        let moved = match (s.positions.front(), s.positions.back()) {
-            (Some(a), Some(b)) if s.positions.len() > STUCK_WINDOW_STEPS => a.distance(*b),
-            _ => f32::INFINITY,
+        let path = &trajectory.0;
+        let moved = if path.len() > STUCK_WINDOW_STEPS {
+            let (a, b) = (
+                path[path.len() - 1 - STUCK_WINDOW_STEPS],
+                path[path.len() - 1],
+            );
+            Vec2::new(a.x, a.z).distance(Vec2::new(b.x, b.z))
+        } else {
+            f32::INFINITY
         };
         if escape
             && s.escape_asking.is_none()
@@ -574,30 +565,6 @@ pub fn ask_hule_queries(
             s.escape_ready_at = odometry.steps + ESCAPE_COOLDOWN_STEPS;
         }
     }
-}
-
-/// The target's mapped cells in a window, away from rejected candidates (world `(x, z)`).
-fn target_cells(
-    semantic: &SemanticMaps,
-    target: Category,
-    window: &GridWindow,
-    frame: &GridFrame,
-    rejected: &[Vec2],
-) -> Vec<Cell> {
-    let mut cells = Vec::new();
-    if let Some(layer) = semantic.layer(target) {
-        layer.for_each_in_window(window, |c, v| {
-            let p = frame.centre_xz(c);
-            if v > 0
-                && rejected
-                    .iter()
-                    .all(|r| r.distance(p) > super::REJECTED_RADIUS_M)
-            {
-                cells.push(c);
-            }
-        });
-    }
-    cells
 }
 
 /// The verified target's largest component, else the long-term goal by eq. 7, re-chosen after
@@ -635,13 +602,9 @@ pub fn decide_hule_nav(
             let agent = frame.0.cell_of(pose.position);
             let window = GridWindow::centred(agent, config.window_cells);
             let target = episode.spec.category;
-            let candidate = target_cells(semantic, target, &window, &frame.0, &rejected.0);
+            let candidate = super::target_cells(semantic, target, &window, &frame.0, &rejected.0);
             if !candidate.is_empty() {
-                let mut layer = TiledGrid::new();
-                for &c in &candidate {
-                    layer.set(c, 1u8);
-                }
-                let comp = super::largest_component(&layer, &window);
+                let comp = super::largest(super::components_of(candidate));
                 let stop = !hule.verify || hule.state.confirmed;
                 goal.set(comp, stop);
                 return;
@@ -653,10 +616,7 @@ pub fn decide_hule_nav(
             }
             let still_there = s.goal.is_some_and(|(c, _)| {
                 goal.cells == [c]
-                    && frontiers.clusters.iter().any(|f| {
-                        let (dr, dc) = (f.waypoint.r - c.r, f.waypoint.c - c.c);
-                        dr * dr + dc * dc <= STILL_THERE_CELLS * STILL_THERE_CELLS
-                    })
+                    && super::still_there(frontiers.clusters.iter().map(|f| f.waypoint), c)
             });
             let due = odometry.steps >= s.chosen_at + hule.reselect_every;
             if !s.choose_now && still_there && !due && !state.at_goal && !state.unreachable {

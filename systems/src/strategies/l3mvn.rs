@@ -130,15 +130,15 @@ pub fn ask_relevance_l3mvn(
         l3mvn.asked = true;
         for label in Category::GOALS {
             let request = commands
-                .spawn(VlmRequest {
-                    agent: entity,
-                    query: VlmQuery::ObjectRelevance {
+                .spawn(VlmRequest::new(
+                    entity,
+                    episode,
+                    odometry.steps,
+                    VlmQuery::ObjectRelevance {
                         target: label,
                         categories: MAP_CATEGORIES.to_vec(),
                     },
-                    issued_at_step: odometry.steps,
-                    seed: episode.seed,
-                })
+                ))
                 .id();
             l3mvn.asking.push((label, request));
         }
@@ -154,16 +154,15 @@ pub fn read_relevance_l3mvn(
     for mut l3mvn in &mut agents {
         let mut waiting = Vec::new();
         for (label, request) in std::mem::take(&mut l3mvn.asking) {
-            match replies.get(request) {
-                Ok(reply) => {
-                    let scores = match &reply.answer {
-                        Some(VlmAnswer::Relevance(r)) => r.iter().map(|(c, s)| (*c, *s)).collect(),
+            match super::take_reply(&mut commands, &replies, Some(request)) {
+                Some(answer) => {
+                    let scores = match answer {
+                        Some(VlmAnswer::Relevance(r)) => r.into_iter().collect(),
                         _ => Vec::new(),
                     };
                     l3mvn.relevance.push((label, scores));
-                    commands.entity(request).despawn();
                 }
-                Err(_) => waiting.push((label, request)),
+                None => waiting.push((label, request)),
             }
         }
         l3mvn.asking = waiting;

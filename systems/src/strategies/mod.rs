@@ -18,7 +18,7 @@ pub use cos::{
     ChainOfSearch, ChainOfSearchPlugin, FrontierScore, choose_destination, decide_cos,
     frontier_score, nearest_quarter_centroid, verify_cos_candidate,
 };
-pub use fbe::{Fbe, FbePlugin, RejectedTargets, decide_fbe, verify_fbe_target};
+pub use fbe::{Fbe, FbePlugin, decide_fbe, verify_fbe_target};
 pub use hule::{
     HuleNav, HuleNavPlugin, HuleState, HuleTerms, Scan, add_direction_score, ask_hule_queries,
     choose_long_term_goal, decide_hule_nav, direction_value, is_observation_point, object_value,
@@ -61,6 +61,9 @@ use crate::mapping::map_components;
 
 /// Frontiers nearer than this by FMM are skipped (cells; METHODS.md §1.4: 0.5 m).
 const MIN_FRONTIER_CELLS: f32 = 10.0;
+/// A chosen frontier is still there while a frontier waypoint lies within this many cells of
+/// it (0.5 m): waypoints shift by a few cells whenever the map grows.
+const STILL_THERE_CELLS: i32 = 10;
 /// Point goal: STOP closer than this (m, VLFM `pointnav_stop_radius`, METHODS.md §1.8).
 const POINT_GOAL_STOP_M: f32 = 0.9;
 /// Detections of COCO classes count from this confidence (METHODS.md §1.8, YOLOv7).
@@ -146,6 +149,33 @@ fn detected_target_points(
         .collect()
 }
 
+/// Whether `cell` is still there: within 0.5 m of one of `waypoints`.
+fn still_there(waypoints: impl IntoIterator<Item = Cell>, cell: Cell) -> bool {
+    waypoints
+        .into_iter()
+        .any(|w| w.distance_sq(cell) <= STILL_THERE_CELLS * STILL_THERE_CELLS)
+}
+
+/// The target's mapped cells in a window, away from rejected candidates (world `(x, z)`).
+fn target_cells(
+    semantic: &SemanticMaps,
+    target: Category,
+    window: &GridWindow,
+    frame: &GridFrame,
+    rejected: &[Vec2],
+) -> Vec<Cell> {
+    let mut cells = Vec::new();
+    if let Some(layer) = semantic.layer(target) {
+        layer.for_each_in_window(window, |c, v| {
+            let p = frame.centre_xz(c);
+            if v > 0 && rejected.iter().all(|r| r.distance(p) > REJECTED_RADIUS_M) {
+                cells.push(c);
+            }
+        });
+    }
+    cells
+}
+
 /// The 8-connected components of a layer's set cells in a window (each row-major), in order of
 /// their first cell; an object instance on a semantic layer is one component.
 fn components(layer: &TiledGrid<u8>, window: &GridWindow) -> Vec<Vec<Cell>> {
@@ -155,7 +185,13 @@ fn components(layer: &TiledGrid<u8>, window: &GridWindow) -> Vec<Vec<Cell>> {
             cells.push(c);
         }
     });
+    components_of(cells)
+}
+
+/// The 8-connected components of a set of cells (each row-major), in order of their first cell.
+fn components_of(mut cells: Vec<Cell>) -> Vec<Vec<Cell>> {
     cells.sort_unstable();
+    cells.dedup();
     let mut seen = vec![false; cells.len()];
     let mut out = Vec::new();
     for start in 0..cells.len() {
@@ -185,14 +221,17 @@ fn components(layer: &TiledGrid<u8>, window: &GridWindow) -> Vec<Vec<Cell>> {
     out
 }
 
+/// The largest of some components (the first of equals; empty if none).
+fn largest(components: Vec<Vec<Cell>>) -> Vec<Cell> {
+    components.into_iter().fold(
+        Vec::new(),
+        |best, c| if c.len() > best.len() { c } else { best },
+    )
+}
+
 /// The largest 8-connected component of a layer's set cells in a window (the first of equals).
 fn largest_component(layer: &TiledGrid<u8>, window: &GridWindow) -> Vec<Cell> {
-    components(layer, window)
-        .into_iter()
-        .fold(
-            Vec::new(),
-            |best, c| if c.len() > best.len() { c } else { best },
-        )
+    largest(components(layer, window))
 }
 
 /// The answer to `request` once its reply is in (`None` inside for a failed call), despawning

@@ -44,7 +44,7 @@ const MARKER_PAINT_CELLS: i32 = 10;
 const NO_MARKER_RETRY_STEPS: u32 = 12;
 /// Markers nearer the agent, or a dropped moving location, than this are not offered (cells;
 /// 1 m, our choice): the planner's dilated goal would be reached already.
-const MIN_MARKER_CELLS: i64 = 20;
+const MIN_MARKER_CELLS: i32 = 20;
 
 /// TopV-Nav parameters (the switches are the ablations) and state.
 #[derive(Component, Deserialize, Clone, Debug, PartialEq)]
@@ -88,6 +88,13 @@ pub struct TopvNav {
     pub state: TopvState,
 }
 
+impl TopvNav {
+    /// The full top-view map: `map_cells` square, centred on the episode's start cell.
+    fn full_map(&self, frame: &MapFrame, trajectory: &Trajectory) -> GridWindow {
+        GridWindow::centred(frame.0.cell_of(trajectory.0[0]), self.map_cells)
+    }
+}
+
 impl Default for TopvNav {
     fn default() -> Self {
         TopvNav {
@@ -122,6 +129,23 @@ pub struct DrawnMap {
 }
 
 impl DrawnMap {
+    /// The crop of side `ratio`·full centred on the agent (clamped inside the full map), drawn
+    /// at round(1/ratio) pixels a cell so the picture keeps the full map's size (DMS).
+    pub fn around(full: GridWindow, agent: Cell, ratio: f32) -> DrawnMap {
+        let side = ((full.rows as f32 * ratio).round() as i32).clamp(1, full.rows);
+        let r0 = (agent.r - side / 2).clamp(full.r0, full.r0 + full.rows - side);
+        let c0 = (agent.c - side / 2).clamp(full.c0, full.c0 + full.cols - side);
+        DrawnMap {
+            window: GridWindow {
+                r0,
+                c0,
+                rows: side,
+                cols: side,
+            },
+            px_per_cell: (1.0 / ratio).round().max(1.0) as u32,
+        }
+    }
+
     /// The cell under picture pixel `(x, y)`.
     pub fn cell_at(&self, px: [f32; 2]) -> Cell {
         let s = self.px_per_cell as f32;
@@ -334,11 +358,8 @@ pub fn key_area_markers(
     excluded: &[Cell],
     navigable: impl Fn(Cell) -> bool,
 ) -> Vec<(u32, Cell, u32)> {
-    let near = |a: Cell, b: Cell| {
-        let (dr, dc) = ((a.r - b.r) as i64, (a.c - b.c) as i64);
-        dr * dr + dc * dc < MIN_MARKER_CELLS * MIN_MARKER_CELLS
-    };
-    let mut found: Vec<(i64, Cell, u32)> = dbscan(points, topv.dbscan_eps, topv.dbscan_min_points)
+    let near = |a: Cell, b: Cell| a.distance_sq(b) < MIN_MARKER_CELLS * MIN_MARKER_CELLS;
+    let mut found: Vec<(i32, Cell, u32)> = dbscan(points, topv.dbscan_eps, topv.dbscan_min_points)
         .into_iter()
         .filter_map(|cluster| {
             let n = cluster.len() as f32;
@@ -351,9 +372,8 @@ pub fn key_area_markers(
                 .iter()
                 .filter(|c| frontier.binary_search(c).is_ok())
                 .count() as u32;
-            let (dr, dc) = ((snapped.r - agent.r) as i64, (snapped.c - agent.c) as i64);
             let keep = !near(snapped, agent) && excluded.iter().all(|&e| !near(snapped, e));
-            keep.then_some((dr * dr + dc * dc, snapped, fc))
+            keep.then_some((snapped.distance_sq(agent), snapped, fc))
         })
         .collect();
     found.sort_by_key(|m| (m.0, m.1));
@@ -387,18 +407,20 @@ fn snap_to(at: Cell, ok: &impl Fn(Cell) -> bool) -> Option<Cell> {
     None
 }
 
-/// Draws the decision's map on `window` at `px_per_cell` with the prompt components switched on.
-#[allow(clippy::too_many_arguments)]
+/// Draws the decision's map as `drawn` with the prompt components switched on.
 fn draw_map(
     topv: &TopvNav,
     maps: (&ExploredMap, &ObstacleMap, &MapFrame),
     frontier: &[Cell],
     trajectory: &[Cell],
     agent: Cell,
-    window: GridWindow,
-    px_per_cell: u32,
+    drawn: DrawnMap,
 ) -> TopViewMap {
     let (explored, obstacle, frame) = maps;
+    let DrawnMap {
+        window,
+        px_per_cell,
+    } = drawn;
     let mut areas = vec![(frontier.to_vec(), FRONTIER_COLOUR)];
     if topv.trajectory_prompt {
         areas.push((trajectory.to_vec(), TRAJECTORY_COLOUR));
@@ -434,19 +456,6 @@ fn draw_map(
         objects,
         markers: &markers,
     })
-}
-
-/// The crop of side `ratio`·full centred on the agent, clamped inside the full map.
-fn crop(full: GridWindow, agent: Cell, ratio: f32) -> GridWindow {
-    let side = ((full.rows as f32 * ratio).round() as i32).clamp(1, full.rows);
-    let r0 = (agent.r - side / 2).clamp(full.r0, full.r0 + full.rows - side);
-    let c0 = (agent.c - side / 2).clamp(full.c0, full.c0 + full.cols - side);
-    GridWindow {
-        r0,
-        c0,
-        rows: side,
-        cols: side,
-    }
 }
 
 /// Books TopV-Nav's VLM answers: the relevance table; a zoom ratio (then the layout question on
@@ -493,24 +502,11 @@ pub fn read_topv_replies(
                 _ => 1.0,
             };
             let agent = frame.0.cell_of(pose.position);
-            let start = frame.0.cell_of(trajectory.0[0]);
-            let full = GridWindow::centred(start, topv.map_cells);
-            let drawn = DrawnMap {
-                window: crop(full, agent, ratio),
-                px_per_cell: (1.0 / ratio).round().max(1.0) as u32,
-            };
-            let request = ask_layout(
-                &mut commands,
-                entity,
-                &topv,
-                episode,
-                odometry,
-                (explored, obstacle, frame),
-                frontiers,
-                trajectory,
-                agent,
-                drawn,
-            );
+            let drawn = DrawnMap::around(topv.full_map(frame, trajectory), agent, ratio);
+            let (frontier, path) = frontier_and_path(frontiers, trajectory, frame);
+            let maps = (explored, obstacle, frame);
+            let map = draw_map(&topv, maps, &frontier, &path, agent, drawn);
+            let request = ask_layout(&mut commands, entity, episode, odometry, map);
             topv.state.layout_asking = Some((request, drawn));
         }
         if let Some((request, drawn)) = topv.state.layout_asking
@@ -553,46 +549,37 @@ pub fn read_topv_replies(
     }
 }
 
-/// Spawns the layout question on the map drawn as `drawn`.
-#[allow(clippy::too_many_arguments)]
+/// Spawns the layout question on a drawn map.
 fn ask_layout(
     commands: &mut Commands,
     entity: Entity,
-    topv: &TopvNav,
     episode: &Episode,
     odometry: &Odometry,
-    maps: (&ExploredMap, &ObstacleMap, &MapFrame),
+    map: TopViewMap,
+) -> Entity {
+    let query = VlmQuery::TopViewLayout {
+        target: episode.spec.category,
+        map,
+    };
+    commands
+        .spawn(VlmRequest::new(entity, episode, odometry.steps, query))
+        .id()
+}
+
+/// The frontier-cluster cells (sorted) and the trajectory's cells, as the picture shows them.
+fn frontier_and_path(
     frontiers: &Frontiers,
     trajectory: &Trajectory,
-    agent: Cell,
-    drawn: DrawnMap,
-) -> Entity {
-    let frontier: Vec<Cell> = frontiers
+    frame: &MapFrame,
+) -> (Vec<Cell>, Vec<Cell>) {
+    let mut frontier: Vec<Cell> = frontiers
         .clusters
         .iter()
         .flat_map(|f| f.members.iter().copied())
         .collect();
-    let path: Vec<Cell> = trajectory.0.iter().map(|p| maps.2.0.cell_of(*p)).collect();
-    let map = draw_map(
-        topv,
-        maps,
-        &frontier,
-        &path,
-        agent,
-        drawn.window,
-        drawn.px_per_cell,
-    );
-    commands
-        .spawn(VlmRequest {
-            agent: entity,
-            query: VlmQuery::TopViewLayout {
-                target: episode.spec.category,
-                map,
-            },
-            issued_at_step: odometry.steps,
-            seed: episode.seed,
-        })
-        .id()
+    frontier.sort_unstable();
+    let path = trajectory.0.iter().map(|p| frame.0.cell_of(*p)).collect();
+    (frontier, path)
 }
 
 /// Starts TopV-Nav's questions: the relevance table at the start; a decision after the start
@@ -610,6 +597,7 @@ pub fn ask_topv_queries(
             (&Odometry, &AgentPose, &Trajectory),
             (&ExploredMap, &ObstacleMap, &MapFrame, &Frontiers),
             (&SemanticMaps, &KnownObjects, &PlannerState, &NavGoal),
+            &PlannerConfig,
         ),
         Stepping,
     >,
@@ -621,28 +609,31 @@ pub fn ask_topv_queries(
         (odometry, pose, trajectory),
         (explored, obstacle, frame, frontiers),
         (semantic, known, state, goal),
+        config,
     ) in &mut agents
     {
         let target = episode.spec.category;
         if !topv.state.started {
             topv.state.started = true;
             let request = commands
-                .spawn(VlmRequest {
-                    agent: entity,
-                    query: VlmQuery::ObjectRelevance {
+                .spawn(VlmRequest::new(
+                    entity,
+                    episode,
+                    odometry.steps,
+                    VlmQuery::ObjectRelevance {
                         target,
                         categories: MAP_CATEGORIES.to_vec(),
                     },
-                    issued_at_step: odometry.steps,
-                    seed: episode.seed,
-                })
+                ))
                 .id();
             topv.state.relevance_asking = Some(request);
         }
         let agent = frame.0.cell_of(pose.position);
         let mapped_target = semantic.layer(target).is_some_and(|l| {
             let mut any = false;
-            l.for_each_in_window(&GridWindow::centred(agent, 240), |_, v| any |= v > 0);
+            l.for_each_in_window(&GridWindow::centred(agent, config.window_cells), |_, v| {
+                any |= v > 0
+            });
             any
         });
         let busy = topv.state.relevance_asking.is_some()
@@ -671,12 +662,7 @@ pub fn ask_topv_queries(
             .filter(|b| object_shown(&topv, b.category, target, b.max_confidence))
             .map(|b| (b.category, b.cells.clone()))
             .collect();
-        let mut frontier: Vec<Cell> = frontiers
-            .clusters
-            .iter()
-            .flat_map(|f| f.members.iter().copied())
-            .collect();
-        frontier.sort_unstable();
+        let (frontier, path) = frontier_and_path(frontiers, trajectory, frame);
         let mut points = frontier.clone();
         if topv.object_prompts {
             points.extend(objects.iter().flat_map(|o| o.1.iter().copied()));
@@ -691,50 +677,29 @@ pub fn ask_topv_queries(
             navigable,
         );
         topv.state.objects = objects;
-        let start = frame.0.cell_of(trajectory.0[0]);
-        let full = GridWindow::centred(start, topv.map_cells);
+        // DMS asks for the zoom on the whole map first; without it the whole map is the view.
+        let whole = DrawnMap::around(topv.full_map(frame, trajectory), agent, 1.0);
+        let map = draw_map(
+            &topv,
+            (explored, obstacle, frame),
+            &frontier,
+            &path,
+            agent,
+            whole,
+        );
         if topv.dms {
-            let path: Vec<Cell> = trajectory.0.iter().map(|p| frame.0.cell_of(*p)).collect();
-            let map = draw_map(
-                &topv,
-                (explored, obstacle, frame),
-                &frontier,
-                &path,
-                agent,
-                full,
-                1,
-            );
+            let query = VlmQuery::TopViewZoom {
+                target,
+                map,
+                ratios: ZOOM_RATIOS.to_vec(),
+            };
             let request = commands
-                .spawn(VlmRequest {
-                    agent: entity,
-                    query: VlmQuery::TopViewZoom {
-                        target,
-                        map,
-                        ratios: ZOOM_RATIOS.to_vec(),
-                    },
-                    issued_at_step: odometry.steps,
-                    seed: episode.seed,
-                })
+                .spawn(VlmRequest::new(entity, episode, odometry.steps, query))
                 .id();
             topv.state.zoom_asking = Some(request);
         } else {
-            let drawn = DrawnMap {
-                window: full,
-                px_per_cell: 1,
-            };
-            let request = ask_layout(
-                &mut commands,
-                entity,
-                &topv,
-                episode,
-                odometry,
-                (explored, obstacle, frame),
-                frontiers,
-                trajectory,
-                agent,
-                drawn,
-            );
-            topv.state.layout_asking = Some((request, drawn));
+            let request = ask_layout(&mut commands, entity, episode, odometry, map);
+            topv.state.layout_asking = Some((request, whole));
         }
     }
 }
@@ -872,17 +837,22 @@ mod tests {
     #[test]
     fn a_crop_is_centred_on_the_agent_and_clamped_to_the_map() {
         let full = GridWindow::centred(Cell::new(0, 0), 800);
-        let c = crop(full, Cell::new(0, 0), 0.5);
-        assert_eq!((c.rows, c.r0, c.c0), (400, -200, -200));
-        let edge = crop(full, Cell::new(-390, 390), 0.2);
+        let d = DrawnMap::around(full, Cell::new(0, 0), 0.5);
+        let c = d.window;
+        assert_eq!((c.rows, c.r0, c.c0, d.px_per_cell), (400, -200, -200, 2));
+        let edge = DrawnMap::around(full, Cell::new(-390, 390), 0.2).window;
         assert_eq!(
             (edge.r0, edge.c0 + edge.cols),
             (full.r0, full.c0 + full.cols)
         );
-        let d = DrawnMap {
-            window: c,
-            px_per_cell: 2,
-        };
+        // Ratio 1 is the full map at one pixel a cell.
+        assert_eq!(
+            DrawnMap::around(full, Cell::new(100, -50), 1.0),
+            DrawnMap {
+                window: full,
+                px_per_cell: 1
+            }
+        );
         assert_eq!(d.cell_at([401.0, 3.0]), Cell::new(-199, 0));
     }
 }

@@ -30,8 +30,6 @@ use crate::schedule::{Step, StepSet};
 const FRONTIER_RADIUS_CELLS: i32 = 10;
 /// The previous frontier is kept while its value has not dropped by more than this.
 const KEEP_MARGIN: f32 = 0.01;
-/// A frontier is "still there" while a waypoint lies within this many cells (0.5 m).
-const STILL_THERE_CELLS: i32 = 10;
 
 /// VLFM parameters and state.
 #[derive(Component, Deserialize, Clone, Debug, PartialEq)]
@@ -148,10 +146,7 @@ pub fn choose_frontier(
     nearest: impl FnOnce(&[(Cell, f32)]) -> Option<Cell>,
 ) -> Option<(Cell, f32)> {
     if let Some((prev, prev_value)) = last
-        && let Some(&(w, v)) = valued.iter().find(|(w, _)| {
-            let (dr, dc) = (w.r - prev.r, w.c - prev.c);
-            dr * dr + dc * dc <= STILL_THERE_CELLS * STILL_THERE_CELLS
-        })
+        && let Some(&(w, v)) = valued.iter().find(|(w, _)| super::still_there([*w], prev))
         && v + KEEP_MARGIN > prev_value
     {
         return Some((w, v));

@@ -107,15 +107,15 @@ pub fn ask_view_scores(
         let scene = library.get(episode.spec.scene);
         let view = view_from_frames(scene, rig, pose.yaw, &depth.0, &ids.0, &rgb.0);
         let request = commands
-            .spawn(VlmRequest {
-                agent: entity,
-                query: VlmQuery::ViewScore {
+            .spawn(VlmRequest::new(
+                entity,
+                episode,
+                odometry.steps,
+                VlmQuery::ViewScore {
                     target: episode.spec.category,
                     view,
                 },
-                issued_at_step: odometry.steps,
-                seed: episode.seed,
-            })
+            ))
             .id();
         scoring.asking = Some((request, *pose));
     }
