@@ -197,11 +197,22 @@ pub fn run(threads: Option<usize>, steps: u32) -> Result<()> {
     Ok(())
 }
 
+/// The timed parts of a step, in schedule order: depth projection; frontier extraction;
+/// object instances with Stubborn's evidence channels; collision/visited marks with the local
+/// planner; the strategy's decision. The bench forces this order (one thread runs them in
+/// sequence anyway) so that each system's time falls in its own bucket.
+const BUCKETS: [&str; 5] = ["map", "frontiers", "objects", "plan", "decide"];
+const MAP: usize = 0;
+const FRONTIERS: usize = 1;
+const OBJECTS: usize = 2;
+const PLAN: usize = 3;
+const DECIDE: usize = 4;
+
 /// What `ferret bench maps` accumulates while the world steps.
 #[derive(Default, Debug, Clone)]
 struct MapStats {
-    /// Wall time spent in Map, Decide and Plan.
-    buckets: [f64; 3],
+    /// Wall time spent in each bucket of [`BUCKETS`].
+    buckets: [f64; BUCKETS.len()],
     /// The last phase mark of this step (`None` outside the timed phases).
     last: Option<Instant>,
     /// Agent-steps that went through those phases.
@@ -212,8 +223,10 @@ struct MapStats {
     /// Largest explored area (m²) and the memory at it.
     widest_m2: f64,
     widest_bytes: usize,
-    /// Local-planner fields marched, summed over ended episodes.
+    /// Local-planner fields marched afresh, summed over ended episodes.
     marches: u64,
+    /// Local-planner fields repaired, summed over ended episodes.
+    repairs: u64,
 }
 
 /// Shared handle to the stats, a resource of the benchmark's world.
@@ -226,7 +239,7 @@ fn map_phase_start(clock: bevy_ecs::prelude::Res<MapClock>) {
     }
 }
 
-/// Adds the time since the last mark to bucket `B` (0 Map, 1 Decide; Plan closes the step).
+/// Adds the time since the last mark to bucket `B` of [`BUCKETS`].
 fn map_phase_mark<const B: usize>(clock: bevy_ecs::prelude::Res<MapClock>) {
     if let Ok(mut s) = clock.0.lock()
         && let Some(t) = s.last
@@ -250,7 +263,7 @@ fn map_phase_end(
     if let Ok(mut s) = clock.0.lock()
         && let Some(t) = s.last.take()
     {
-        s.buckets[2] += t.elapsed().as_secs_f64();
+        s.buckets[PLAN] += t.elapsed().as_secs_f64();
         s.agent_steps += live.iter().count() as u64;
     }
 }
@@ -281,8 +294,9 @@ fn record_map_memory(
         bytes += collision.map_or(0, |c| c.0.memory_bytes());
         bytes += pessimistic.map_or(0, |c| c.0.memory_bytes());
         bytes += visited.map_or(0, |v| v.area.memory_bytes() + v.line.memory_bytes());
-        bytes += planner.map_or(0, |p| p.field.capacity() * 4);
+        bytes += planner.map_or(0, |p| p.field.capacity() * 4 + p.trav.capacity());
         s.marches += planner.map_or(0, |p| p.replans as u64);
+        s.repairs += planner.map_or(0, |p| p.repairs as u64);
         bytes += evidence.map_or(0, |e| e.goal.memory_bytes() + e.conflict.memory_bytes());
         let mut cells = 0usize;
         if let Some((r0, r1, c0, c1)) = explored.bounds() {
@@ -302,10 +316,11 @@ fn record_map_memory(
     }
 }
 
-/// `ferret bench maps`: wall time of the Map, Decide and Plan phases (mapping, frontiers,
-/// object tracking, collision/visited marks, the strategy's decision and the local planner)
-/// per agent-step, for `fbe` and `stubborn` on the default suite's episodes, and the map
-/// memory agents end with.
+/// `ferret bench maps`: wall time per agent-step of depth projection, frontiers, object
+/// instances (with Stubborn's evidence), planning (collision/visited marks and the local
+/// planner) and the strategy's decision, for `fbe` and `stubborn` on the default suite's
+/// episodes; "budget" is map + frontiers + plan (ISSUE 4 req. 11); and the map memory agents
+/// end with.
 pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
     use crate::episodes::PreparedSuite;
     use crate::runner::{RunOptions, init_thread_pools, run_prepared};
@@ -319,7 +334,7 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
     let threads = rayon::current_num_threads();
     println!("ms per agent-step, wall time on {threads} threads (core time = wall × threads)");
     println!(
-        "strategy  episodes  agent-steps  map  decide  plan  total  total×threads  peak map MB (explored m²)  widest explored m² (MB)  marches/100 steps"
+        "strategy  episodes  agent-steps  map  frontiers  objects  plan  decide  budget  total  peak map MB (explored m²)  widest explored m² (MB)  marches/100 steps  repairs/100 steps"
     );
     for strategy in ["fbe", "stubborn"] {
         let mut suite = suite.clone();
@@ -342,16 +357,34 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
         };
         run_prepared(&suite, run_set, &out, &options, move |app| {
             app.insert_resource(handle);
+            // Marks between the systems of the Map set, so each one's time is its own bucket.
+            use ferret_systems::frontiers::extract_frontiers;
+            use ferret_systems::mapping::project_depth;
+            use ferret_systems::objects::track_object_instances;
+            use ferret_systems::planning::mark_visited_and_collisions;
+            use ferret_systems::strategies::accumulate_stubborn_evidence;
             app.add_systems(
                 Step,
                 (
                     map_phase_start
                         .after(StepSet::Perceive)
                         .before(StepSet::Map),
-                    map_phase_mark::<0>
+                    map_phase_mark::<MAP>
+                        .after(project_depth)
+                        .before(extract_frontiers),
+                    map_phase_mark::<FRONTIERS>
+                        .after(extract_frontiers)
+                        .before(track_object_instances)
+                        .before(accumulate_stubborn_evidence),
+                    map_phase_mark::<OBJECTS>
+                        .after(track_object_instances)
+                        .after(accumulate_stubborn_evidence)
+                        .before(mark_visited_and_collisions),
+                    map_phase_mark::<PLAN>
+                        .after(mark_visited_and_collisions)
                         .after(StepSet::Map)
                         .before(StepSet::Decide),
-                    map_phase_mark::<1>
+                    map_phase_mark::<DECIDE>
                         .after(StepSet::Decide)
                         .before(StepSet::Plan),
                     map_phase_end.after(StepSet::Plan).before(StepSet::Act),
@@ -369,19 +402,22 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
         let ms = |secs: f64| 1e3 * secs / s.agent_steps.max(1) as f64;
         let per = ms(s.buckets.iter().sum());
         println!(
-            "{strategy:<9} {:>8}  {:>11}  {:.3}  {:.3}  {:.3}  {:.3}  {:>8.3}  {:>6.2} ({:.0})  {:.0} ({:.2})  {:.1}",
+            "{strategy:<9} {:>8}  {:>11}  {:.3}  {:.3}  {:.3}  {:.3}  {:.3}  {:.3}  {:.3}  {:>6.2} ({:.0})  {:.0} ({:.2})  {:.1}  {:.1}",
             episodes.min(prepared.episodes.len()),
             s.agent_steps,
-            ms(s.buckets[0]),
-            ms(s.buckets[1]),
-            ms(s.buckets[2]),
+            ms(s.buckets[MAP]),
+            ms(s.buckets[FRONTIERS]),
+            ms(s.buckets[OBJECTS]),
+            ms(s.buckets[PLAN]),
+            ms(s.buckets[DECIDE]),
+            ms(s.buckets[MAP] + s.buckets[FRONTIERS] + s.buckets[PLAN]),
             per,
-            per * threads as f64,
             s.peak_bytes as f64 / 1e6,
             s.peak_explored_m2,
             s.widest_m2,
             s.widest_bytes as f64 / 1e6,
-            100.0 * s.marches as f64 / s.agent_steps.max(1) as f64
+            100.0 * s.marches as f64 / s.agent_steps.max(1) as f64,
+            100.0 * s.repairs as f64 / s.agent_steps.max(1) as f64
         );
     }
     let _ = std::fs::remove_dir_all(&out);

@@ -60,8 +60,8 @@ impl GridFrame {
     pub fn cell_of(&self, p: Vec3) -> Cell {
         let g = (Vec2::new(p.x, p.z) - self.origin) / self.cell_m;
         Cell {
-            r: g.y.floor() as i32,
-            c: g.x.floor() as i32,
+            r: floor_i32(g.y),
+            c: floor_i32(g.x),
         }
     }
 
@@ -136,6 +136,14 @@ impl GridWindow {
         let (r0, r1, c0, c1) = bounds;
         r1 >= self.r0 && r0 < self.r0 + self.rows && c1 >= self.c0 && c0 < self.c0 + self.cols
     }
+}
+
+/// `x.floor() as i32`, without the libm call `f32::floor` becomes on baseline x86-64 (the
+/// projection calls it for every depth pixel).
+#[inline]
+fn floor_i32(x: f32) -> i32 {
+    let t = x as i32;
+    t.saturating_sub(((t as f32) > x) as i32)
 }
 
 /// How a cell type is stored in a tile.
@@ -294,6 +302,48 @@ impl<T: CellValue> TiledGrid<T> {
     }
 }
 
+impl TiledGrid<bool> {
+    /// Calls `f(cell)` for every set cell of the window `[r0, r1) × [c0, c1)`, tile by tile;
+    /// a tile row is one 64-bit word, so empty stretches cost one load per 64 cells.
+    pub fn for_each_set_in(&self, r0: i32, r1: i32, c0: i32, c1: i32, mut f: impl FnMut(Cell)) {
+        if r0 >= r1 || c0 >= c1 {
+            return;
+        }
+        let (tr0, tr1) = (r0.div_euclid(TILE), (r1 - 1).div_euclid(TILE));
+        let (tc0, tc1) = (c0.div_euclid(TILE), (c1 - 1).div_euclid(TILE));
+        for tr in tr0..=tr1 {
+            let rows = (r0.max(tr * TILE), r1.min((tr + 1) * TILE));
+            for tc in tc0..=tc1 {
+                let Some(tile) = self.tiles.get(&(tr, tc)) else {
+                    continue;
+                };
+                // Columns of this tile inside the window, as a bit mask.
+                let (lo, hi) = (
+                    c0.max(tc * TILE) - tc * TILE,
+                    c1.min((tc + 1) * TILE) - tc * TILE,
+                );
+                let mask = (u64::MAX >> (64 - (hi - lo))) << lo;
+                for r in rows.0..rows.1 {
+                    let mut word = tile[(r - tr * TILE) as usize] & mask;
+                    while word != 0 {
+                        let lc = word.trailing_zeros() as i32;
+                        word &= word - 1;
+                        f(Cell {
+                            r,
+                            c: tc * TILE + lc,
+                        });
+                    }
+                }
+            }
+        }
+    }
+
+    /// [`TiledGrid::for_each_set_in`] over a window.
+    pub fn for_each_set_in_window(&self, w: &GridWindow, f: impl FnMut(Cell)) {
+        self.for_each_set_in(w.r0, w.r0 + w.rows, w.c0, w.c0 + w.cols, f);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -346,6 +396,56 @@ mod tests {
         assert_eq!(bits.memory_bytes(), 4 * 512);
         bits.set(Cell::new(0, 0), false);
         assert!(!bits.get(Cell::new(0, 0)));
+    }
+
+    #[test]
+    fn floor_i32_is_floor() {
+        for x in [
+            -2.5f32,
+            -2.0,
+            -1e-7,
+            -0.0,
+            0.0,
+            0.3,
+            1.0,
+            7.999,
+            1e9,
+            -1e9,
+            3e9,
+            -3e9,
+            f32::NAN,
+        ] {
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
+        }
+    }
+
+    #[test]
+    fn set_cell_iteration_finds_exactly_the_set_cells_of_a_window() {
+        let mut g = TiledGrid::<bool>::new();
+        for k in 0..400 {
+            let cell = Cell::new((k * 37) % 300 - 150, (k * 91) % 290 - 140);
+            g.set(cell, true);
+        }
+        g.set(Cell::new(-64, 63), true);
+        g.set(Cell::new(0, -1), true);
+        for (r0, r1, c0, c1) in [
+            (-150, 150, -140, 150),
+            (-70, 3, -1, 64),
+            (0, 1, -1, 0),
+            (5, 5, 0, 9),
+        ] {
+            let mut slow = Vec::new();
+            g.for_each_in(r0, r1, c0, c1, |cell, v| {
+                if v {
+                    slow.push(cell)
+                }
+            });
+            let mut fast = Vec::new();
+            g.for_each_set_in(r0, r1, c0, c1, |cell| fast.push(cell));
+            fast.sort_unstable_by_key(|c| (c.r, c.c));
+            slow.sort_unstable_by_key(|c| (c.r, c.c));
+            assert_eq!(fast, slow, "window {r0}..{r1} × {c0}..{c1}");
+        }
     }
 
     #[test]

@@ -254,6 +254,9 @@ pub struct Frontiers {
     pub layer: TiledGrid<bool>,
     /// Times the clusters were updated (they are only when the maps changed).
     pub recomputed: u32,
+    /// Waypoints the planner reached while their frontier stayed (behind furniture, say):
+    /// going there again would only turn the agent on the spot.
+    pub reached: Vec<Cell>,
 }
 
 /// Frontier extraction settings (METHODS.md §1.4, ferret default).

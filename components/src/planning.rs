@@ -147,14 +147,22 @@ pub struct PlannerState {
     pub field_goal_version: u32,
     /// Whether the field must be recomputed (maps changed in the window).
     pub dirty: bool,
-    /// Field computations so far.
+    /// Fields marched afresh so far.
     pub replans: u32,
+    /// Fields repaired (marched again only downstream of lost cells) so far.
+    pub repairs: u32,
+    /// The traversable window the field was last marched or repaired on.
+    pub trav: Vec<bool>,
+    /// (r0, c0) of that window.
+    pub trav_origin: (i32, i32),
     /// The field's steepest-descent path from where the agent was when it was computed.
     pub path: Vec<Cell>,
     /// Planning steps left on the optimistic layer (`CollisionRule::TwoMaps`).
     pub optimistic_left: u32,
     /// Whether the field is on the optimistic layer.
     pub field_optimistic: bool,
+    /// Distance up to which the field is complete (cells; +∞ when it was marched to the end).
+    pub field_limit: f32,
     /// The last march on the pessimistic layer found the goal unreachable.
     pub pessimistic_failed: bool,
 }

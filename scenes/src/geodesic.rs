@@ -28,74 +28,173 @@ fn unkey(Reverse(x): Reverse<u64>) -> (f32, usize) {
     (f32::from_bits((x >> 32) as u32), (x & 0xffff_ffff) as usize)
 }
 
-/// `(a, b, c)` of one axis's squared difference quotient, `a T² + b T + c`.
-type Term = (f64, f64, f64);
-
-/// Root of `a T² + b T + c − 1 = 0` (the larger one) for the sum of `terms`, if real.
-fn solve(terms: &[Term]) -> Option<f64> {
-    let (a, b, c) = terms
-        .iter()
-        .fold((0.0, 0.0, -1.0), |s, t| (s.0 + t.0, s.1 + t.1, s.2 + t.2));
-    let disc = b * b - 4.0 * a * c;
-    (a > 0.0 && disc >= 0.0).then(|| (-b + disc.sqrt()) / (2.0 * a))
+/// The marching front: which tentative cell is settled next.
+trait Front {
+    /// Adds cell `k` (padded index) at tentative distance `t`.
+    fn push(&mut self, t: f32, k: usize);
+    /// Cell `k`'s tentative distance fell from `old` (+∞ if it had none) to `new`.
+    fn lower(&mut self, _old: f32, new: f32, k: usize) {
+        self.push(new, k);
+    }
+    /// Takes the next cell to settle; cells already settled may come again and are skipped.
+    fn pop(&mut self) -> Option<usize>;
 }
 
-/// Solves the upwind Eikonal update at one cell from its settled neighbours (unit speed);
-/// `settled` is +∞ where a cell is not settled.
-fn update(width: usize, depth: usize, h: f32, settled: &[f32], k: usize) -> f32 {
-    let h = h as f64;
-    let (w, d) = (width as i64, depth as i64);
-    let (i, j) = ((k % width) as i64, (k / width) as i64);
-    let at = |x: i64, z: i64| -> Option<f64> {
-        if x < 0 || z < 0 || x >= w || z >= d {
-            return None;
+/// Exact order: a min-heap of [`key`]s, so cells settle by distance, then by index.
+#[derive(Default)]
+struct HeapFront(BinaryHeap<Reverse<u64>>);
+
+impl Front for HeapFront {
+    fn push(&mut self, t: f32, k: usize) {
+        self.0.push(key(t, k));
+    }
+
+    fn pop(&mut self) -> Option<usize> {
+        self.0.pop().map(|x| unkey(x).1)
+    }
+}
+
+/// Buckets per cell side of an untidy front: cells within 1/8 cell of each other may settle
+/// out of order (Yatziv, Bartesaghi & Sapiro 2006, "O(N) implementation of the fast marching
+/// algorithm"; the error is of that order).
+const BUCKETS_PER_CELL: f32 = 8.0;
+
+/// Buckets in the ring: a tentative distance is at most one cell (8 buckets) beyond the cell
+/// just settled; farther seeds wait in `later`.
+const RING: usize = 32;
+
+/// The untidy priority queue: a ring of distance buckets, each popped last in, first out,
+/// in O(1) per cell. Deterministic: the order depends only on the pushes.
+struct BucketFront {
+    /// Bucket `b % RING` holds cells with ⌊t / width⌋ = b, for b in [cur, cur + RING).
+    ring: Vec<Vec<u32>>,
+    /// Buckets per field unit.
+    per_width: f32,
+    /// The bucket being drained.
+    cur: usize,
+    /// Cells in the ring.
+    len: usize,
+    /// Cells beyond the ring when pushed, nearest first.
+    later: BinaryHeap<Reverse<u64>>,
+}
+
+impl BucketFront {
+    fn new(h: f32) -> BucketFront {
+        BucketFront {
+            ring: vec![Vec::new(); RING],
+            per_width: BUCKETS_PER_CELL / h,
+            cur: 0,
+            len: 0,
+            later: BinaryHeap::new(),
         }
-        let v = settled[(z * w + x) as usize];
-        v.is_finite().then_some(v as f64)
-    };
-    // Per axis, the upwind side with the smaller value: the term of its squared difference
-    // quotient and its anchor value; second order when two upwind cells are known.
-    let mut axes = [((0.0, 0.0, 0.0), f64::INFINITY); 2];
+    }
+
+    fn bucket(&self, t: f32) -> usize {
+        ((t * self.per_width) as usize).max(self.cur)
+    }
+
+    /// Moves the waiting cells that now fall inside the ring.
+    fn admit(&mut self) {
+        while let Some(&top) = self.later.peek() {
+            let (t, k) = unkey(top);
+            let b = self.bucket(t);
+            if b >= self.cur + RING {
+                break;
+            }
+            self.later.pop();
+            self.ring[b % RING].push(k as u32);
+            self.len += 1;
+        }
+    }
+}
+
+impl Front for BucketFront {
+    fn push(&mut self, t: f32, k: usize) {
+        let b = self.bucket(t);
+        if b >= self.cur + RING {
+            self.later.push(key(t, k));
+        } else {
+            self.ring[b % RING].push(k as u32);
+            self.len += 1;
+        }
+    }
+
+    /// A cell whose new distance falls in the bucket it already waits in is not queued
+    /// twice: it is popped by index and settles at its current distance.
+    fn lower(&mut self, old: f32, new: f32, k: usize) {
+        if old == f32::INFINITY || self.bucket(new) != self.bucket(old) {
+            self.push(new, k);
+        }
+    }
+
+    fn pop(&mut self) -> Option<usize> {
+        loop {
+            if let Some(k) = self.ring[self.cur % RING].pop() {
+                self.len -= 1;
+                return Some(k as usize);
+            }
+            if self.len == 0 {
+                let &top = self.later.peek()?;
+                self.cur = self.bucket(unkey(top).0);
+            } else {
+                self.cur += 1;
+            }
+            self.admit();
+        }
+    }
+}
+
+/// Cells of padding around the marched grid: the second-order stencil reaches two cells out,
+/// and a border that is never passable nor settled removes every bounds check.
+const PAD: usize = 2;
+
+/// Solves the upwind Eikonal update at padded cell `k` from its settled neighbours (unit
+/// speed); `settled` is +∞ where a cell is not settled (the padding always is), `stride` the
+/// padded row length.
+#[inline(always)]
+fn update(stride: usize, h: f32, settled: &[f32], k: usize) -> f32 {
+    // Per axis, the upwind side with the smaller value t1 and the equation's term
+    // α (T − m)² (h² units): first order α = 1, m = t1; second order, where the next cell
+    // t2 ≤ t1 is known too, ((3T − 4 t1 + t2) / 2)² = 9/4 (T − (4 t1 − t2) / 3)².
+    let mut axes = [(0.0f32, 0.0f32, f32::INFINITY); 2];
     let mut n = 0;
-    for (di, dj) in [(1i64, 0i64), (0, 1)] {
-        let mut best: Option<(f64, i64)> = None;
-        for s in [-1i64, 1] {
-            if let Some(t1) = at(i + s * di, j + s * dj)
-                && best.is_none_or(|b| t1 < b.0)
-            {
-                best = Some((t1, s));
-            }
-        }
-        let Some((t1, s)) = best else { continue };
-        let term = match at(i + 2 * s * di, j + 2 * s * dj) {
-            // ((3T − 4 t1 + t2) / 2h)²
-            Some(t2) if t2 <= t1 => {
-                let m = (4.0 * t1 - t2) / 3.0;
-                let f = 9.0 / (4.0 * h * h);
-                (f, -2.0 * f * m, f * m * m)
-            }
-            // ((T − t1) / h)²
-            _ => {
-                let f = 1.0 / (h * h);
-                (f, -2.0 * f * t1, f * t1 * t1)
-            }
+    for step in [1usize, stride] {
+        let (lo, hi) = (settled[k - step], settled[k + step]);
+        let (t1, far) = if hi < lo {
+            (hi, k + 2 * step)
+        } else if lo.is_finite() {
+            (lo, k - 2 * step)
+        } else {
+            continue;
         };
-        axes[n] = (term, t1);
+        let t2 = settled[far];
+        axes[n] = if t2 <= t1 {
+            (2.25, (4.0 * t1 - t2) / 3.0, t1)
+        } else {
+            (1.0, t1, t1)
+        };
         n += 1;
     }
-    if n == 2 && axes[1].1 < axes[0].1 {
+    if n == 0 {
+        return f32::INFINITY;
+    }
+    if n == 2 && axes[1].2 < axes[0].2 {
         axes.swap(0, 1);
     }
-    if n == 2
-        && let Some(t) = solve(&[axes[0].0, axes[1].0])
-        && t >= axes[1].1
-    {
-        return t as f32;
+    let h2 = h * h;
+    if n == 2 {
+        // α0 (T − m0)² + α1 (T − m1)² = h², the larger root.
+        let ((a0, m0, _), (a1, m1, t1)) = (axes[0], axes[1]);
+        let disc = (a0 + a1) * h2 - a0 * a1 * (m0 - m1) * (m0 - m1);
+        if disc >= 0.0 {
+            let t = (a0 * m0 + a1 * m1 + disc.sqrt()) / (a0 + a1);
+            if t >= t1 {
+                return t;
+            }
+        }
     }
-    (n > 0)
-        .then(|| solve(&[axes[0].0]))
-        .flatten()
-        .map_or(f32::INFINITY, |t| t as f32)
+    let (a0, m0, _) = axes[0];
+    m0 + if a0 == 1.0 { h } else { h * (2.0 / 3.0) }
 }
 
 /// Where a march may stop before every reachable cell has its distance.
@@ -121,69 +220,280 @@ pub enum Until<'a> {
     },
 }
 
+/// Where a march on the padded grid stops (padded indices).
+#[derive(Clone, Copy)]
+struct Stop<'a> {
+    /// `Until::Past`: the cell and the margin.
+    past: Option<(usize, f32)>,
+    /// `Until::Nearest`: the unpadded target mask, its row length and the minimum distance.
+    nearest: Option<(&'a [bool], usize, f32)>,
+    /// The distance the march stops beyond, when already known.
+    limit: f32,
+}
+
+impl<'a> Stop<'a> {
+    fn of(until: Until<'a>, width: usize) -> Stop<'a> {
+        let stride = width + 2 * PAD;
+        let padded = |k: usize| (k / width + PAD) * stride + k % width + PAD;
+        match until {
+            Until::Past { cell, margin } => Stop {
+                past: Some((padded(cell), margin)),
+                nearest: None,
+                limit: f32::INFINITY,
+            },
+            Until::Nearest { targets, min } => Stop {
+                past: None,
+                nearest: Some((targets, width, min)),
+                limit: f32::INFINITY,
+            },
+            Until::Done => Stop {
+                past: None,
+                nearest: None,
+                limit: f32::INFINITY,
+            },
+        }
+    }
+}
+
+/// Settles the front's cells in order until it is empty or past `stop`: `settled` holds the
+/// final distances (+∞ until settled), `tentative` the others (−∞: never passable), both on
+/// the padded grid of row length `stride`.
+#[allow(clippy::too_many_arguments)]
+fn settle(
+    front: &mut impl Front,
+    stride: usize,
+    h: f32,
+    settled: &mut [f32],
+    tentative: &mut [f32],
+    mut label: Option<&mut [u32]>,
+    stop: Stop,
+) {
+    let mut limit = stop.limit;
+    while let Some(k) = front.pop() {
+        // A cell's smallest entry comes first; the others find it settled.
+        if settled[k].is_finite() {
+            continue;
+        }
+        let t = tentative[k];
+        if t > limit {
+            break;
+        }
+        settled[k] = t;
+        if let Some((cell, margin)) = stop.past
+            && cell == k
+        {
+            limit = limit.min(t + margin);
+        }
+        if let Some((targets, width, min)) = stop.nearest
+            && t >= min
+            && targets[(k / stride - PAD) * width + k % stride - PAD]
+        {
+            limit = limit.min(t);
+        }
+        for m in [k - 1, k + 1, k - stride, k + stride] {
+            let before = tentative[m];
+            if before == f32::NEG_INFINITY || settled[m].is_finite() {
+                continue;
+            }
+            let v = update(stride, h, settled, m);
+            if v < before {
+                tentative[m] = v;
+                if let Some(l) = label.as_deref_mut() {
+                    l[m] = l[k];
+                }
+                front.lower(before, v, m);
+            }
+        }
+    }
+}
+
 /// Multi-source fast marching on a `width × depth` grid of cell side `h`: `values` holds the
-/// seeds' distances (+∞ elsewhere) and receives the field; `label` the seed each cell's value
-/// came from. Cells where `passable` is false stay +∞, and so do cells an early stop left
-/// unsettled. Shared by the ground-truth goal fields and the agents' own planners.
+/// seeds' distances (+∞ elsewhere) and receives the field; `label`, when given, the seed each
+/// cell's value came from. Cells where `passable` is false stay +∞, and so do cells an early
+/// stop left unsettled. Shared by the ground-truth goal fields and the agents' own planners.
+#[allow(clippy::too_many_arguments)]
 fn march(
+    front: &mut impl Front,
     width: usize,
     depth: usize,
     h: f32,
     passable: impl Fn(usize) -> bool,
     values: &mut [f32],
-    label: &mut [u32],
+    label: Option<&mut [u32]>,
     until: Until,
 ) {
-    let mut heap = BinaryHeap::new();
-    for (k, &v) in values.iter().enumerate() {
-        if v.is_finite() {
-            heap.push(key(v, k));
-        }
-    }
-    // Settled distances (+∞ until settled); `values` keeps the tentative ones.
-    let mut settled = vec![f32::INFINITY; width * depth];
-    let mut limit = f32::INFINITY;
-    while let Some(top) = heap.pop() {
-        let (t, k) = unkey(top);
-        if settled[k].is_finite() || t > values[k] {
-            continue;
-        }
-        if t > limit {
-            break;
-        }
-        settled[k] = t;
-        match until {
-            Until::Past { cell, margin } if cell == k => limit = limit.min(t + margin),
-            Until::Nearest { targets, min } if targets[k] && t >= min => limit = limit.min(t),
-            _ => {}
-        }
-        let (i, j) = (k % width, k / width);
-        let mut neighbours = [usize::MAX; 4];
-        if i > 0 {
-            neighbours[0] = k - 1;
-        }
-        if i + 1 < width {
-            neighbours[1] = k + 1;
-        }
-        if j > 0 {
-            neighbours[2] = k - width;
-        }
-        if j + 1 < depth {
-            neighbours[3] = k + width;
-        }
-        for m in neighbours {
-            if m == usize::MAX || settled[m].is_finite() || !passable(m) {
-                continue;
-            }
-            let v = update(width, depth, h, &settled, m);
-            if v < values[m] {
-                values[m] = v;
-                label[m] = label[k];
-                heap.push(key(v, m));
+    // The march runs on a padded copy: index kp = (j + PAD) · stride + i + PAD keeps the
+    // row-major order of k, so equal distances still pop in cell order.
+    let stride = width + 2 * PAD;
+    let n = stride * (depth + 2 * PAD);
+    // Tentative distances; −∞ marks a cell that is never passable (the padding included), so
+    // one load tells a neighbour that can take a value from one that cannot.
+    let mut tentative = vec![f32::NEG_INFINITY; n];
+    for j in 0..depth {
+        let row = (j + PAD) * stride + PAD;
+        for i in 0..width {
+            let k = j * width + i;
+            if passable(k) {
+                let v = values[k];
+                tentative[row + i] = v;
+                if v.is_finite() {
+                    front.push(v, row + i);
+                }
             }
         }
     }
-    values.copy_from_slice(&settled);
+    let mut plabel = label.as_ref().map(|l| {
+        let mut p = vec![u32::MAX; n];
+        for j in 0..depth {
+            let row = (j + PAD) * stride + PAD;
+            p[row..row + width].copy_from_slice(&l[j * width..(j + 1) * width]);
+        }
+        p
+    });
+    let mut settled = vec![f32::INFINITY; n];
+    settle(
+        front,
+        stride,
+        h,
+        &mut settled,
+        &mut tentative,
+        plabel.as_deref_mut(),
+        Stop::of(until, width),
+    );
+    unpad(&settled, width, depth, values);
+    if let (Some(l), Some(p)) = (label, plabel.as_ref()) {
+        unpad(p, width, depth, l);
+    }
+}
+
+/// Copies the inner `width × depth` cells of a padded grid into `out`.
+fn unpad<T: Copy>(padded: &[T], width: usize, depth: usize, out: &mut [T]) {
+    let stride = width + 2 * PAD;
+    for j in 0..depth {
+        let row = (j + PAD) * stride + PAD;
+        out[j * width..(j + 1) * width].copy_from_slice(&padded[row..row + width]);
+    }
+}
+
+/// Brings a field [`march_from`] made over `before` up to date for `after`, a passable mask
+/// that only lost cells where the field has distances: the cells whose distance came (through
+/// their upwind neighbours) from a lost cell are marched again, from the cells around them
+/// and from where the old march stopped, until `until`. Returns false, leaving `field` alone,
+/// when `after` gained a cell next to a distance (distances could fall: march afresh).
+pub fn repair_field(
+    width: usize,
+    depth: usize,
+    h: f32,
+    before: &[bool],
+    after: &[bool],
+    field: &mut [f32],
+    until: Until,
+) -> bool {
+    let stride = width + 2 * PAD;
+    let n = stride * (depth + 2 * PAD);
+    // The old distances, and the distances kept.
+    let mut was = vec![f32::INFINITY; n];
+    let mut settled = vec![f32::INFINITY; n];
+    let mut tentative = vec![f32::NEG_INFINITY; n];
+    let mut lost = vec![false; n];
+    let mut queue = Vec::new();
+    for j in 0..depth {
+        let row = (j + PAD) * stride + PAD;
+        for i in 0..width {
+            let (k, kp) = (j * width + i, row + i);
+            was[kp] = field[k];
+            if after[k] {
+                tentative[kp] = f32::INFINITY;
+                settled[kp] = field[k];
+            } else if field[k].is_finite() {
+                lost[kp] = true;
+                queue.push(kp);
+            }
+        }
+    }
+    for j in 0..depth {
+        for i in 0..width {
+            let k = j * width + i;
+            if after[k] && !before[k] {
+                let kp = (j + PAD) * stride + i + PAD;
+                if [kp - 1, kp + 1, kp - stride, kp + stride]
+                    .iter()
+                    .any(|&m| was[m].is_finite())
+                {
+                    return false;
+                }
+            }
+        }
+    }
+    // Cells downstream of a lost one: y took x as its upwind neighbour on an axis (the
+    // smaller of its two there, ties to the lower index as `update` breaks them), or as the
+    // second cell of a second-order term through that neighbour.
+    let anchor = |y: usize, step: usize| {
+        if was[y + step] < was[y - step] {
+            y + step
+        } else {
+            y - step
+        }
+    };
+    while let Some(x) = queue.pop() {
+        for step in [1, stride] {
+            for (y, y2) in [
+                (x - step, x.wrapping_sub(2 * step)),
+                (x + step, x + 2 * step),
+            ] {
+                if !lost[y] && was[y].is_finite() && was[y] > was[x] && anchor(y, step) == x {
+                    lost[y] = true;
+                    queue.push(y);
+                }
+                if y2 < n
+                    && !lost[y2]
+                    && was[y2].is_finite()
+                    && was[y2] > was[x]
+                    && anchor(y2, step) == y
+                    && was[x] <= was[y]
+                {
+                    lost[y2] = true;
+                    queue.push(y2);
+                }
+            }
+        }
+    }
+    for kp in 0..n {
+        if lost[kp] {
+            settled[kp] = f32::INFINITY;
+        }
+    }
+    // The new front: every open cell next to a kept distance.
+    let mut front = BucketFront::new(h);
+    for kp in stride * PAD..n - stride * PAD {
+        if tentative[kp] == f32::INFINITY
+            && !settled[kp].is_finite()
+            && [kp - 1, kp + 1, kp - stride, kp + stride]
+                .iter()
+                .any(|&m| settled[m].is_finite())
+        {
+            let v = update(stride, h, &settled, kp);
+            tentative[kp] = v;
+            front.push(v, kp);
+        }
+    }
+    let mut stop = Stop::of(until, width);
+    if let Some((cell, margin)) = stop.past
+        && settled[cell].is_finite()
+    {
+        stop.limit = settled[cell] + margin;
+    }
+    settle(
+        &mut front,
+        stride,
+        h,
+        &mut settled,
+        &mut tentative,
+        None,
+        stop,
+    );
+    unpad(&settled, width, depth, field);
+    true
 }
 
 /// Fast marching from seed cells `(index, distance)` over a passable mask (row-major,
@@ -197,20 +507,20 @@ pub fn march_from(
     until: Until,
 ) -> Vec<f32> {
     let mut values = vec![f32::INFINITY; width * depth];
-    let mut label = vec![u32::MAX; width * depth];
-    for (s, &(k, d)) in seeds.iter().enumerate() {
+    for &(k, d) in seeds {
         if passable[k] && d < values[k] {
             values[k] = d;
-            label[k] = s as u32;
         }
     }
+    let mut front = BucketFront::new(h);
     march(
+        &mut front,
         width,
         depth,
         h,
         |m| passable[m],
         &mut values,
-        &mut label,
+        None,
         until,
     );
     values
@@ -246,12 +556,13 @@ impl DistanceField {
             }
         }
         march(
+            &mut HeapFront::default(),
             nav.width,
             nav.depth,
             nav.cell_m,
             |m| nav.navigable[m],
             &mut values,
-            &mut label,
+            Some(&mut label),
             Until::Done,
         );
         DistanceField {
@@ -314,6 +625,86 @@ mod tests {
     use crate::model::{InstanceId, Obb, RoomType};
     use crate::navgrid::AgentBody;
     use crate::solid::{SolidBox, Surface};
+
+    /// A 120 × 100 room with two walls, the seed in one corner.
+    fn rooms() -> (usize, usize, Vec<bool>, Vec<(usize, f32)>) {
+        let (w, d) = (120usize, 100usize);
+        let mut pass = vec![true; w * d];
+        for j in 0..d {
+            for i in 0..w {
+                if (i == 40 && j < 70) || (j == 50 && (60..115).contains(&i)) {
+                    pass[j * w + i] = false;
+                }
+            }
+        }
+        (w, d, pass, vec![(5 * w + 5, 0.0)])
+    }
+
+    #[test]
+    fn the_untidy_front_stays_within_a_tenth_of_a_cell_of_the_exact_order() {
+        let (w, d, pass, seeds) = rooms();
+        let fast = march_from(w, d, 1.0, &pass, &seeds, Until::Done);
+        let mut exact = vec![f32::INFINITY; w * d];
+        exact[seeds[0].0] = 0.0;
+        let mut label = vec![u32::MAX; w * d];
+        march(
+            &mut HeapFront::default(),
+            w,
+            d,
+            1.0,
+            |k| pass[k],
+            &mut exact,
+            Some(&mut label),
+            Until::Done,
+        );
+        for k in 0..w * d {
+            assert_eq!(fast[k].is_finite(), exact[k].is_finite(), "cell {k}");
+            if exact[k].is_finite() {
+                assert!(
+                    (fast[k] - exact[k]).abs() < 0.1,
+                    "cell {k}: {} vs {}",
+                    fast[k],
+                    exact[k]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_repaired_field_matches_a_fresh_march_after_cells_are_lost() {
+        let (w, d, before, seeds) = rooms();
+        let agent = 80 * w + 100;
+        let until = Until::Past {
+            cell: agent,
+            margin: 10.0,
+        };
+        let mut field = march_from(w, d, 1.0, &before, &seeds, until);
+        // A new wall across the agent's way round the first one, and a lost cell behind it.
+        let mut after = before.clone();
+        for j in 60..100 {
+            after[j * w + 55] = false;
+        }
+        after[10 * w + 10] = false;
+        assert!(repair_field(w, d, 1.0, &before, &after, &mut field, until));
+        let fresh = march_from(w, d, 1.0, &after, &seeds, until);
+        assert!(fresh[agent] > 100.0 && fresh[agent].is_finite());
+        let mut worst: f32 = 0.0;
+        for k in 0..w * d {
+            // Both fields hold every cell up to the fresh march's stop.
+            if fresh[k].is_finite() && fresh[k] <= fresh[agent] + 10.0 {
+                assert!(field[k].is_finite(), "cell {k} lost");
+                worst = worst.max((field[k] - fresh[k]).abs());
+            }
+            if !after[k] {
+                assert!(field[k].is_infinite(), "blocked cell {k} kept a distance");
+            }
+        }
+        assert!(worst < 0.1, "worst difference {worst} cells");
+        // A cell gained next to a distance could shorten paths: no repair.
+        let mut gained = after.clone();
+        gained[60 * w + 55] = true;
+        assert!(!repair_field(w, d, 1.0, &after, &gained, &mut field, until));
+    }
 
     #[test]
     fn open_space_distances_match_the_straight_line_within_two_percent() {

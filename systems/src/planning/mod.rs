@@ -13,7 +13,7 @@ use ferret_components::planning::{
     CollisionMap, CollisionRule, NavGoal, PessimisticCollisionMap, PlannerConfig, PlannerState,
     VisitedMap, VisitedRule,
 };
-use ferret_scenes::geodesic::{Until, march_from};
+use ferret_scenes::geodesic::{Until, march_from, repair_field};
 use glam::{Vec2, Vec3};
 
 use crate::mapping::project_depth;
@@ -109,7 +109,18 @@ pub fn traversable(
     let collision = maps.collision_layer(optimistic);
     let mut trav = vec![true; window.area()];
     let k = config.obstacle_disk;
-    let stamp = disk(k);
+    let cols = window.cols as isize;
+    // The disk as offsets in the window's row-major index, for stamps that fit inside it.
+    let stamp: Vec<(i32, i32, isize)> = disk(k)
+        .into_iter()
+        .map(|(dr, dc)| (dr, dc, dr as isize * cols + dc as isize))
+        .collect();
+    let inner = |cell: Cell| {
+        cell.r - window.r0 >= k
+            && cell.c - window.c0 >= k
+            && window.r0 + window.rows - cell.r > k
+            && window.c0 + window.cols - cell.c > k
+    };
     // Obstacles just outside the window still block cells inside it once dilated.
     let grown = GridWindow {
         r0: window.r0 - k,
@@ -117,17 +128,23 @@ pub fn traversable(
         rows: window.rows + 2 * k,
         cols: window.cols + 2 * k,
     };
-    obstacle.for_each_in_window(&grown, |cell, v| {
-        if v {
-            for &(dr, dc) in &stamp {
+    obstacle.for_each_set_in_window(&grown, |cell| {
+        if inner(cell) {
+            let at =
+                ((cell.r - window.r0) as isize * cols + (cell.c - window.c0) as isize) as usize;
+            for &(_, _, o) in &stamp {
+                trav[at.wrapping_add_signed(o)] = false;
+            }
+        } else {
+            for &(dr, dc, _) in &stamp {
                 if let Some(i) = window.index(Cell::new(cell.r + dr, cell.c + dc)) {
                     trav[i] = false;
                 }
             }
         }
     });
-    collision.for_each_in_window(&window, |cell, v| {
-        if v && let Some(i) = window.index(cell) {
+    collision.for_each_set_in_window(&window, |cell| {
+        if let Some(i) = window.index(cell) {
             trav[i] = false;
         }
     });
@@ -145,8 +162,8 @@ pub fn traversable(
         VisitedRule::WhenHemmedIn => hemmed_in().then_some(maps.trajectory),
     };
     if let Some(visited) = free {
-        visited.for_each_in_window(&window, |cell, v| {
-            if v && let Some(i) = window.index(cell) {
+        visited.for_each_set_in_window(&window, |cell| {
+            if let Some(i) = window.index(cell) {
                 trav[i] = true;
             }
         });
@@ -170,19 +187,11 @@ pub fn goal_field(
     goal_disk: i32,
     until: Until,
 ) -> Vec<f32> {
-    let stamp = disk(goal_disk);
-    let mut seeds = Vec::new();
-    for g in goal {
-        for &(dr, dc) in &stamp {
-            if let Some(i) = window.index(Cell::new(g.r + dr, g.c + dc))
-                && trav[i]
-            {
-                seeds.push((i, 0.0));
-            }
-        }
-    }
-    seeds.sort_unstable_by_key(|s| s.0);
-    seeds.dedup_by_key(|s| s.0);
+    let seeds: Vec<(usize, f32)> = goal_cells(window, goal, goal_disk)
+        .into_iter()
+        .filter(|&i| trav[i])
+        .map(|i| (i, 0.0))
+        .collect();
     march_from(
         window.cols as usize,
         window.rows as usize,
@@ -193,9 +202,26 @@ pub fn goal_field(
     )
 }
 
-/// Recomputes the planner's field for the goal, out to a few look-ahead rings past the agent.
-/// On the pessimistic layer, a goal it cannot reach switches the planner to the optimistic
-/// layer for `optimistic_steps` planning steps and marches again (Stubborn §5.5).
+/// Window indices of the goal cells dilated by disk(k), sorted, no repeats.
+fn goal_cells(window: GridWindow, goal: &[Cell], goal_disk: i32) -> Vec<usize> {
+    let stamp = disk(goal_disk);
+    let mut cells: Vec<usize> = goal
+        .iter()
+        .flat_map(|g| {
+            stamp
+                .iter()
+                .filter_map(move |&(dr, dc)| window.index(Cell::new(g.r + dr, g.c + dc)))
+        })
+        .collect();
+    cells.sort_unstable();
+    cells.dedup();
+    cells
+}
+
+/// Recomputes the planner's field for the goal, out to two look-ahead rings past the agent
+/// (`whole`: over the whole window). On the pessimistic layer, a goal it cannot reach
+/// switches the planner to the optimistic layer for `optimistic_steps` planning steps and
+/// marches again (Stubborn §5.5).
 fn march_field(
     window: GridWindow,
     maps: &PlanMaps,
@@ -203,16 +229,48 @@ fn march_field(
     goal: &NavGoal,
     agent: Cell,
     state: &mut PlannerState,
+    whole: bool,
 ) {
-    let margin = 4.0 * config.step_cells as f32;
+    // Cells beyond the margin only matter when no ring cell is within it, and then
+    // `plan_step` marches the whole window: the margin changes the cost, never the action.
+    let margin = 2.0 * config.step_cells as f32;
     let mut optimistic = maps.pessimistic.is_none() || state.optimistic_left > 0;
     loop {
         let trav = traversable(window, maps, optimistic, config, agent);
-        let until = window
-            .index(agent)
-            .map_or(Until::Done, |cell| Until::Past { cell, margin });
-        state.field = goal_field(window, &trav, &goal.cells, config.goal_disk, until);
-        state.replans += 1;
+        let until = match window.index(agent) {
+            Some(cell) if !whole => Until::Past { cell, margin },
+            _ => Until::Done,
+        };
+        // Since the last field only cells were lost (new obstacles, collisions, the agent's
+        // 3 × 3 moving on): march again only where distances came through them.
+        let repairable = !whole
+            && state.field.len() == window.area()
+            && state.trav.len() == window.area()
+            && state.trav_origin == (window.r0, window.c0)
+            && state.field_goal_version == goal.version
+            && state.field_optimistic == optimistic
+            && goal_cells(window, &goal.cells, config.goal_disk)
+                .iter()
+                .all(|&i| state.trav[i] || !trav[i]);
+        if repairable
+            && repair_field(
+                window.cols as usize,
+                window.rows as usize,
+                1.0,
+                &state.trav,
+                &trav,
+                &mut state.field,
+                until,
+            )
+        {
+            state.repairs += 1;
+        } else {
+            state.field = goal_field(window, &trav, &goal.cells, config.goal_disk, until);
+            state.replans += 1;
+        }
+        state.trav = trav;
+        state.trav_origin = (window.r0, window.c0);
+        state.field_optimistic = optimistic;
         if optimistic {
             break;
         }
@@ -227,6 +285,11 @@ fn march_field(
         optimistic = true;
     }
     state.field_optimistic = optimistic;
+    // Cells nearer the goal than this all have their distance (+∞: every reachable cell).
+    state.field_limit = match window.index(agent) {
+        Some(k) if !whole => state.field[k] + margin,
+        _ => f32::INFINITY,
+    };
     state.field_goal_version = goal.version;
     state.dirty = false;
     trace_path(window, &state.field, agent, &mut state.path);
@@ -263,15 +326,17 @@ fn trace_path(window: GridWindow, field: &[f32], from: Cell, path: &mut Vec<Cell
     }
 }
 
-/// Whether an obstacle (dilated by disk(k)) now covers a cell of the path beyond the 3 × 3
-/// cells at its start (those are always free to the planner).
-fn path_blocked(path: &[Cell], obstacle: &TiledGrid<bool>, k: i32) -> bool {
-    let Some(&start) = path.first() else {
+/// Whether an obstacle (dilated by disk(k)) now covers a cell of the path still ahead of the
+/// agent: from the path cell nearest to it, past the 3 × 3 cells at the agent (those are
+/// always free to the planner). The part already travelled no longer matters.
+fn path_blocked(path: &[Cell], agent: Cell, obstacle: &TiledGrid<bool>, k: i32) -> bool {
+    let Some(nearest) = (0..path.len()).min_by_key(|&i| path[i].distance_sq(agent)) else {
         return true;
     };
     let stamp = disk(k);
-    path.iter()
-        .skip_while(|c| (c.r - start.r).abs() <= 1 && (c.c - start.c).abs() <= 1)
+    path[nearest..]
+        .iter()
+        .skip_while(|c| (c.r - agent.r).abs() <= 1 && (c.c - agent.c).abs() <= 1)
         .any(|c| {
             stamp
                 .iter()
@@ -464,6 +529,44 @@ pub fn plan_local_path(
     );
 }
 
+/// SemExp's ring look-ahead: the ring cell at radius s around the agent's sub-cell position
+/// `pos` (cells) with the steepest drop of `field`, after the 1.5× rule; `None` when no ring
+/// cell has a distance.
+fn look_ahead(
+    window: GridWindow,
+    field: &[f32],
+    config: &PlannerConfig,
+    agent: Cell,
+    pos: Vec2,
+) -> Option<(f32, Cell)> {
+    let here = window.index(agent).map_or(f32::INFINITY, |k| field[k]);
+    let s = config.step_cells as f32;
+    let mut best: Option<(f32, Cell)> = None;
+    for dr in -config.step_cells..=config.step_cells {
+        for dc in -config.step_cells..=config.step_cells {
+            let q = Cell::new(agent.r + dr, agent.c + dc);
+            let rho = (Vec2::new(q.c as f32 + 0.5, q.r as f32 + 0.5) - pos).length();
+            if !((s - 1.0) * (s - 1.0) < rho * rho && rho * rho <= s * s) {
+                continue;
+            }
+            let Some(k) = window.index(q) else { continue };
+            let mut delta = field[k] - here;
+            if !delta.is_finite() {
+                continue;
+            }
+            // The 1.5× rule: a drop faster than 1.5 cells per cell travelled is a shortcut
+            // through something the field does not know about.
+            if delta / rho.max(5.0) < -1.5 {
+                delta = 1.0;
+            }
+            if best.is_none_or(|b| delta < b.0) {
+                best = Some((delta, q));
+            }
+        }
+    }
+    best
+}
+
 /// One planner decision (also used directly by strategies that plan to several goals).
 #[allow(clippy::too_many_arguments)]
 pub fn plan_step(
@@ -506,7 +609,7 @@ pub fn plan_step(
     // `dirty` where they are marked).
     if changes.obstacle_cells > 0
         && window.overlaps(changes.obstacle_bounds)
-        && path_blocked(&state.path, maps.obstacle, config.obstacle_disk)
+        && path_blocked(&state.path, agent, maps.obstacle, config.obstacle_disk)
     {
         state.dirty = true;
     }
@@ -519,15 +622,17 @@ pub fn plan_step(
     }
     let marched = state.dirty || state.field_goal_version != goal.version;
     if marched {
-        march_field(window, maps, config, goal, agent, state);
+        march_field(window, maps, config, goal, agent, state, false);
     }
     let Some(here_k) = window.index(agent) else {
         return Action::TurnLeft;
     };
-    if !state.field[here_k].is_finite() && !marched {
-        // The cached field stops a few rings past where the agent was: march again before
-        // calling the goal unreachable.
-        march_field(window, maps, config, goal, agent, state);
+    let covered = |v: f32| v.is_finite() && v + 1.0 <= state.field_limit;
+    if !covered(state.field[here_k]) && !marched {
+        // The cached field stops two rings past where the agent was, and the agent has moved
+        // off it: march again before calling the goal unreachable. (Inside the limit, a ring
+        // cell past it could not have won the look-ahead.)
+        march_field(window, maps, config, goal, agent, state, false);
     }
     let here = state.field[here_k];
     state.unreachable = !here.is_finite();
@@ -551,31 +656,12 @@ pub fn plan_step(
             untrap_action(config, odometry, state)
         };
     }
-    // Ring look-ahead at radius s around the agent's sub-cell position.
-    let s = config.step_cells as f32;
     let pos = (Vec2::new(pose.position.x, pose.position.z) - frame.origin) / frame.cell_m;
-    let mut best: Option<(f32, Cell)> = None;
-    for dr in -config.step_cells..=config.step_cells {
-        for dc in -config.step_cells..=config.step_cells {
-            let q = Cell::new(agent.r + dr, agent.c + dc);
-            let rho = (Vec2::new(q.c as f32 + 0.5, q.r as f32 + 0.5) - pos).length();
-            if !((s - 1.0) * (s - 1.0) < rho * rho && rho * rho <= s * s) {
-                continue;
-            }
-            let Some(k) = window.index(q) else { continue };
-            let mut delta = state.field[k] - here;
-            if !delta.is_finite() {
-                continue;
-            }
-            // The 1.5× rule: a drop faster than 1.5 cells per cell travelled is a shortcut
-            // through something the field does not know about.
-            if delta / rho.max(5.0) < -1.5 {
-                delta = 1.0;
-            }
-            if best.is_none_or(|b| delta < b.0) {
-                best = Some((delta, q));
-            }
-        }
+    let mut best = look_ahead(window, &state.field, config, agent, pos);
+    if best.is_none() && state.field_limit.is_finite() {
+        // Every ring cell lies beyond where the march stopped.
+        march_field(window, maps, config, goal, agent, state, true);
+        best = look_ahead(window, &state.field, config, agent, pos);
     }
     let Some((_, stg)) = best else {
         return Action::TurnLeft;
@@ -823,7 +909,7 @@ mod tests {
     }
 
     #[test]
-    fn the_field_is_marched_again_only_when_a_new_obstacle_blocks_its_path() {
+    fn the_field_is_repaired_only_when_a_new_obstacle_blocks_its_path() {
         let frame = GridFrame::centred_on(Vec3::ZERO, 480);
         let agent = frame.cell_of(Vec3::ZERO);
         let pose = AgentPose {
@@ -875,8 +961,35 @@ mod tests {
         let across = Cell::new(agent.r - 30, agent.c);
         obstacle.set(across, true);
         step(&obstacle, Some(across), &mut state);
-        assert_eq!(state.replans, 2, "on the path: marched again");
+        assert_eq!(
+            (state.replans, state.repairs),
+            (1, 1),
+            "on the path: marched again where distances came through it (a repair)"
+        );
         assert!(state.path.iter().all(|c| *c != across));
+        // A new goal marches afresh.
+        let goal = NavGoal {
+            version: 2,
+            ..goal.clone()
+        };
+        let maps = PlanMaps {
+            obstacle: &obstacle,
+            collision: &collision,
+            pessimistic: None,
+            visited: &visited,
+            trajectory: &visited,
+        };
+        plan_step(
+            &frame,
+            &pose,
+            &maps,
+            &MapChanges::default(),
+            &config,
+            &goal,
+            &Odometry::default(),
+            &mut state,
+        );
+        assert_eq!((state.replans, state.repairs), (2, 1));
     }
 
     #[test]

@@ -114,7 +114,7 @@ pub fn decide_fbe(
             &MapFrame,
             &AgentPose,
             &SemanticMaps,
-            &Frontiers,
+            &mut Frontiers,
             &ObstacleMap,
             (&CollisionMap, &VisitedMap, &RejectedTargets),
             &PlannerConfig,
@@ -132,7 +132,7 @@ pub fn decide_fbe(
             frame,
             pose,
             semantic,
-            frontiers,
+            mut frontiers,
             obstacle,
             (collision, visited, rejected),
             config,
@@ -166,6 +166,7 @@ pub fn decide_fbe(
             if current.is_some() && still_there && !due && !state.at_goal && !state.unreachable {
                 return;
             }
+            super::note_reached(&mut frontiers, &goal, state);
             // Nearest frontier waypoint by FMM from the agent on its own traversable map.
             let maps = PlanMaps::of(obstacle, collision, None, visited);
             let trav = traversable(window, &maps, true, config, agent);
@@ -175,7 +176,7 @@ pub fn decide_fbe(
                 .clusters
                 .iter()
                 .map(|f| f.waypoint)
-                .filter(|&w| Some(w) != current.filter(|_| state.at_goal))
+                .filter(|&w| super::unreached(&frontiers, w))
                 .collect();
             let mut targets = vec![false; window.area()];
             for &w in &candidates {

@@ -576,7 +576,12 @@ pub fn decide_hule_nav(
             &mut HuleNav,
             &Episode,
             (&MapFrame, &AgentPose, &Odometry, &Trajectory),
-            (&SemanticMaps, &Frontiers, &ValueLayers, &RejectedTargets),
+            (
+                &SemanticMaps,
+                &mut Frontiers,
+                &ValueLayers,
+                &RejectedTargets,
+            ),
             (&ObstacleMap, &CollisionMap, &VisitedMap),
             (&PlannerConfig, &PlannerState),
             &mut NavGoal,
@@ -590,7 +595,7 @@ pub fn decide_hule_nav(
             mut hule,
             episode,
             (frame, pose, odometry, trajectory),
-            (semantic, frontiers, layers, rejected),
+            (semantic, mut frontiers, layers, rejected),
             (obstacle, collision, visited),
             (config, state),
             mut goal,
@@ -625,11 +630,11 @@ pub fn decide_hule_nav(
             let plan = PlanMaps::of(obstacle, collision, None, visited);
             let trav = traversable(window, &plan, true, config, agent);
             let field = goal_field(window, &trav, &[agent], 0, Until::Done);
-            let reached = s.goal.map(|(c, _)| c).filter(|_| state.at_goal);
+            super::note_reached(&mut frontiers, &goal, state);
             let reachable: Vec<(Cell, f32)> = frontiers
                 .clusters
                 .iter()
-                .filter(|f| Some(f.waypoint) != reached)
+                .filter(|f| super::unreached(&frontiers, f.waypoint))
                 .filter_map(|f| {
                     let d = field[window.index(f.waypoint)?];
                     (d.is_finite() && d >= super::MIN_FRONTIER_CELLS).then_some((f.waypoint, d))

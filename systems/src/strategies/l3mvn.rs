@@ -234,7 +234,7 @@ pub fn decide_l3mvn(
             &mut L3mvn,
             &Episode,
             (&MapFrame, &AgentPose, &Odometry),
-            (&SemanticMaps, &Frontiers),
+            (&SemanticMaps, &mut Frontiers),
             (&ObstacleMap, &CollisionMap, &VisitedMap),
             (&PlannerConfig, &PlannerState),
             &mut EpisodeRng,
@@ -249,7 +249,7 @@ pub fn decide_l3mvn(
             mut l3mvn,
             episode,
             (frame, pose, odometry),
-            (maps, frontiers),
+            (maps, mut frontiers),
             (obstacle, collision, visited),
             (config, state),
             mut rng,
@@ -276,12 +276,14 @@ pub fn decide_l3mvn(
                 return;
             }
             l3mvn.chosen_at = odometry.steps;
+            super::note_reached(&mut frontiers, &goal, state);
             let plan = PlanMaps::of(obstacle, collision, None, visited);
             let trav = traversable(window, &plan, true, config, agent);
             let field = goal_field(window, &trav, &[agent], 0, Until::Done);
             let mut by_cost: Vec<(f32, Cell)> = frontiers
                 .clusters
                 .iter()
+                .filter(|f| super::unreached(&frontiers, f.waypoint))
                 .filter_map(|f| {
                     let d = field[window.index(f.waypoint)?];
                     (d.is_finite() && d >= super::MIN_FRONTIER_CELLS).then_some((d, f.waypoint))

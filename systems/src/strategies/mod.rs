@@ -48,10 +48,10 @@ use bevy_ecs::world::EntityWorldMut;
 use ferret_components::agent::AgentPose;
 use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
-use ferret_components::maps::{MapScratch, MappingConfig, SemanticMaps};
+use ferret_components::maps::{Frontiers, MapScratch, MappingConfig, SemanticMaps};
 use ferret_components::objects::KnownObjects;
 use ferret_components::perception::{Detections, Detector, DetectorProfile};
-use ferret_components::planning::PlannerConfig;
+use ferret_components::planning::{NavGoal, PlannerConfig, PlannerState};
 use ferret_components::sensors::{DepthFrame, RgbFrame, RgbRequest, SemanticFrame, SuiteCamera};
 use ferret_components::vlm::{VlmAnswer, VlmReply};
 use ferret_scenes::Category;
@@ -154,6 +154,22 @@ fn still_there(waypoints: impl IntoIterator<Item = Cell>, cell: Cell) -> bool {
     waypoints
         .into_iter()
         .any(|w| w.distance_sq(cell) <= STILL_THERE_CELLS * STILL_THERE_CELLS)
+}
+
+/// Notes the exploration goal as reached when the planner arrived at it (a frontier strategy
+/// about to choose again), so that [`unreached`] skips frontiers there from now on.
+fn note_reached(frontiers: &mut Frontiers, goal: &NavGoal, state: &PlannerState) {
+    if state.at_goal
+        && !goal.stop_at_goal
+        && let Some(&c) = goal.cells.first()
+    {
+        frontiers.reached.push(c);
+    }
+}
+
+/// Whether a frontier waypoint is more than 0.5 m from every waypoint already reached.
+fn unreached(frontiers: &Frontiers, waypoint: Cell) -> bool {
+    !still_there(frontiers.reached.iter().copied(), waypoint)
 }
 
 /// The target's mapped cells in a window, away from rejected candidates (world `(x, z)`).
