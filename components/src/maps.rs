@@ -4,6 +4,7 @@ use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::grid::{Cell, GridFrame, TiledGrid};
+use glam::Vec3;
 
 /// How the explored layer is grown (METHODS.md §1.3).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -136,6 +137,8 @@ impl SemanticMaps {
 /// Per-frame point counts, kept between frames so no step allocates.
 #[derive(Component, Clone, Default)]
 pub struct MapScratch {
+    /// Per sampled depth column, the camera-frame part of its rays (forward + right·x).
+    pub columns: Vec<Vec3>,
     /// (cell, obstacle point, explored point) of each of this frame's points.
     pub counts: Vec<(Cell, u16, u16)>,
     /// Per-cell (obstacle, explored) point counts over the bounds of this frame's points,

@@ -206,31 +206,58 @@ pub fn frontier_mask(
 /// Binary dilation (any set) or erosion (all set) with a k × k box, separable, by running
 /// counts. Outside the array counts as not set for dilation and as set for erosion.
 fn box_filter(m: &[bool], rows: usize, cols: usize, k: i32, dilate: bool) -> Vec<bool> {
+    if m.is_empty() {
+        return Vec::new();
+    }
     let h = (k / 2).max(0) as usize;
     let span = 2 * h + 1;
-    // One pass along lines of `len` cells, `step` apart, starting at `start(line)`.
-    let pass = |src: &[bool], lines: usize, len: usize, at: &dyn Fn(usize, usize) -> usize| {
-        let mut out = vec![false; src.len()];
-        let mut prefix = vec![0u32; len + 1];
-        for line in 0..lines {
-            for i in 0..len {
-                prefix[i + 1] = prefix[i] + src[at(line, i)] as u32;
-            }
-            for i in 0..len {
-                let (lo, hi) = (i.saturating_sub(h), (i + h).min(len - 1));
-                let set = (prefix[hi + 1] - prefix[lo]) as usize;
-                let outside = span - (hi + 1 - lo);
-                out[at(line, i)] = if dilate {
-                    set > 0
-                } else {
-                    set + outside == span
-                };
+    // Whether a line of `len` cells counts as set at `i`, given `set` set cells among the
+    // in-array cells of its box.
+    let verdict = |set: u32, i: usize, len: usize| {
+        let inside = (i + h).min(len - 1) + 1 - i.saturating_sub(h);
+        if dilate {
+            set > 0
+        } else {
+            set as usize + span - inside == span
+        }
+    };
+    // Along rows: prefix counts over each row.
+    let mut along_rows = vec![false; m.len()];
+    let mut prefix = vec![0u32; cols + 1];
+    for (src, out) in m.chunks_exact(cols).zip(along_rows.chunks_exact_mut(cols)) {
+        for (i, &v) in src.iter().enumerate() {
+            prefix[i + 1] = prefix[i] + v as u32;
+        }
+        for (i, o) in out.iter_mut().enumerate() {
+            let (lo, hi) = (i.saturating_sub(h), (i + h).min(cols - 1));
+            *o = verdict(prefix[hi + 1] - prefix[lo], i, cols);
+        }
+    }
+    // Along columns: one running count per column, slid down the rows (row-major access).
+    let mut out = vec![false; m.len()];
+    let mut count = vec![0u32; cols];
+    let row = |r: usize| &along_rows[r * cols..(r + 1) * cols];
+    for r in 0..rows.min(h + 1) {
+        for (n, &v) in count.iter_mut().zip(row(r)) {
+            *n += v as u32;
+        }
+    }
+    for r in 0..rows {
+        for (o, &n) in out[r * cols..(r + 1) * cols].iter_mut().zip(&count) {
+            *o = verdict(n, r, rows);
+        }
+        if r + h + 1 < rows {
+            for (n, &v) in count.iter_mut().zip(row(r + h + 1)) {
+                *n += v as u32;
             }
         }
-        out
-    };
-    let along_rows = pass(m, rows, cols, &|r, c| r * cols + c);
-    pass(&along_rows, cols, rows, &|c, r| r * cols + c)
+        if r >= h {
+            for (n, &v) in count.iter_mut().zip(row(r - h)) {
+                *n -= v as u32;
+            }
+        }
+    }
+    out
 }
 
 /// The 8-connected component of `start` among the set cells of a window's dense layer, as
@@ -329,6 +356,45 @@ mod tests {
         for r in r0..r1 {
             for c in c0..c1 {
                 g.set(Cell::new(r, c), true);
+            }
+        }
+    }
+
+    #[test]
+    fn box_filter_matches_the_box_by_definition() {
+        let (rows, cols) = (13, 17);
+        let mut state = 12345u32;
+        let m: Vec<bool> = (0..rows * cols)
+            .map(|_| {
+                state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                (state >> 16) % 3 == 0
+            })
+            .collect();
+        for k in [1, 3, 4, 5, 9, 31] {
+            for dilate in [true, false] {
+                let h = (k / 2) as isize;
+                let by_definition: Vec<bool> = (0..rows * cols)
+                    .map(|i| {
+                        let (r, c) = ((i / cols) as isize, (i % cols) as isize);
+                        let mut cells = (-h..=h).flat_map(|dr| (-h..=h).map(move |dc| (dr, dc)));
+                        let at = |(dr, dc): (isize, isize)| {
+                            let (rr, cc) = (r + dr, c + dc);
+                            let inside =
+                                rr >= 0 && cc >= 0 && rr < rows as isize && cc < cols as isize;
+                            inside.then(|| m[rr as usize * cols + cc as usize])
+                        };
+                        if dilate {
+                            cells.any(|o| at(o) == Some(true))
+                        } else {
+                            cells.all(|o| at(o) != Some(false))
+                        }
+                    })
+                    .collect();
+                assert_eq!(
+                    box_filter(&m, rows, cols, k, dilate),
+                    by_definition,
+                    "k {k}"
+                );
             }
         }
     }

@@ -66,45 +66,61 @@ pub fn project_frame(
     scratch.counts.clear();
     scratch.semantic.clear();
     scratch.detected.clear();
-    for j in 0..rig.height / stride {
+    let (cols, rows) = (rig.width / stride, rig.height / stride);
+    // A ray's direction is forward + right·x + up·y: the column part once per column, the row
+    // part once per row, summed in that order (so the points are the same to the bit).
+    scratch.columns.clear();
+    scratch.columns.extend((0..cols).map(|i| {
+        let u = i * stride + stride / 2;
+        forward + right * ((u as f32 + 0.5 - cx) / f)
+    }));
+    let MapScratch {
+        columns,
+        counts,
+        semantic: semantic_points,
+        detected,
+        ..
+    } = &mut *scratch;
+    for j in 0..rows {
         let v = j * stride + stride / 2;
-        let y = (cy - (v as f32 + 0.5)) / f;
-        for i in 0..rig.width / stride {
-            let u = i * stride + stride / 2;
-            let d = depth[(v * rig.width + u) as usize];
+        let row_ray = up * ((cy - (v as f32 + 0.5)) / f);
+        let row = (v * rig.width) as usize;
+        let depth_row = &depth[row..row + rig.width as usize];
+        let labels_row = semantic
+            .as_ref()
+            .and_then(|(d, _)| d.labels.get(row..row + rig.width as usize));
+        for (i, &column_ray) in columns.iter().enumerate() {
+            let u = (i as u32 * stride + stride / 2) as usize;
+            let d = depth_row[u];
             if d <= 0.0 || d >= config.max_reading_m {
                 continue;
             }
-            let x = (u as f32 + 0.5 - cx) / f;
             // Planar depth: the point is d along the optical axis.
-            let p = eye + (forward + right * x + up * y) * d;
+            let p = eye + (column_ray + row_ray) * d;
             let h = p.y - floor;
             let in_obstacle = h >= ob.0 && h < ob.1;
             let in_explored = h >= eb.0 && h < eb.1;
-            if in_obstacle || in_explored {
-                scratch
-                    .counts
-                    .push((frame.cell_of(p), in_obstacle as u16, in_explored as u16));
+            let label = labels_row.map_or(0, |l| l[u]);
+            if !(in_obstacle || in_explored || label > 0) {
+                continue;
             }
-            if let Some((detections, maps)) = semantic.as_ref() {
-                let label = detections
-                    .labels
-                    .get((v * rig.width + u) as usize)
-                    .copied()
-                    .unwrap_or(0);
+            let cell = frame.cell_of(p);
+            if in_obstacle || in_explored {
+                counts.push((cell, in_obstacle as u16, in_explored as u16));
+            }
+            if label > 0
+                && let Some((detections, maps)) = semantic.as_ref()
+            {
+                detected.push((label, cell));
                 let in_band = config
                     .semantic_band_m
                     .is_none_or(|(lo, hi)| h >= lo && h < hi);
-                if label > 0 {
-                    scratch.detected.push((label, frame.cell_of(p)));
-                }
-                if label > 0 && in_band {
-                    let d = detections.list[label as usize - 1];
-                    if d.confidence >= config.semantic_confidence
-                        && let Some(layer) = maps.classes.iter().position(|&c| c == d.category)
-                    {
-                        scratch.semantic.push((frame.cell_of(p), layer as u8));
-                    }
+                let d = detections.list[label as usize - 1];
+                if in_band
+                    && d.confidence >= config.semantic_confidence
+                    && let Some(layer) = maps.classes.iter().position(|&c| c == d.category)
+                {
+                    semantic_points.push((cell, layer as u8));
                 }
             }
         }
