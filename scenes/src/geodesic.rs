@@ -391,7 +391,7 @@ pub fn repair_field(
 ) -> bool {
     let stride = width + 2 * PAD;
     let n = stride * (depth + 2 * PAD);
-    // The old distances, and the distances kept.
+    // The old distances, and the distances kept (a lost cell's is cleared when found).
     let mut was = vec![f32::INFINITY; n];
     let mut settled = vec![f32::INFINITY; n];
     let mut tentative = vec![f32::NEG_INFINITY; n];
@@ -443,6 +443,7 @@ pub fn repair_field(
             ] {
                 if !lost[y] && was[y].is_finite() && was[y] > was[x] && anchor(y, step) == x {
                     lost[y] = true;
+                    settled[y] = f32::INFINITY;
                     queue.push(y);
                 }
                 if y2 < n
@@ -453,14 +454,10 @@ pub fn repair_field(
                     && was[x] <= was[y]
                 {
                     lost[y2] = true;
+                    settled[y2] = f32::INFINITY;
                     queue.push(y2);
                 }
             }
-        }
-    }
-    for kp in 0..n {
-        if lost[kp] {
-            settled[kp] = f32::INFINITY;
         }
     }
     // The new front: every open cell next to a kept distance.

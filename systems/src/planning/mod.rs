@@ -284,7 +284,6 @@ fn march_field(
         state.optimistic_left = config.optimistic_steps;
         optimistic = true;
     }
-    state.field_optimistic = optimistic;
     // Cells nearer the goal than this all have their distance (+∞: every reachable cell).
     state.field_limit = match window.index(agent) {
         Some(k) if !whole => state.field[k] + margin,
@@ -926,7 +925,10 @@ mod tests {
         let (collision, visited) = (TiledGrid::new(), TiledGrid::new());
         let mut obstacle = TiledGrid::new();
         let mut state = PlannerState::default();
-        let step = |obstacle: &TiledGrid<bool>, changed: Option<Cell>, state: &mut PlannerState| {
+        let step = |obstacle: &TiledGrid<bool>,
+                    changed: Option<Cell>,
+                    goal: &NavGoal,
+                    state: &mut PlannerState| {
             let mut changes = MapChanges::default();
             if let Some(c) = changed {
                 changes.add_obstacle(c);
@@ -944,23 +946,26 @@ mod tests {
                 &maps,
                 &changes,
                 &config,
-                &goal,
+                goal,
                 &Odometry::default(),
                 state,
             )
         };
-        assert_eq!(step(&obstacle, None, &mut state), Action::MoveForward);
+        assert_eq!(
+            step(&obstacle, None, &goal, &mut state),
+            Action::MoveForward
+        );
         assert_eq!(state.replans, 1);
         assert!(state.path.len() > 40, "the path runs towards the goal");
         // An obstacle 30 cells to the side changes nothing the path crosses.
         let aside = Cell::new(agent.r - 30, agent.c + 30);
         obstacle.set(aside, true);
-        step(&obstacle, Some(aside), &mut state);
+        step(&obstacle, Some(aside), &goal, &mut state);
         assert_eq!(state.replans, 1, "off the path: the cached field stays");
         // One on the path forces a new march.
         let across = Cell::new(agent.r - 30, agent.c);
         obstacle.set(across, true);
-        step(&obstacle, Some(across), &mut state);
+        step(&obstacle, Some(across), &goal, &mut state);
         assert_eq!(
             (state.replans, state.repairs),
             (1, 1),
@@ -968,27 +973,11 @@ mod tests {
         );
         assert!(state.path.iter().all(|c| *c != across));
         // A new goal marches afresh.
-        let goal = NavGoal {
+        let new_goal = NavGoal {
             version: 2,
             ..goal.clone()
         };
-        let maps = PlanMaps {
-            obstacle: &obstacle,
-            collision: &collision,
-            pessimistic: None,
-            visited: &visited,
-            trajectory: &visited,
-        };
-        plan_step(
-            &frame,
-            &pose,
-            &maps,
-            &MapChanges::default(),
-            &config,
-            &goal,
-            &Odometry::default(),
-            &mut state,
-        );
+        step(&obstacle, None, &new_goal, &mut state);
         assert_eq!((state.replans, state.repairs), (2, 1));
     }
 
