@@ -5,6 +5,7 @@
 //! (METHODS.md §0); `GridFrame` is the one place metres become cells.
 
 use std::collections::HashMap;
+type TileMap<V> = HashMap<(i32, i32), V, std::hash::BuildHasherDefault<rustc_hash::FxHasher>>;
 
 use glam::{Vec2, Vec3};
 
@@ -138,12 +139,16 @@ impl GridWindow {
     }
 }
 
-/// `x.floor() as i32`, without the libm call `f32::floor` becomes on baseline x86-64 (the
-/// projection calls it for every depth pixel).
+/// `x.floor() as i32` for |x| < 2³¹, without the libm call `f32::floor` becomes on baseline
+/// x86-64 nor the saturation checks of `as` (the projection calls it for every depth pixel,
+/// and the checks cost more than the arithmetic). Beyond that range the result is clamped to
+/// [−2³¹, 2³¹ − 128], and NaN gives −2³¹.
 #[inline]
 fn floor_i32(x: f32) -> i32 {
-    let t = x as i32;
-    t.saturating_sub(((t as f32) > x) as i32)
+    let x = x.max(-2147483648.0).min(2147483520.0);
+    // SAFETY: clamped into i32's range, NaN mapped to the low end (f32::max drops NaN).
+    let t = unsafe { x.to_int_unchecked::<i32>() };
+    t - (((t as f32) > x) as i32)
 }
 
 /// How a cell type is stored in a tile.
@@ -203,13 +208,13 @@ plain_cells!(u8 = 0, u16 = 0, f32 = 0.0);
 /// A sparse map layer of `T` cells; unwritten cells read `T::EMPTY`.
 #[derive(Clone)]
 pub struct TiledGrid<T: CellValue> {
-    tiles: HashMap<(i32, i32), Box<T::Tile>>,
+    tiles: TileMap<Box<T::Tile>>,
 }
 
 impl<T: CellValue> Default for TiledGrid<T> {
     fn default() -> Self {
         TiledGrid {
-            tiles: HashMap::new(),
+            tiles: TileMap::default(),
         }
     }
 }
@@ -282,13 +287,34 @@ impl<T: CellValue> TiledGrid<T> {
 
     /// The window's cells as a dense row-major array.
     pub fn dense(&self, w: &GridWindow) -> Vec<T> {
-        let mut out = vec![T::EMPTY; w.area()];
-        self.for_each_in_window(w, |cell, v| {
-            if let Some(k) = w.index(cell) {
-                out[k] = v;
-            }
-        });
+        let mut out = Vec::with_capacity(w.area());
+        // Visited row by row, so each value lands at the next row-major index.
+        self.for_each_in_window(w, |_, v| out.push(v));
         out
+    }
+
+    /// Raises the cells of row `r` from column `c0` on to `values` where those are larger
+    /// (max-fusion), calling `raised` for each cell that changed; one tile lookup per tile.
+    pub fn raise_row(&mut self, r: i32, c0: i32, values: &[T], mut raised: impl FnMut(Cell))
+    where
+        T: PartialOrd,
+    {
+        let (mut c, mut rest) = (c0, values);
+        while !rest.is_empty() {
+            let (t, k0) = split(Cell { r, c });
+            let len = ((t.1 + 1) * TILE - c).min(rest.len() as i32) as usize;
+            let (run, tail) = rest.split_at(len);
+            if run.iter().any(|&v| v > T::EMPTY) {
+                let tile = self.tiles.entry(t).or_insert_with(T::new_tile);
+                for (i, &v) in run.iter().enumerate() {
+                    if v > T::read(tile, k0 + i) {
+                        T::write(tile, k0 + i, v);
+                        raised(Cell { r, c: c + i as i32 });
+                    }
+                }
+            }
+            (c, rest) = (c + len as i32, tail);
+        }
     }
 
     /// Tiles allocated.
@@ -336,6 +362,23 @@ impl TiledGrid<bool> {
                 }
             }
         }
+    }
+
+    /// Sets the cells of row `r` whose bits are set in `bits` (bit k: column 64·`tc` + k, one
+    /// tile's row) and returns the bits that were not set before; allocates a tile only when
+    /// a cell in it becomes set.
+    pub fn set_tile_row(&mut self, r: i32, tc: i32, bits: u64) -> u64 {
+        if bits == 0 {
+            return 0;
+        }
+        let (tr, lr) = (r.div_euclid(TILE), r.rem_euclid(TILE) as usize);
+        let word = &mut self
+            .tiles
+            .entry((tr, tc))
+            .or_insert_with(<bool as CellValue>::new_tile)[lr];
+        let new = bits & !*word;
+        *word |= bits;
+        new
     }
 
     /// [`TiledGrid::for_each_set_in`] over a window.
@@ -411,12 +454,14 @@ mod tests {
             7.999,
             1e9,
             -1e9,
-            3e9,
-            -3e9,
-            f32::NAN,
+            2147483520.0,
+            -2147483648.0,
         ] {
             assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
         }
+        assert_eq!(floor_i32(3e9), 2147483520);
+        assert_eq!(floor_i32(-3e9), i32::MIN);
+        assert_eq!(floor_i32(f32::NAN), i32::MIN);
     }
 
     #[test]
@@ -446,6 +491,50 @@ mod tests {
             slow.sort_unstable_by_key(|c| (c.r, c.c));
             assert_eq!(fast, slow, "window {r0}..{r1} × {c0}..{c1}");
         }
+    }
+
+    #[test]
+    fn raising_a_row_keeps_the_larger_values_across_tiles() {
+        let mut g = TiledGrid::<u8>::new();
+        g.set(Cell::new(5, -1), 9);
+        g.set(Cell::new(5, 1), 2);
+        let values: Vec<u8> = (0..140).map(|i| (i % 7) as u8).collect();
+        let mut raised = Vec::new();
+        g.raise_row(5, -3, &values, |c| raised.push(c));
+        for (i, &v) in values.iter().enumerate() {
+            let c = -3 + i as i32;
+            let old = match c {
+                -1 => 9,
+                1 => 2,
+                _ => 0,
+            };
+            assert_eq!(g.get(Cell::new(5, c)), v.max(old), "column {c}");
+            assert_eq!(raised.contains(&Cell::new(5, c)), v > old, "column {c}");
+        }
+        assert_eq!(g.get(Cell::new(4, 0)), 0);
+        assert_eq!(g.tile_count(), 4, "columns −3..=136 touch four tiles");
+        let mut none = TiledGrid::<u8>::new();
+        none.raise_row(0, 0, &[0; 70], |_| panic!("nothing raised"));
+        assert_eq!(none.tile_count(), 0, "all-empty values allocate nothing");
+    }
+
+    #[test]
+    fn tile_rows_set_their_cells_and_report_the_new_ones() {
+        let mut g = TiledGrid::<bool>::new();
+        g.set(Cell::new(-3, -62), true);
+        assert_eq!(g.set_tile_row(-3, -1, 0), 0);
+        assert_eq!(g.tile_count(), 1);
+        // Tile column −1 holds columns −64..−1: bit 2 is column −62 (already set).
+        let new = g.set_tile_row(-3, -1, 0b1110 | 1 << 63);
+        assert_eq!(new, 0b1010 | 1 << 63);
+        for c in -64..0 {
+            let expect = matches!(c, -63 | -62 | -61 | -1);
+            assert_eq!(g.get(Cell::new(-3, c)), expect, "column {c}");
+        }
+        assert!(!g.get(Cell::new(-2, -62)) && !g.get(Cell::new(-3, 0)));
+        assert_eq!(g.set_tile_row(70, 2, 1), 1);
+        assert!(g.get(Cell::new(70, 128)));
+        assert_eq!(g.tile_count(), 2);
     }
 
     #[test]

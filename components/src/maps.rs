@@ -3,8 +3,7 @@
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::grid::{Cell, GridFrame, TiledGrid};
-use glam::Vec3;
+use crate::grid::{Cell, GridFrame, TILE, TiledGrid};
 
 /// How the explored layer is grown (METHODS.md §1.3).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -86,6 +85,17 @@ pub fn grow_bounds(bounds: Option<(i32, i32, i32, i32)>, cell: Cell) -> (i32, i3
     }
 }
 
+/// The first and last cell of a tile row's set bits (bit k: column 64·`tc` + k), if any.
+pub fn tile_row_span(r: i32, tc: i32, bits: u64) -> Option<(Cell, Cell)> {
+    let c = tc * TILE;
+    (bits != 0).then(|| {
+        (
+            Cell::new(r, c + bits.trailing_zeros() as i32),
+            Cell::new(r, c + 63 - bits.leading_zeros() as i32),
+        )
+    })
+}
+
 /// Explored layer, with the bounds of what was ever marked.
 #[derive(Component, Clone, Default)]
 pub struct ExploredMap(pub TiledGrid<bool>, pub Option<(i32, i32, i32, i32)>);
@@ -99,6 +109,16 @@ impl ExploredMap {
         self.0.set(cell, true);
         self.1 = Some(grow_bounds(self.1, cell));
         true
+    }
+
+    /// Marks the cells of row `r` set in `bits` (bit k: column 64·`tc` + k, see
+    /// [`TiledGrid::set_tile_row`]); returns the bits that were new.
+    pub fn mark_tile_row(&mut self, r: i32, tc: i32, bits: u64) -> u64 {
+        let new = self.0.set_tile_row(r, tc, bits);
+        if let Some((lo, hi)) = tile_row_span(r, tc, new) {
+            self.1 = Some(grow_bounds(Some(grow_bounds(self.1, lo)), hi));
+        }
+        new
     }
 
     /// Bounds (r0, r1, c0, c1) inclusive of the explored cells, if any.
@@ -137,15 +157,31 @@ impl SemanticMaps {
 /// Per-frame point counts, kept between frames so no step allocates.
 #[derive(Component, Clone, Default)]
 pub struct MapScratch {
-    /// Per sampled depth column, the camera-frame part of its rays (forward + right·x).
-    pub columns: Vec<Vec3>,
+    /// Per sampled depth column, the camera-frame part of its rays (forward + right·x), as
+    /// x, y and z arrays so the per-row pass runs on SIMD lanes.
+    pub columns: [Vec<f32>; 3],
+    /// One row's sampled depths (m).
+    pub row_depth: Vec<f32>,
+    /// Height over the floor (m) of each sample of the row being projected.
+    pub row_height: Vec<f32>,
+    /// Map cell of each sample of the row being projected.
+    pub row_cell: Vec<Cell>,
     /// (cell, obstacle point, explored point) of each of this frame's points.
     pub counts: Vec<(Cell, u16, u16)>,
     /// Per-cell (obstacle, explored) point counts over the bounds of this frame's points,
     /// row-major (reused between frames).
     pub dense: Vec<(u16, u16)>,
-    /// (cell, semantic layer index) of this frame's labelled points.
-    pub semantic: Vec<(Cell, u8)>,
+    /// (cell, semantic layer index, points) of this frame's labelled points, one entry per
+    /// run of neighbouring samples in one cell and layer.
+    pub semantic: Vec<(Cell, u8, u16)>,
+    /// Per semantic layer, the points per cell over the bounds of this frame's labelled
+    /// points (layer-major, then row-major).
+    pub dense_semantic: Vec<u16>,
+    /// One row's semantic values, before max-fusion.
+    pub row_values: Vec<u8>,
+    /// Per detection label (index 0: no detection), the semantic layer its pixels go to
+    /// (`u8::MAX`: none, for its category or its confidence).
+    pub label_layer: Vec<u8>,
     /// (detection label, cell) of every detected pixel this frame, any confidence.
     pub detected: Vec<(u16, Cell)>,
 }
@@ -179,6 +215,24 @@ impl MapChanges {
     pub fn add(&mut self, cell: Cell) {
         self.bounds = grow_bounds((self.cells > 0).then_some(self.bounds), cell);
         self.cells += 1;
+    }
+
+    /// Records the new cells of a tile row (bit k: column 64·`tc` + k).
+    pub fn add_tile_row(&mut self, r: i32, tc: i32, bits: u64) {
+        if let Some((lo, hi)) = tile_row_span(r, tc, bits) {
+            self.bounds = grow_bounds(Some(grow_bounds((self.cells > 0).then_some(self.bounds), lo)), hi);
+            self.cells += bits.count_ones();
+        }
+    }
+
+    /// Records the new obstacle cells of a tile row (also counted as changes).
+    pub fn add_obstacle_tile_row(&mut self, r: i32, tc: i32, bits: u64) {
+        if let Some((lo, hi)) = tile_row_span(r, tc, bits) {
+            let before = (self.obstacle_cells > 0).then_some(self.obstacle_bounds);
+            self.obstacle_bounds = grow_bounds(Some(grow_bounds(before, lo)), hi);
+            self.obstacle_cells += bits.count_ones();
+            self.add_tile_row(r, tc, bits);
+        }
     }
 }
 
@@ -281,5 +335,32 @@ impl Default for FrontierConfig {
             dilate_obstacle: 3,
             min_cells: 5,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tile_row_marks_grow_the_bounds_and_counts_like_single_cells() {
+        let (mut by_row, mut by_cell) = (ExploredMap::default(), ExploredMap::default());
+        let (mut rows, mut cells) = (MapChanges::default(), MapChanges::default());
+        by_cell.mark(Cell::new(7, -60));
+        by_row.mark(Cell::new(7, -60));
+        // Tile column −1 is columns −64..−1: bits 3, 4 and 40 are columns −61, −60 and −24.
+        let new = by_row.mark_tile_row(7, -1, 1 << 3 | 1 << 4 | 1 << 40);
+        assert_eq!(new, 1 << 3 | 1 << 40, "column −60 was already explored");
+        rows.add_obstacle_tile_row(7, -1, new);
+        for c in [-61, -24] {
+            assert!(by_cell.mark(Cell::new(7, c)));
+            cells.add_obstacle(Cell::new(7, c));
+        }
+        assert_eq!(rows, cells);
+        assert_eq!(by_row.bounds(), by_cell.bounds());
+        assert_eq!(rows.bounds, (7, 7, -61, -24));
+        assert_eq!((rows.cells, rows.obstacle_cells), (2, 2));
+        assert!(by_row.0.get(Cell::new(7, -24)) && !by_row.0.get(Cell::new(7, -25)));
+        assert_eq!(tile_row_span(0, 0, 0), None);
     }
 }

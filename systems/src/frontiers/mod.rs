@@ -97,13 +97,13 @@ pub fn update_frontiers(
     let dirty = grown(changed, reach(config));
     let mask = frontier_mask(explored, obstacle, dirty, config);
     let mut seeds = Vec::new();
-    for (k, &m) in mask.iter().enumerate() {
-        let cell = dirty.cell(k);
+    let before = frontiers.layer.dense(&dirty);
+    for (k, (&m, &was)) in mask.iter().zip(&before).enumerate() {
         if m {
-            seeds.push(cell);
+            seeds.push(dirty.cell(k));
         }
-        if m != frontiers.layer.get(cell) {
-            frontiers.layer.set(cell, m);
+        if m != was {
+            frontiers.layer.set(dirty.cell(k), m);
         }
     }
     // A cluster with a cell next to the dirty window may have been cut or joined there.

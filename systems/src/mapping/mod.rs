@@ -6,7 +6,7 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::Stepping;
 use ferret_components::agent::{AgentPose, CameraPitch};
-use ferret_components::grid::{Cell, GridFrame, TiledGrid};
+use ferret_components::grid::{Cell, GridFrame, TILE, TiledGrid};
 use ferret_components::maps::{
     ExploredMap, ExploredMode, FrontierConfig, Frontiers, MapChanges, MapFrame, MapScratch,
     MappingConfig, ObstacleMap, SemanticMaps,
@@ -69,18 +69,42 @@ pub fn project_frame(
     let (cols, rows) = (rig.width / stride, rig.height / stride);
     // A ray's direction is forward + right·x + up·y: the column part once per column, the row
     // part once per row, summed in that order (so the points are the same to the bit).
-    scratch.columns.clear();
-    scratch.columns.extend((0..cols).map(|i| {
+    let column_part = |i: u32| {
         let u = i * stride + stride / 2;
         forward + right * ((u as f32 + 0.5 - cx) / f)
-    }));
+    };
+    for (axis, part) in scratch.columns.iter_mut().enumerate() {
+        part.clear();
+        part.extend((0..cols).map(|i| column_part(i)[axis]));
+    }
+    scratch.label_layer.clear();
+    if let Some((detections, maps)) = semantic.as_ref() {
+        scratch.label_layer.push(u8::MAX);
+        scratch.label_layer.extend(detections.list.iter().map(|d| {
+            maps.classes
+                .iter()
+                .position(|&c| c == d.category)
+                .filter(|_| d.confidence >= config.semantic_confidence)
+                .map_or(u8::MAX, |layer| layer as u8)
+        }));
+    }
+    let n = cols as usize;
+    scratch.row_depth.resize(n, 0.0);
+    scratch.row_height.resize(n, 0.0);
+    scratch.row_cell.resize(n, Cell::default());
     let MapScratch {
-        columns,
+        columns: [col_x, col_y, col_z],
+        row_depth,
+        row_height,
+        row_cell,
         counts,
         semantic: semantic_points,
+        label_layer,
         detected,
         ..
     } = &mut *scratch;
+    // Bounds (r0, r1, c0, c1) of the counted points; empty while r0 > r1.
+    let mut bounds = (i32::MAX, i32::MIN, i32::MAX, i32::MIN);
     for j in 0..rows {
         let v = j * stride + stride / 2;
         let row_ray = up * ((cy - (v as f32 + 0.5)) / f);
@@ -89,50 +113,63 @@ pub fn project_frame(
         let labels_row = semantic
             .as_ref()
             .and_then(|(d, _)| d.labels.get(row..row + rig.width as usize));
-        for (i, &column_ray) in columns.iter().enumerate() {
-            let u = (i as u32 * stride + stride / 2) as usize;
-            let d = depth_row[u];
+        for (i, d) in row_depth.iter_mut().enumerate() {
+            *d = depth_row[i * stride as usize + stride as usize / 2];
+        }
+        // Every sample's point, branch-free so it vectorises; planar depth: the point is d
+        // along the optical axis. Samples without a reading are skipped below.
+        let samples = row_height.iter_mut().zip(row_cell.iter_mut()).zip(row_depth.iter());
+        let parts = col_x.iter().zip(col_y.iter()).zip(col_z.iter());
+        for (((h, cell), &d), ((&x, &y), &z)) in samples.zip(parts) {
+            let p = Vec3::new(
+                eye.x + (x + row_ray.x) * d,
+                eye.y + (y + row_ray.y) * d,
+                eye.z + (z + row_ray.z) * d,
+            );
+            *h = p.y - floor;
+            *cell = frame.cell_of(p);
+        }
+        let samples = row_height.iter().zip(row_cell.iter()).zip(row_depth.iter());
+        for (i, ((&h, &cell), &d)) in samples.enumerate() {
             if d <= 0.0 || d >= config.max_reading_m {
                 continue;
             }
-            // Planar depth: the point is d along the optical axis.
-            let p = eye + (column_ray + row_ray) * d;
-            let h = p.y - floor;
+            let u = i * stride as usize + stride as usize / 2;
             let in_obstacle = h >= ob.0 && h < ob.1;
             let in_explored = h >= eb.0 && h < eb.1;
             let label = labels_row.map_or(0, |l| l[u]);
             if !(in_obstacle || in_explored || label > 0) {
                 continue;
             }
-            let cell = frame.cell_of(p);
             if in_obstacle || in_explored {
                 counts.push((cell, in_obstacle as u16, in_explored as u16));
+                bounds = (
+                    bounds.0.min(cell.r),
+                    bounds.1.max(cell.r),
+                    bounds.2.min(cell.c),
+                    bounds.3.max(cell.c),
+                );
             }
-            if label > 0
-                && let Some((detections, maps)) = semantic.as_ref()
-            {
+            if label > 0 {
                 detected.push((label, cell));
+                let layer = label_layer[label as usize];
                 let in_band = config
                     .semantic_band_m
                     .is_none_or(|(lo, hi)| h >= lo && h < hi);
-                let d = detections.list[label as usize - 1];
-                if in_band
-                    && d.confidence >= config.semantic_confidence
-                    && let Some(layer) = maps.classes.iter().position(|&c| c == d.category)
-                {
-                    semantic_points.push((cell, layer as u8));
+                if in_band && layer != u8::MAX {
+                    match semantic_points.last_mut() {
+                        Some((c, l, points)) if *c == cell && *l == layer => *points += 1,
+                        _ => semantic_points.push((cell, layer, 1)),
+                    }
                 }
             }
         }
     }
     // Per-frame counts per cell (a dense window over the points' bounds: the frame covers a
     // few metres, and counting there is linear where sorting was not), then thresholds, then
-    // max-fusion.
-    if let Some(&(first, _, _)) = scratch.counts.first() {
-        let (mut r0, mut r1, mut c0, mut c1) = (first.r, first.r, first.c, first.c);
-        for &(c, _, _) in &scratch.counts {
-            (r0, r1, c0, c1) = (r0.min(c.r), r1.max(c.r), c0.min(c.c), c1.max(c.c));
-        }
+    // max-fusion one tile row (64 cells) at a time.
+    let (r0, r1, c0, c1) = bounds;
+    if r0 <= r1 {
         let cols = (c1 - c0 + 1) as usize;
         let area = (r1 - r0 + 1) as usize * cols;
         let MapScratch { counts, dense, .. } = &mut *scratch;
@@ -143,33 +180,55 @@ pub fn project_frame(
             dense[k].0 += o;
             dense[k].1 += e;
         }
-        for (k, &(o, e)) in dense.iter().enumerate() {
-            if o == 0 && e == 0 {
-                continue;
-            }
-            let cell = Cell::new(r0 + (k / cols) as i32, c0 + (k % cols) as i32);
-            if o >= config.obstacle_threshold && !obstacle.0.get(cell) {
-                obstacle.0.set(cell, true);
-                changes.add_obstacle(cell);
-            }
-            if config.explored == ExploredMode::PointSplat
-                && e >= config.explored_threshold
-                && explored.mark(cell)
-            {
-                changes.add(cell);
+        let point_splat = config.explored == ExploredMode::PointSplat;
+        for (r, row) in (r0..).zip(dense.chunks_exact(cols)) {
+            for tc in c0.div_euclid(TILE)..=c1.div_euclid(TILE) {
+                let (lo, hi) = ((tc * TILE).max(c0), (tc * TILE + TILE - 1).min(c1));
+                let (mut ob_bits, mut ex_bits) = (0u64, 0u64);
+                let run = &row[(lo - c0) as usize..=(hi - c0) as usize];
+                for (k, &(o, e)) in (lo - tc * TILE..).zip(run) {
+                    // A cell without points is never set, whatever the thresholds.
+                    let seen = (o | e) != 0;
+                    ob_bits |= ((seen && o >= config.obstacle_threshold) as u64) << k;
+                    ex_bits |= ((seen && e >= config.explored_threshold) as u64) << k;
+                }
+                changes.add_obstacle_tile_row(r, tc, obstacle.0.set_tile_row(r, tc, ob_bits));
+                if point_splat {
+                    changes.add_tile_row(r, tc, explored.mark_tile_row(r, tc, ex_bits));
+                }
             }
         }
     }
-    if let Some((_, maps)) = semantic.as_mut() {
-        scratch.semantic.sort_unstable();
-        for run in scratch.semantic.chunk_by(|a, b| a == b) {
-            let (cell, layer) = run[0];
-            let value = ((run.len() as f32 / config.semantic_points.max(1) as f32).min(1.0) * 255.0)
-                .round() as u8;
-            let grid = &mut maps.layers[layer as usize];
-            if value > grid.get(cell) {
-                grid.set(cell, value);
-                changes.add(cell);
+    // Semantic points per cell and layer, counted the same way, then max-fused row by row.
+    if let Some((_, maps)) = semantic.as_mut()
+        && let Some(&(first, _, _)) = scratch.semantic.first()
+    {
+        let (mut r0, mut r1, mut c0, mut c1) = (first.r, first.r, first.c, first.c);
+        for &(c, _, _) in &scratch.semantic {
+            (r0, r1, c0, c1) = (r0.min(c.r), r1.max(c.r), c0.min(c.c), c1.max(c.c));
+        }
+        let cols = (c1 - c0 + 1) as usize;
+        let area = (r1 - r0 + 1) as usize * cols;
+        let MapScratch {
+            semantic: points,
+            dense_semantic: dense,
+            row_values,
+            ..
+        } = &mut *scratch;
+        dense.clear();
+        dense.resize(area * maps.layers.len(), 0);
+        for &(c, layer, n) in points.iter() {
+            dense[layer as usize * area + (c.r - r0) as usize * cols + (c.c - c0) as usize] += n;
+        }
+        let full = config.semantic_points.max(1) as f32;
+        for (grid, counts) in maps.layers.iter_mut().zip(dense.chunks_exact(area)) {
+            for (r, row) in (r0..).zip(counts.chunks_exact(cols)) {
+                row_values.clear();
+                row_values.extend(row.iter().map(|&n| match n {
+                    0 => 0,
+                    n => ((n as f32 / full).min(1.0) * 255.0).round() as u8,
+                }));
+                grid.raise_row(r, c0, row_values, |cell| changes.add(cell));
             }
         }
     }
@@ -178,11 +237,14 @@ pub fn project_frame(
         let at = frame.cell_of(pose.position);
         let k = config.agent_disk_cells;
         for dr in -k..=k {
-            for dc in -k..=k {
-                let cell = Cell::new(at.r + dr, at.c + dc);
-                if dr * dr + dc * dc <= k * k && explored.mark(cell) {
-                    changes.add(cell);
-                }
+            // The disk's row is the span |dc| ≤ w, marked one tile row at a time.
+            let w = (0..=k).take_while(|dc| dr * dr + dc * dc <= k * k).last().unwrap_or(0);
+            let (r, lo, hi) = (at.r + dr, at.c - w, at.c + w);
+            for tc in lo.div_euclid(TILE)..=hi.div_euclid(TILE) {
+                let a = lo.max(tc * TILE) - tc * TILE;
+                let b = hi.min(tc * TILE + TILE - 1) - tc * TILE;
+                let bits = (u64::MAX >> (63 - (b - a))) << a;
+                changes.add_tile_row(r, tc, explored.mark_tile_row(r, tc, bits));
             }
         }
     } else {

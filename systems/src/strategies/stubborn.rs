@@ -312,8 +312,8 @@ pub fn accumulate_stubborn_evidence(
                     evidence.conflict.set(cell, conflict_max);
                 }
             }
-            // Blocks observed this frame: those with explored-band points. The counts are sorted
-            // by cell, so runs of one block are pushed once.
+            // Blocks observed this frame: those with explored-band points. Neighbouring samples
+            // mostly share a block, so a run of one block is pushed once.
             let mut last = None;
             for &(cell, _, explored) in &scratch.counts {
                 let block = block_of(cell);
