@@ -331,14 +331,14 @@ fn march(
     let mut tentative = vec![f32::NEG_INFINITY; n];
     for j in 0..depth {
         let row = (j + PAD) * stride + PAD;
-        for i in 0..width {
-            let k = j * width + i;
-            if passable(k) {
-                let v = values[k];
-                tentative[row + i] = v;
-                if v.is_finite() {
-                    front.push(v, row + i);
-                }
+        let out = &mut tentative[row..row + width];
+        for (i, (t, &v)) in out.iter_mut().zip(&values[j * width..(j + 1) * width]).enumerate() {
+            *t = if passable(j * width + i) { v } else { f32::NEG_INFINITY };
+        }
+        // Seeds are few: this branch is almost never taken.
+        for (i, &t) in out.iter().enumerate() {
+            if t.is_finite() {
+                front.push(t, row + i);
             }
         }
     }
@@ -397,24 +397,32 @@ pub fn repair_field(
     let mut tentative = vec![f32::NEG_INFINITY; n];
     let mut lost = vec![false; n];
     let mut queue = Vec::new();
+    // Branch-free per cell (the passable pattern is what a branch would mispredict on).
     for j in 0..depth {
-        let row = (j + PAD) * stride + PAD;
-        for i in 0..width {
-            let (k, kp) = (j * width + i, row + i);
-            was[kp] = field[k];
-            if after[k] {
-                tentative[kp] = f32::INFINITY;
-                settled[kp] = field[k];
-            } else if field[k].is_finite() {
-                lost[kp] = true;
-                queue.push(kp);
+        let (row, cells) = ((j + PAD) * stride + PAD, j * width..(j + 1) * width);
+        let (open, old) = (&after[cells.clone()], &field[cells]);
+        let rows = was[row..row + width]
+            .iter_mut()
+            .zip(&mut settled[row..row + width])
+            .zip(&mut tentative[row..row + width])
+            .zip(&mut lost[row..row + width]);
+        for ((((was, settled), tentative), lost), (&open, &v)) in rows.zip(open.iter().zip(old)) {
+            *was = v;
+            *tentative = if open { f32::INFINITY } else { f32::NEG_INFINITY };
+            *settled = if open { v } else { f32::INFINITY };
+            *lost = !open & v.is_finite();
+        }
+        for (i, &lost) in lost[row..row + width].iter().enumerate() {
+            if lost {
+                queue.push(row + i);
             }
         }
     }
     for j in 0..depth {
-        for i in 0..width {
-            let k = j * width + i;
-            if after[k] && !before[k] {
+        let cells = j * width..(j + 1) * width;
+        let gained = after[cells.clone()].iter().zip(&before[cells]);
+        for (i, (&a, &b)) in gained.enumerate() {
+            if a && !b {
                 let kp = (j + PAD) * stride + i + PAD;
                 if [kp - 1, kp + 1, kp - stride, kp + stride]
                     .iter()
@@ -463,8 +471,8 @@ pub fn repair_field(
     // The new front: every open cell next to a kept distance.
     let mut front = BucketFront::new(h);
     for kp in stride * PAD..n - stride * PAD {
-        if tentative[kp] == f32::INFINITY
-            && !settled[kp].is_finite()
+        // Open (tentative +∞) and not kept (settled +∞): one test, no short-circuit branch.
+        if (tentative[kp] == f32::INFINITY) & (settled[kp] == f32::INFINITY)
             && [kp - 1, kp + 1, kp - stride, kp + stride]
                 .iter()
                 .any(|&m| settled[m].is_finite())
