@@ -314,6 +314,24 @@ fn neighbours8(k: usize, rows: usize, cols: usize) -> impl Iterator<Item = usize
 /// The index of the member halfway along a cluster (sorted cells): BFS to find its two ends,
 /// then the member whose distances to both are most nearly equal.
 fn arc_midpoint(members: &[Cell]) -> usize {
+    let Some((first, last)) = members.first().zip(members.last()) else {
+        return 0;
+    };
+    // Where each row's members start: a neighbour is looked up in its row only.
+    let r0 = first.r;
+    let mut row_start = vec![0usize; (last.r - r0 + 2) as usize];
+    for m in members {
+        row_start[(m.r - r0) as usize + 1] += 1;
+    }
+    for k in 1..row_start.len() {
+        row_start[k] += row_start[k - 1];
+    }
+    let find = |cell: Cell| {
+        let k = usize::try_from(cell.r - r0).ok().filter(|&k| k + 1 < row_start.len())?;
+        let row = row_start[k]..row_start[k + 1];
+        let i = members[row.clone()].binary_search_by_key(&cell.c, |m| m.c).ok()?;
+        Some(row.start + i)
+    };
     let bfs = |from: usize| -> Vec<u32> {
         let mut dist = vec![u32::MAX; members.len()];
         dist[from] = 0;
@@ -322,7 +340,7 @@ fn arc_midpoint(members: &[Cell]) -> usize {
             let at = members[i];
             for dr in -1..=1 {
                 for dc in -1..=1 {
-                    if let Ok(j) = members.binary_search(&Cell::new(at.r + dr, at.c + dc))
+                    if let Some(j) = find(Cell::new(at.r + dr, at.c + dc))
                         && dist[j] == u32::MAX
                     {
                         dist[j] = dist[i] + 1;
@@ -358,6 +376,26 @@ mod tests {
                 g.set(Cell::new(r, c), true);
             }
         }
+    }
+
+    #[test]
+    fn arc_midpoint_is_halfway_along_a_bent_cluster() {
+        // An L: row 0 from column 0 to 10, then column 10 down to row 10 (8-connected, the
+        // corner cut by one diagonal step). Its ends are (0, 0) and (10, 10), 19 steps apart.
+        let mut members: Vec<Cell> = (0..=10).map(|c| Cell::new(0, c)).collect();
+        members.extend((1..=10).map(|r| Cell::new(r, 10)));
+        members.push(Cell::new(5, 11));
+        members.sort_unstable();
+        let mid = members[arc_midpoint(&members)];
+        let steps = |a: Cell, b: Cell| (a.r - b.r).abs().max((a.c - b.c).abs());
+        // Along the arc: 9 steps to (0, 9), one diagonal, then down column 10.
+        let along = |m: Cell| if m.r == 0 { m.c } else { 9 + m.r };
+        assert!(
+            (along(mid) - (19 - along(mid))).abs() <= 1,
+            "{mid:?} is not halfway"
+        );
+        assert!(steps(mid, Cell::new(0, 0)) > 5 && steps(mid, Cell::new(10, 10)) > 5);
+        assert_eq!(arc_midpoint(&[Cell::new(3, 4)]), 0);
     }
 
     #[test]
