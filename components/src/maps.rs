@@ -220,7 +220,10 @@ impl MapChanges {
     /// Records the new cells of a tile row (bit k: column 64·`tc` + k).
     pub fn add_tile_row(&mut self, r: i32, tc: i32, bits: u64) {
         if let Some((lo, hi)) = tile_row_span(r, tc, bits) {
-            self.bounds = grow_bounds(Some(grow_bounds((self.cells > 0).then_some(self.bounds), lo)), hi);
+            self.bounds = grow_bounds(
+                Some(grow_bounds((self.cells > 0).then_some(self.bounds), lo)),
+                hi,
+            );
             self.cells += bits.count_ones();
         }
     }

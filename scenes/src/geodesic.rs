@@ -332,8 +332,16 @@ fn march(
     for j in 0..depth {
         let row = (j + PAD) * stride + PAD;
         let out = &mut tentative[row..row + width];
-        for (i, (t, &v)) in out.iter_mut().zip(&values[j * width..(j + 1) * width]).enumerate() {
-            *t = if passable(j * width + i) { v } else { f32::NEG_INFINITY };
+        for (i, (t, &v)) in out
+            .iter_mut()
+            .zip(&values[j * width..(j + 1) * width])
+            .enumerate()
+        {
+            *t = if passable(j * width + i) {
+                v
+            } else {
+                f32::NEG_INFINITY
+            };
         }
         // Seeds are few: this branch is almost never taken.
         for (i, &t) in out.iter().enumerate() {
@@ -408,7 +416,11 @@ pub fn repair_field(
             .zip(&mut lost[row..row + width]);
         for ((((was, settled), tentative), lost), (&open, &v)) in rows.zip(open.iter().zip(old)) {
             *was = v;
-            *tentative = if open { f32::INFINITY } else { f32::NEG_INFINITY };
+            *tentative = if open {
+                f32::INFINITY
+            } else {
+                f32::NEG_INFINITY
+            };
             *settled = if open { v } else { f32::INFINITY };
             *lost = !open & v.is_finite();
         }

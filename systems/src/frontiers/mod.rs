@@ -327,9 +327,13 @@ fn arc_midpoint(members: &[Cell]) -> usize {
         row_start[k] += row_start[k - 1];
     }
     let find = |cell: Cell| {
-        let k = usize::try_from(cell.r - r0).ok().filter(|&k| k + 1 < row_start.len())?;
+        let k = usize::try_from(cell.r - r0)
+            .ok()
+            .filter(|&k| k + 1 < row_start.len())?;
         let row = row_start[k]..row_start[k + 1];
-        let i = members[row.clone()].binary_search_by_key(&cell.c, |m| m.c).ok()?;
+        let i = members[row.clone()]
+            .binary_search_by_key(&cell.c, |m| m.c)
+            .ok()?;
         Some(row.start + i)
     };
     let bfs = |from: usize| -> Vec<u32> {

@@ -118,7 +118,10 @@ pub fn project_frame(
         }
         // Every sample's point, branch-free so it vectorises; planar depth: the point is d
         // along the optical axis. Samples without a reading are skipped below.
-        let samples = row_height.iter_mut().zip(row_cell.iter_mut()).zip(row_depth.iter());
+        let samples = row_height
+            .iter_mut()
+            .zip(row_cell.iter_mut())
+            .zip(row_depth.iter());
         let parts = col_x.iter().zip(col_y.iter()).zip(col_z.iter());
         for (((h, cell), &d), ((&x, &y), &z)) in samples.zip(parts) {
             let p = Vec3::new(
@@ -238,7 +241,10 @@ pub fn project_frame(
         let k = config.agent_disk_cells;
         for dr in -k..=k {
             // The disk's row is the span |dc| ≤ w, marked one tile row at a time.
-            let w = (0..=k).take_while(|dc| dr * dr + dc * dc <= k * k).last().unwrap_or(0);
+            let w = (0..=k)
+                .take_while(|dc| dr * dr + dc * dc <= k * k)
+                .last()
+                .unwrap_or(0);
             let (r, lo, hi) = (at.r + dr, at.c - w, at.c + w);
             for tc in lo.div_euclid(TILE)..=hi.div_euclid(TILE) {
                 let a = lo.max(tc * TILE) - tc * TILE;
