@@ -166,11 +166,14 @@ pub struct MapScratch {
     pub row_height: Vec<f32>,
     /// Map cell of each sample of the row being projected.
     pub row_cell: Vec<Cell>,
-    /// (cell, obstacle point, explored point) of each of this frame's points.
-    pub counts: Vec<(Cell, u16, u16)>,
-    /// Per-cell (obstacle, explored) point counts over the bounds of this frame's points,
-    /// row-major (reused between frames).
-    pub dense: Vec<(u16, u16)>,
+    /// Per sample of the row being projected, its points in the obstacle band (low 16 bits)
+    /// and the explored band (high 16 bits): 0 or 1 each.
+    pub row_points: Vec<u32>,
+    /// (cell, points packed as in `row_points`) of each of this frame's banded points.
+    pub counts: Vec<(Cell, u32)>,
+    /// Per cell, the points packed as in `row_points`, summed over the bounds of this frame's
+    /// points, row-major (reused between frames; a frame has fewer than 2¹⁶ samples).
+    pub dense: Vec<u32>,
     /// (cell, semantic layer index, points) of this frame's labelled points, one entry per
     /// run of neighbouring samples in one cell and layer.
     pub semantic: Vec<(Cell, u8, u16)>,

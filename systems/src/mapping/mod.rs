@@ -92,11 +92,13 @@ pub fn project_frame(
     scratch.row_depth.resize(n, 0.0);
     scratch.row_height.resize(n, 0.0);
     scratch.row_cell.resize(n, Cell::default());
+    scratch.row_points.resize(n, 0);
     let MapScratch {
         columns: [col_x, col_y, col_z],
         row_depth,
         row_height,
         row_cell,
+        row_points,
         counts,
         semantic: semantic_points,
         label_layer,
@@ -113,17 +115,24 @@ pub fn project_frame(
         let labels_row = semantic
             .as_ref()
             .and_then(|(d, _)| d.labels.get(row..row + rig.width as usize));
-        for (i, d) in row_depth.iter_mut().enumerate() {
-            *d = depth_row[i * stride as usize + stride as usize / 2];
+        if stride == 1 {
+            row_depth.copy_from_slice(depth_row);
+        } else {
+            for (i, d) in row_depth.iter_mut().enumerate() {
+                *d = depth_row[i * stride as usize + stride as usize / 2];
+            }
         }
-        // Every sample's point, branch-free so it vectorises; planar depth: the point is d
-        // along the optical axis. Samples without a reading are skipped below.
+        // Every sample's point, its bands (obstacle points in the low 16 bits, explored in
+        // the high: 0 for none or no reading) and the bounds of the banded ones, branch-free
+        // so it vectorises (whether a point is in a band follows the scene, which a branch
+        // would mispredict on). Planar depth: the point is d along the optical axis.
         let samples = row_height
             .iter_mut()
             .zip(row_cell.iter_mut())
+            .zip(row_points.iter_mut())
             .zip(row_depth.iter());
         let parts = col_x.iter().zip(col_y.iter()).zip(col_z.iter());
-        for (((h, cell), &d), ((&x, &y), &z)) in samples.zip(parts) {
+        for ((((h, cell), points), &d), ((&x, &y), &z)) in samples.zip(parts) {
             let p = Vec3::new(
                 eye.x + (x + row_ray.x) * d,
                 eye.y + (y + row_ray.y) * d,
@@ -131,39 +140,45 @@ pub fn project_frame(
             );
             *h = p.y - floor;
             *cell = frame.cell_of(p);
+            let reading = (d > 0.0) & (d < config.max_reading_m);
+            let in_obstacle = reading & (*h >= ob.0) & (*h < ob.1);
+            let in_explored = reading & (*h >= eb.0) & (*h < eb.1);
+            *points = in_obstacle as u32 | (in_explored as u32) << 16;
+            let kept = *points != 0;
+            bounds = (
+                bounds.0.min(if kept { cell.r } else { i32::MAX }),
+                bounds.1.max(if kept { cell.r } else { i32::MIN }),
+                bounds.2.min(if kept { cell.c } else { i32::MAX }),
+                bounds.3.max(if kept { cell.c } else { i32::MIN }),
+            );
         }
+        // The banded points, compacted without a branch.
+        let mut len = counts.len();
+        counts.resize(len + n, (Cell::default(), 0));
+        for (&cell, &points) in row_cell.iter().zip(row_points.iter()) {
+            counts[len] = (cell, points);
+            len += (points != 0) as usize;
+        }
+        counts.truncate(len);
+        // Most rows hold no detection: one vectorised pass tells.
+        let Some(labels_row) = labels_row.filter(|l| l.iter().fold(0, |a, &l| a | l) != 0) else {
+            continue;
+        };
         let samples = row_height.iter().zip(row_cell.iter()).zip(row_depth.iter());
         for (i, ((&h, &cell), &d)) in samples.enumerate() {
-            if d <= 0.0 || d >= config.max_reading_m {
+            let label = labels_row[i * stride as usize + stride as usize / 2];
+            if label == 0 || d <= 0.0 || d >= config.max_reading_m {
                 continue;
             }
-            let u = i * stride as usize + stride as usize / 2;
-            let in_obstacle = h >= ob.0 && h < ob.1;
-            let in_explored = h >= eb.0 && h < eb.1;
-            let label = labels_row.map_or(0, |l| l[u]);
-            if !(in_obstacle || in_explored || label > 0) {
-                continue;
-            }
-            if in_obstacle || in_explored {
-                counts.push((cell, in_obstacle as u16, in_explored as u16));
-                bounds = (
-                    bounds.0.min(cell.r),
-                    bounds.1.max(cell.r),
-                    bounds.2.min(cell.c),
-                    bounds.3.max(cell.c),
-                );
-            }
-            if label > 0 {
-                detected.push((label, cell));
-                let layer = label_layer[label as usize];
-                let in_band = config
-                    .semantic_band_m
-                    .is_none_or(|(lo, hi)| h >= lo && h < hi);
-                if in_band && layer != u8::MAX {
-                    match semantic_points.last_mut() {
-                        Some((c, l, points)) if *c == cell && *l == layer => *points += 1,
-                        _ => semantic_points.push((cell, layer, 1)),
-                    }
+            detected.push((label, cell));
+            let layer = label_layer[label as usize];
+            let in_band = config
+                .semantic_band_m
+                .is_none_or(|(lo, hi)| h >= lo && h < hi);
+            if in_band && layer != u8::MAX {
+                match semantic_points.last_mut() {
+                    Some((c, l, points)) if *c == cell && *l == layer => *points += 1,
+                    _ => semantic_points.push((cell, layer, 1)),
                 }
             }
         }
@@ -177,11 +192,11 @@ pub fn project_frame(
         let area = (r1 - r0 + 1) as usize * cols;
         let MapScratch { counts, dense, .. } = &mut *scratch;
         dense.clear();
-        dense.resize(area, (0, 0));
-        for &(c, o, e) in counts.iter() {
-            let k = (c.r - r0) as usize * cols + (c.c - c0) as usize;
-            dense[k].0 += o;
-            dense[k].1 += e;
+        dense.resize(area, 0);
+        // Plain slices: through the Vecs the loop reloads their pointers at every store.
+        let (dense, counts) = (&mut dense[..], &counts[..]);
+        for &(c, points) in counts {
+            dense[(c.r - r0) as usize * cols + (c.c - c0) as usize] += points;
         }
         let point_splat = config.explored == ExploredMode::PointSplat;
         for (r, row) in (r0..).zip(dense.chunks_exact(cols)) {
@@ -189,9 +204,10 @@ pub fn project_frame(
                 let (lo, hi) = ((tc * TILE).max(c0), (tc * TILE + TILE - 1).min(c1));
                 let (mut ob_bits, mut ex_bits) = (0u64, 0u64);
                 let run = &row[(lo - c0) as usize..=(hi - c0) as usize];
-                for (k, &(o, e)) in (lo - tc * TILE..).zip(run) {
+                for (k, &points) in (lo - tc * TILE..).zip(run) {
+                    let (o, e) = ((points & 0xffff) as u16, (points >> 16) as u16);
                     // A cell without points is never set, whatever the thresholds.
-                    let seen = (o | e) != 0;
+                    let seen = points != 0;
                     ob_bits |= ((seen && o >= config.obstacle_threshold) as u64) << k;
                     ex_bits |= ((seen && e >= config.explored_threshold) as u64) << k;
                 }

@@ -315,9 +315,9 @@ pub fn accumulate_stubborn_evidence(
             // Blocks observed this frame: those with explored-band points. Neighbouring samples
             // mostly share a block, so a run of one block is pushed once.
             let mut last = None;
-            for &(cell, _, explored) in &scratch.counts {
+            for &(cell, points) in &scratch.counts {
                 let block = block_of(cell);
-                if explored > 0 && last != Some(block) {
+                if points >> 16 > 0 && last != Some(block) {
                     evidence.frame_blocks.push((block, 0.0));
                     last = Some(block);
                 }
