@@ -151,6 +151,69 @@ fn floor_i32(x: f32) -> i32 {
     t - (((t as f32) > x) as i32)
 }
 
+/// A window of a bit layer as rows of 64-bit words: bit i of word j of row r is the cell at
+/// window row r, column 64 j + i; bits past the window's last column are 0.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BitWindow {
+    /// The window.
+    pub window: GridWindow,
+    /// Words per row.
+    pub stride: usize,
+    /// The rows' words, row after row.
+    pub words: Vec<u64>,
+}
+
+/// The valid bits of word `j` of a row `cols` cells long.
+fn valid_bits(cols: usize, j: usize) -> u64 {
+    let left = cols - 64 * j;
+    if left >= 64 {
+        u64::MAX
+    } else {
+        (1u64 << left) - 1
+    }
+}
+
+impl BitWindow {
+    /// A window with every cell clear.
+    pub fn new(window: GridWindow) -> BitWindow {
+        let stride = (window.cols.max(0) as usize).div_ceil(64);
+        BitWindow {
+            window,
+            stride,
+            words: vec![0; stride * window.rows.max(0) as usize],
+        }
+    }
+
+    /// The words of window row `r`.
+    pub fn row(&self, r: usize) -> &[u64] {
+        &self.words[r * self.stride..(r + 1) * self.stride]
+    }
+
+    /// The valid bits of word `j` of a row (all but the last word's columns past the window).
+    pub fn word_mask(&self, j: usize) -> u64 {
+        valid_bits(self.window.cols as usize, j)
+    }
+
+    /// Whether the cell at window row `r`, column `c` is set.
+    pub fn get(&self, r: usize, c: usize) -> bool {
+        self.words[r * self.stride + c / 64] >> (c % 64) & 1 == 1
+    }
+
+    /// Calls `f(k)` for every set cell, `k` its row-major window index, in index order.
+    pub fn for_each_set(&self, mut f: impl FnMut(usize)) {
+        let cols = self.window.cols.max(0) as usize;
+        for (r, row) in self.words.chunks_exact(self.stride.max(1)).enumerate() {
+            for (j, &word) in row.iter().enumerate() {
+                let mut word = word;
+                while word != 0 {
+                    f(r * cols + 64 * j + word.trailing_zeros() as usize);
+                    word &= word - 1;
+                }
+            }
+        }
+    }
+}
+
 /// How a cell type is stored in a tile.
 pub trait CellValue: Copy + PartialEq + Send + Sync + 'static {
     /// A tile of 64 × 64 cells.
@@ -381,6 +444,39 @@ impl TiledGrid<bool> {
         new
     }
 
+    /// The window's cells as rows of words (one tile lookup per tile and window row band).
+    pub fn bit_window(&self, w: &GridWindow) -> BitWindow {
+        let mut out = BitWindow::new(*w);
+        if out.words.is_empty() {
+            return out;
+        }
+        // Word j of a row starts at column c0 + 64 j: bits from tile column tc0 + j, shifted
+        // down by the window's offset in its tile, and from the next tile column.
+        let (tc0, off) = (w.c0.div_euclid(TILE), w.c0.rem_euclid(TILE) as u32);
+        let stride = out.stride;
+        let mut tiles: Vec<Option<&[u64; TILE as usize]>> = vec![None; stride + 1];
+        let mut band = None;
+        for (r, row) in (w.r0..).zip(out.words.chunks_exact_mut(stride)) {
+            let (tr, lr) = (r.div_euclid(TILE), r.rem_euclid(TILE) as usize);
+            if band != Some(tr) {
+                band = Some(tr);
+                for (j, t) in tiles.iter_mut().enumerate() {
+                    *t = self.tiles.get(&(tr, tc0 + j as i32)).map(|t| &**t);
+                }
+            }
+            let word = |j: usize| tiles[j].map_or(0, |t| t[lr]);
+            for (j, out) in row.iter_mut().enumerate() {
+                *out = if off == 0 {
+                    word(j)
+                } else {
+                    word(j) >> off | word(j + 1) << (64 - off)
+                };
+            }
+            row[stride - 1] &= valid_bits(w.cols as usize, stride - 1);
+        }
+        out
+    }
+
     /// [`TiledGrid::for_each_set_in`] over a window.
     pub fn for_each_set_in_window(&self, w: &GridWindow, f: impl FnMut(Cell)) {
         self.for_each_set_in(w.r0, w.r0 + w.rows, w.c0, w.c0 + w.cols, f);
@@ -516,6 +612,43 @@ mod tests {
         let mut none = TiledGrid::<u8>::new();
         none.raise_row(0, 0, &[0; 70], |_| panic!("nothing raised"));
         assert_eq!(none.tile_count(), 0, "all-empty values allocate nothing");
+    }
+
+    #[test]
+    fn a_bit_window_holds_the_cells_of_the_layer_across_tiles() {
+        let mut grid = TiledGrid::<bool>::new();
+        let mut state = 7u32;
+        for r in -70..90 {
+            for c in -130..75 {
+                state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+                if (state >> 16) % 5 == 0 {
+                    grid.set(Cell::new(r, c), true);
+                }
+            }
+        }
+        // Windows at every offset within a tile, narrower and wider than a word.
+        for (r0, c0, rows, cols) in [
+            (-70, -130, 160, 205),
+            (-3, -65, 9, 64),
+            (5, 1, 70, 63),
+            (-1, 63, 2, 1),
+        ] {
+            let w = GridWindow { r0, c0, rows, cols };
+            let bits = grid.bit_window(&w);
+            assert_eq!(bits.stride, (cols as usize).div_ceil(64));
+            let mut set = Vec::new();
+            bits.for_each_set(|k| set.push(k));
+            let expected: Vec<usize> = (0..w.area()).filter(|&k| grid.get(w.cell(k))).collect();
+            assert_eq!(set, expected, "window {w:?}");
+            for r in 0..rows as usize {
+                let last = bits.row(r)[bits.stride - 1];
+                assert_eq!(
+                    last & !bits.word_mask(bits.stride - 1),
+                    0,
+                    "bits past the columns"
+                );
+            }
+        }
     }
 
     #[test]

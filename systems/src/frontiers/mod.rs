@@ -7,7 +7,7 @@ use std::collections::VecDeque;
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::Stepping;
-use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
+use ferret_components::grid::{BitWindow, Cell, GridFrame, GridWindow, TiledGrid};
 use ferret_components::maps::{
     ExploredMap, FrontierCluster, FrontierConfig, Frontiers, MapChanges, MapFrame, ObstacleMap,
 };
@@ -97,13 +97,17 @@ pub fn update_frontiers(
     let dirty = grown(changed, reach(config));
     let mask = frontier_mask(explored, obstacle, dirty, config);
     let mut seeds = Vec::new();
-    let before = frontiers.layer.dense(&dirty);
-    for (k, (&m, &was)) in mask.iter().zip(&before).enumerate() {
-        if m {
-            seeds.push(dirty.cell(k));
-        }
-        if m != was {
-            frontiers.layer.set(dirty.cell(k), m);
+    mask.for_each_set(|k| seeds.push(dirty.cell(k)));
+    // The layer's cells that changed: the words' differences.
+    let before = frontiers.layer.bit_window(&dirty);
+    for (k, (&m, &was)) in mask.words.iter().zip(&before.words).enumerate() {
+        let (r, j) = (k / mask.stride, k % mask.stride);
+        let mut diff = m ^ was;
+        while diff != 0 {
+            let b = diff.trailing_zeros();
+            diff &= diff - 1;
+            let cell = Cell::new(dirty.r0 + r as i32, dirty.c0 + 64 * j as i32 + b as i32);
+            frontiers.layer.set(cell, m >> b & 1 == 1);
         }
     }
     // A cluster with a cell next to the dirty window may have been cut or joined there.
@@ -174,87 +178,88 @@ pub fn frontier_mask(
     obstacle: &TiledGrid<bool>,
     window: GridWindow,
     config: &FrontierConfig,
-) -> Vec<bool> {
-    let pad = reach(config);
-    let w = grown(window, pad);
-    let (rows, cols) = (w.rows as usize, w.cols as usize);
-    let mut out = vec![false; window.area()];
+) -> BitWindow {
+    let mut out = BitWindow::new(window);
     if window.rows <= 0 || window.cols <= 0 {
         return out;
     }
-    let dilated = box_filter(&explored.dense(&w), rows, cols, config.close_explored, true);
-    let closed = box_filter(&dilated, rows, cols, config.close_explored, false);
-    let blocked = box_filter(
-        &obstacle.dense(&w),
-        rows,
-        cols,
-        config.dilate_obstacle,
-        true,
-    );
+    let pad = reach(config);
+    let w = grown(window, pad);
+    let dilated = box_filter(&explored.bit_window(&w), config.close_explored, true);
+    let closed = box_filter(&dilated, config.close_explored, false);
+    let blocked = box_filter(&obstacle.bit_window(&w), config.dilate_obstacle, true);
+    // Per row of the grown window (the padding keeps every 4-neighbour inside it), then
+    // shifted down to the window's columns.
     let pad = pad as usize;
+    let mut frontier = vec![0u64; closed.stride];
     for r in 0..window.rows as usize {
-        for c in 0..window.cols as usize {
-            let k = (r + pad) * cols + c + pad;
-            out[r * window.cols as usize + c] = closed[k]
-                && !blocked[k]
-                && (!closed[k - 1] || !closed[k + 1] || !closed[k - cols] || !closed[k + cols]);
+        let row = r + pad;
+        let (here, above, below) = (closed.row(row), closed.row(row - 1), closed.row(row + 1));
+        for (j, f) in frontier.iter_mut().enumerate() {
+            let open_next = !shifted(here, 1, j) | !shifted(here, -1, j) | !above[j] | !below[j];
+            *f = here[j] & !blocked.row(row)[j] & open_next;
+        }
+        for j in 0..out.stride {
+            out.words[r * out.stride + j] = shifted(&frontier, -(pad as i32), j) & out.word_mask(j);
         }
     }
     out
 }
 
-/// Binary dilation (any set) or erosion (all set) with a k × k box, separable, by running
-/// counts. Outside the array counts as not set for dilation and as set for erosion.
-fn box_filter(m: &[bool], rows: usize, cols: usize, k: i32, dilate: bool) -> Vec<bool> {
-    if m.is_empty() {
-        return Vec::new();
-    }
-    let h = (k / 2).max(0) as usize;
-    let span = 2 * h + 1;
-    // Whether a line of `len` cells counts as set at `i`, given `set` set cells among the
-    // in-array cells of its box.
-    let verdict = |set: u32, i: usize, len: usize| {
-        let inside = (i + h).min(len - 1) + 1 - i.saturating_sub(h);
-        if dilate {
-            set > 0
-        } else {
-            set as usize + span - inside == span
-        }
+/// Word `j` of a row of words shifted by `s` cells towards higher columns (`s` < 0: lower);
+/// cells shifted in from outside the row are clear.
+fn shifted(row: &[u64], s: i32, j: usize) -> u64 {
+    let from = 64 * j as i64 - s as i64;
+    let (q, o) = (from.div_euclid(64), from.rem_euclid(64) as u32);
+    let word = |i: i64| {
+        usize::try_from(i)
+            .ok()
+            .and_then(|i| row.get(i))
+            .copied()
+            .unwrap_or(0)
     };
-    // Along rows: prefix counts over each row.
-    let mut along_rows = vec![false; m.len()];
-    let mut prefix = vec![0u32; cols + 1];
-    for (src, out) in m.chunks_exact(cols).zip(along_rows.chunks_exact_mut(cols)) {
-        for (i, &v) in src.iter().enumerate() {
-            prefix[i + 1] = prefix[i] + v as u32;
-        }
-        for (i, o) in out.iter_mut().enumerate() {
-            let (lo, hi) = (i.saturating_sub(h), (i + h).min(cols - 1));
-            *o = verdict(prefix[hi + 1] - prefix[lo], i, cols);
-        }
+    if o == 0 {
+        word(q)
+    } else {
+        word(q) >> o | word(q + 1) << (64 - o)
     }
-    // Along columns: one running count per column, slid down the rows (row-major access).
-    let mut out = vec![false; m.len()];
-    let mut count = vec![0u32; cols];
-    let row = |r: usize| &along_rows[r * cols..(r + 1) * cols];
-    for r in 0..rows.min(h + 1) {
-        for (n, &v) in count.iter_mut().zip(row(r)) {
-            *n += v as u32;
+}
+
+/// Binary dilation (any set) or erosion (all set) with a k × k box, separable, on words.
+/// Outside the window counts as not set for dilation and as set for erosion (the erosion
+/// is the complement's dilation, complemented).
+fn box_filter(m: &BitWindow, k: i32, dilate: bool) -> BitWindow {
+    let h = (k / 2).max(0) as usize;
+    let complement = |b: &BitWindow| {
+        let mut c = b.clone();
+        for (k, w) in c.words.iter_mut().enumerate() {
+            *w = !*w & b.word_mask(k % b.stride.max(1));
         }
+        c
+    };
+    if !dilate {
+        return complement(&box_filter(&complement(m), k, true));
     }
+    let (stride, rows) = (m.stride, m.window.rows.max(0) as usize);
+    // Along rows: each word ORed with the row shifted by up to h cells either way.
+    let mut along_rows = BitWindow::new(m.window);
     for r in 0..rows {
-        for (o, &n) in out[r * cols..(r + 1) * cols].iter_mut().zip(&count) {
-            *o = verdict(n, r, rows);
-        }
-        if r + h + 1 < rows {
-            for (n, &v) in count.iter_mut().zip(row(r + h + 1)) {
-                *n += v as u32;
+        let row = m.row(r);
+        for j in 0..stride {
+            let mut acc = row[j];
+            for s in 1..=h as i32 {
+                acc |= shifted(row, s, j) | shifted(row, -s, j);
             }
+            along_rows.words[r * stride + j] = acc & m.word_mask(j);
         }
-        if r >= h {
-            for (n, &v) in count.iter_mut().zip(row(r - h)) {
-                *n -= v as u32;
-            }
+    }
+    // Along columns: each word ORed over the rows within h.
+    let mut out = BitWindow::new(m.window);
+    for r in 0..rows {
+        let (lo, hi) = (r.saturating_sub(h), (r + h).min(rows - 1));
+        for j in 0..stride {
+            out.words[r * stride + j] =
+                (lo..=hi).fold(0, |acc, rr| acc | along_rows.words[rr * stride + j]);
         }
     }
     out
@@ -404,7 +409,24 @@ mod tests {
 
     #[test]
     fn box_filter_matches_the_box_by_definition() {
-        let (rows, cols) = (13, 17);
+        // Wider than a word, so shifts carry across words.
+        let (rows, cols) = (13, 150);
+        let to_bits = |m: &[bool]| {
+            let mut grid = TiledGrid::<bool>::new();
+            for (k, _) in m.iter().enumerate().filter(|(_, v)| **v) {
+                grid.set(
+                    Cell::new((k / cols) as i32 - 7, (k % cols) as i32 - 40),
+                    true,
+                );
+            }
+            let window = GridWindow {
+                r0: -7,
+                c0: -40,
+                rows: rows as i32,
+                cols: cols as i32,
+            };
+            grid.bit_window(&window)
+        };
         let mut state = 12345u32;
         let m: Vec<bool> = (0..rows * cols)
             .map(|_| {
@@ -432,11 +454,13 @@ mod tests {
                         }
                     })
                     .collect();
-                assert_eq!(
-                    box_filter(&m, rows, cols, k, dilate),
-                    by_definition,
-                    "k {k}"
-                );
+                let bits = box_filter(&to_bits(&m), k, dilate);
+                let got: Vec<bool> = (0..rows * cols)
+                    .map(|i| bits.get(i / cols, i % cols))
+                    .collect();
+                assert_eq!(got, by_definition, "k {k}");
+                let mut past_the_columns = (0..rows).map(|r| bits.row(r)[bits.stride - 1]);
+                assert!(past_the_columns.all(|w| w & !bits.word_mask(bits.stride - 1) == 0));
             }
         }
     }
