@@ -89,8 +89,14 @@ impl BucketFront {
         }
     }
 
+    #[inline(always)]
     fn bucket(&self, t: f32) -> usize {
-        ((t * self.per_width) as usize).max(self.cur)
+        // Queued distances are finite and non-negative; clamped below 2³², the conversion
+        // needs none of the checks of `as` (they sit on the march's critical path).
+        let b = (t * self.per_width).min(4.0e9);
+        debug_assert!(b >= 0.0);
+        // SAFETY: b is in [0, 4·10⁹], inside u32's range.
+        (unsafe { b.to_int_unchecked::<u32>() } as usize).max(self.cur)
     }
 
     /// Moves the waiting cells that now fall inside the ring.
@@ -127,12 +133,24 @@ impl Front for BucketFront {
         }
     }
 
+    /// Inlined for the common case, a cell in the current bucket; moving on is out of line.
+    #[inline(always)]
     fn pop(&mut self) -> Option<usize> {
-        loop {
-            if let Some(k) = self.ring[self.cur % RING].pop() {
+        match self.ring[self.cur % RING].pop() {
+            Some(k) => {
                 self.len -= 1;
-                return Some(k as usize);
+                Some(k as usize)
             }
+            None => self.pop_next_bucket(),
+        }
+    }
+}
+
+impl BucketFront {
+    /// [`Front::pop`] once the current bucket is empty: moves on to the next non-empty one.
+    #[inline(never)]
+    fn pop_next_bucket(&mut self) -> Option<usize> {
+        loop {
             if self.len == 0 {
                 let &top = self.later.peek()?;
                 self.cur = self.bucket(unkey(top).0);
@@ -140,6 +158,10 @@ impl Front for BucketFront {
                 self.cur += 1;
             }
             self.admit();
+            if let Some(k) = self.ring[self.cur % RING].pop() {
+                self.len -= 1;
+                return Some(k as usize);
+            }
         }
     }
 }
@@ -256,8 +278,9 @@ impl<'a> Stop<'a> {
 }
 
 /// Settles the front's cells in order until it is empty or past `stop`: `settled` holds the
-/// final distances (+∞ until settled), `tentative` the others (−∞: never passable), both on
-/// the padded grid of row length `stride`.
+/// final distances (+∞ until settled), `tentative` the others (−∞: never passable or already
+/// settled, so one load tells which neighbours can still take a value), both on the padded
+/// grid of row length `stride`.
 #[allow(clippy::too_many_arguments)]
 fn settle(
     front: &mut impl Front,
@@ -270,15 +293,16 @@ fn settle(
 ) {
     let mut limit = stop.limit;
     while let Some(k) = front.pop() {
+        let t = tentative[k];
         // A cell's smallest entry comes first; the others find it settled.
-        if settled[k].is_finite() {
+        if t == f32::NEG_INFINITY {
             continue;
         }
-        let t = tentative[k];
         if t > limit {
             break;
         }
         settled[k] = t;
+        tentative[k] = f32::NEG_INFINITY;
         if let Some((cell, margin)) = stop.past
             && cell == k
         {
@@ -292,7 +316,7 @@ fn settle(
         }
         for m in [k - 1, k + 1, k - stride, k + stride] {
             let before = tentative[m];
-            if before == f32::NEG_INFINITY || settled[m].is_finite() {
+            if before == f32::NEG_INFINITY {
                 continue;
             }
             let v = update(stride, h, settled, m);
@@ -416,7 +440,8 @@ pub fn repair_field(
             .zip(&mut lost[row..row + width]);
         for ((((was, settled), tentative), lost), (&open, &v)) in rows.zip(open.iter().zip(old)) {
             *was = v;
-            *tentative = if open {
+            // Kept distances are settled already: −∞ in `tentative` like closed cells.
+            *tentative = if open & !v.is_finite() {
                 f32::INFINITY
             } else {
                 f32::NEG_INFINITY
@@ -434,7 +459,8 @@ pub fn repair_field(
         let cells = j * width..(j + 1) * width;
         let gained = after[cells.clone()].iter().zip(&before[cells]);
         for (i, (&a, &b)) in gained.enumerate() {
-            if a && !b {
+            // Rarely true; `&&` would branch on the passable pattern.
+            if a & !b {
                 let kp = (j + PAD) * stride + i + PAD;
                 if [kp - 1, kp + 1, kp - stride, kp + stride]
                     .iter()
@@ -464,6 +490,7 @@ pub fn repair_field(
                 if !lost[y] && was[y].is_finite() && was[y] > was[x] && anchor(y, step) == x {
                     lost[y] = true;
                     settled[y] = f32::INFINITY;
+                    tentative[y] = f32::INFINITY;
                     queue.push(y);
                 }
                 if y2 < n
@@ -475,23 +502,32 @@ pub fn repair_field(
                 {
                     lost[y2] = true;
                     settled[y2] = f32::INFINITY;
+                    tentative[y2] = f32::INFINITY;
                     queue.push(y2);
                 }
             }
         }
     }
     // The new front: every open cell next to a kept distance.
+    // Found branch-free a row at a time (the pattern follows the map), queued in index order.
     let mut front = BucketFront::new(h);
-    for kp in stride * PAD..n - stride * PAD {
-        // Open (tentative +∞) and not kept (settled +∞): one test, no short-circuit branch.
-        if (tentative[kp] == f32::INFINITY) & (settled[kp] == f32::INFINITY)
-            && [kp - 1, kp + 1, kp - stride, kp + stride]
-                .iter()
-                .any(|&m| settled[m].is_finite())
-        {
-            let v = update(stride, h, &settled, kp);
-            tentative[kp] = v;
-            front.push(v, kp);
+    let mut on_front = vec![false; width];
+    for j in PAD..depth + PAD {
+        let row = j * stride + PAD;
+        let near = |k: usize| &settled[k..k + width];
+        let cells = tentative[row..row + width]
+            .iter()
+            .zip(near(row - 1).iter().zip(near(row + 1)))
+            .zip(near(row - stride).iter().zip(near(row + stride)));
+        for (f, ((&t, (&l, &r)), (&u, &d))) in on_front.iter_mut().zip(cells) {
+            // Open and not kept: tentative +∞.
+            let kept_next = (l < f32::INFINITY) | (r < f32::INFINITY);
+            *f = (t == f32::INFINITY) & (kept_next | (u < f32::INFINITY) | (d < f32::INFINITY));
+        }
+        for (i, _) in on_front.iter().enumerate().filter(|(_, f)| **f) {
+            let v = update(stride, h, &settled, row + i);
+            tentative[row + i] = v;
+            front.push(v, row + i);
         }
     }
     let mut stop = Stop::of(until, width);

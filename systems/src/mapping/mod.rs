@@ -153,13 +153,15 @@ pub fn project_frame(
             );
         }
         // The banded points, compacted without a branch.
-        let mut len = counts.len();
-        counts.resize(len + n, (Cell::default(), 0));
+        let start = counts.len();
+        counts.resize(start + n, (Cell::default(), 0));
+        // Into a plain slice: through the Vec every store would reload its length.
+        let (out, mut len) = (&mut counts[start..], 0);
         for (&cell, &points) in row_cell.iter().zip(row_points.iter()) {
-            counts[len] = (cell, points);
+            out[len] = (cell, points);
             len += (points != 0) as usize;
         }
-        counts.truncate(len);
+        counts.truncate(start + len);
         // Most rows hold no detection: one vectorised pass tells.
         let Some(labels_row) = labels_row.filter(|l| l.iter().fold(0, |a, &l| a | l) != 0) else {
             continue;
