@@ -144,6 +144,8 @@ impl GridWindow {
 /// and the checks cost more than the arithmetic). Beyond that range the result is clamped to
 /// [−2³¹, 2³¹ − 128], and NaN gives −2³¹.
 #[inline]
+// Not `clamp`: it keeps NaN, which `to_int_unchecked` must not see.
+#[allow(clippy::manual_clamp)]
 fn floor_i32(x: f32) -> i32 {
     let x = x.max(-2147483648.0).min(2147483520.0);
     // SAFETY: clamped into i32's range, NaN mapped to the low end (f32::max drops NaN).
