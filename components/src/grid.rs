@@ -5,9 +5,12 @@
 //! (METHODS.md §0); `GridFrame` is the one place metres become cells.
 
 use std::collections::HashMap;
-type TileMap<V> = HashMap<(i32, i32), V, std::hash::BuildHasherDefault<rustc_hash::FxHasher>>;
 
 use glam::{Vec2, Vec3};
+
+/// Tiles by (tile row, tile column). FxHash: the keys are small integer pairs, and SipHash
+/// showed in every layer's lookups.
+type TileMap<V> = HashMap<(i32, i32), V, std::hash::BuildHasherDefault<rustc_hash::FxHasher>>;
 
 /// Map cell side (m), METHODS.md §0.
 pub const MAP_CELL_M: f32 = 0.05;
@@ -165,14 +168,15 @@ pub struct BitWindow {
     pub words: Vec<u64>,
 }
 
+/// The word with bits `lo..lo + len` set (`len` in 1..=64, `lo + len` ≤ 64): a run of
+/// columns within one tile row or one window word.
+pub fn bit_run(lo: u32, len: u32) -> u64 {
+    (u64::MAX >> (64 - len)) << lo
+}
+
 /// The valid bits of word `j` of a row `cols` cells long.
 fn valid_bits(cols: usize, j: usize) -> u64 {
-    let left = cols - 64 * j;
-    if left >= 64 {
-        u64::MAX
-    } else {
-        (1u64 << left) - 1
-    }
+    bit_run(0, (cols - 64 * j).min(64) as u32)
 }
 
 impl BitWindow {
@@ -413,7 +417,7 @@ impl TiledGrid<bool> {
                     c0.max(tc * TILE) - tc * TILE,
                     c1.min((tc + 1) * TILE) - tc * TILE,
                 );
-                let mask = (u64::MAX >> (64 - (hi - lo))) << lo;
+                let mask = bit_run(lo as u32, (hi - lo) as u32);
                 for r in rows.0..rows.1 {
                     let mut word = tile[(r - tr * TILE) as usize] & mask;
                     while word != 0 {

@@ -85,6 +85,30 @@ pub fn grow_bounds(bounds: Option<(i32, i32, i32, i32)>, cell: Cell) -> (i32, i3
     }
 }
 
+/// One point's bands packed for summing per cell in one add: the obstacle band in the low 16
+/// bits, the explored band in the high 16 (a frame has fewer than 2¹⁶ points).
+pub fn band_points(obstacle: bool, explored: bool) -> u32 {
+    obstacle as u32 | (explored as u32) << 16
+}
+
+/// The obstacle-band points of a [`band_points`] sum.
+pub fn obstacle_points(packed: u32) -> u16 {
+    (packed & 0xffff) as u16
+}
+
+/// The explored-band points of a [`band_points`] sum.
+pub fn explored_points(packed: u32) -> u16 {
+    (packed >> 16) as u16
+}
+
+/// `bounds` grown to contain a span of cells (its first and last).
+fn grow_by_span(
+    bounds: Option<(i32, i32, i32, i32)>,
+    (lo, hi): (Cell, Cell),
+) -> (i32, i32, i32, i32) {
+    grow_bounds(Some(grow_bounds(bounds, lo)), hi)
+}
+
 /// The first and last cell of a tile row's set bits (bit k: column 64·`tc` + k), if any.
 pub fn tile_row_span(r: i32, tc: i32, bits: u64) -> Option<(Cell, Cell)> {
     let c = tc * TILE;
@@ -115,8 +139,8 @@ impl ExploredMap {
     /// [`TiledGrid::set_tile_row`]); returns the bits that were new.
     pub fn mark_tile_row(&mut self, r: i32, tc: i32, bits: u64) -> u64 {
         let new = self.0.set_tile_row(r, tc, bits);
-        if let Some((lo, hi)) = tile_row_span(r, tc, new) {
-            self.1 = Some(grow_bounds(Some(grow_bounds(self.1, lo)), hi));
+        if let Some(span) = tile_row_span(r, tc, new) {
+            self.1 = Some(grow_by_span(self.1, span));
         }
         new
     }
@@ -166,13 +190,12 @@ pub struct MapScratch {
     pub row_height: Vec<f32>,
     /// Map cell of each sample of the row being projected.
     pub row_cell: Vec<Cell>,
-    /// Per sample of the row being projected, its points in the obstacle band (low 16 bits)
-    /// and the explored band (high 16 bits): 0 or 1 each.
+    /// Per sample of the row being projected, its bands as [`band_points`] (0 or 1 each).
     pub row_points: Vec<u32>,
-    /// (cell, points packed as in `row_points`) of each of this frame's banded points.
+    /// (cell, [`band_points`]) of each of this frame's banded points.
     pub counts: Vec<(Cell, u32)>,
-    /// Per cell, the points packed as in `row_points`, summed over the bounds of this frame's
-    /// points, row-major (reused between frames; a frame has fewer than 2¹⁶ samples).
+    /// Per cell, the [`band_points`] summed, over the bounds of this frame's points, row-major
+    /// (reused between frames).
     pub dense: Vec<u32>,
     /// (cell, semantic layer index, points) of this frame's labelled points, one entry per
     /// run of neighbouring samples in one cell and layer.
@@ -222,20 +245,17 @@ impl MapChanges {
 
     /// Records the new cells of a tile row (bit k: column 64·`tc` + k).
     pub fn add_tile_row(&mut self, r: i32, tc: i32, bits: u64) {
-        if let Some((lo, hi)) = tile_row_span(r, tc, bits) {
-            self.bounds = grow_bounds(
-                Some(grow_bounds((self.cells > 0).then_some(self.bounds), lo)),
-                hi,
-            );
+        if let Some(span) = tile_row_span(r, tc, bits) {
+            self.bounds = grow_by_span((self.cells > 0).then_some(self.bounds), span);
             self.cells += bits.count_ones();
         }
     }
 
     /// Records the new obstacle cells of a tile row (also counted as changes).
     pub fn add_obstacle_tile_row(&mut self, r: i32, tc: i32, bits: u64) {
-        if let Some((lo, hi)) = tile_row_span(r, tc, bits) {
+        if let Some(span) = tile_row_span(r, tc, bits) {
             let before = (self.obstacle_cells > 0).then_some(self.obstacle_bounds);
-            self.obstacle_bounds = grow_bounds(Some(grow_bounds(before, lo)), hi);
+            self.obstacle_bounds = grow_by_span(before, span);
             self.obstacle_cells += bits.count_ones();
             self.add_tile_row(r, tc, bits);
         }

@@ -89,6 +89,7 @@ impl BucketFront {
         }
     }
 
+    /// The bucket of distance `t`: ⌊t / width⌋, never before the one being drained.
     #[inline(always)]
     fn bucket(&self, t: f32) -> usize {
         // Queued distances are finite and non-negative; clamped below 2³², the conversion
@@ -110,6 +111,24 @@ impl BucketFront {
             self.later.pop();
             self.ring[b % RING].push(k as u32);
             self.len += 1;
+        }
+    }
+
+    /// [`Front::pop`] once the current bucket is empty: moves on to the next non-empty one.
+    #[inline(never)]
+    fn pop_next_bucket(&mut self) -> Option<usize> {
+        loop {
+            if self.len == 0 {
+                let &top = self.later.peek()?;
+                self.cur = self.bucket(unkey(top).0);
+            } else {
+                self.cur += 1;
+            }
+            self.admit();
+            if let Some(k) = self.ring[self.cur % RING].pop() {
+                self.len -= 1;
+                return Some(k as usize);
+            }
         }
     }
 }
@@ -142,26 +161,6 @@ impl Front for BucketFront {
                 Some(k as usize)
             }
             None => self.pop_next_bucket(),
-        }
-    }
-}
-
-impl BucketFront {
-    /// [`Front::pop`] once the current bucket is empty: moves on to the next non-empty one.
-    #[inline(never)]
-    fn pop_next_bucket(&mut self) -> Option<usize> {
-        loop {
-            if self.len == 0 {
-                let &top = self.later.peek()?;
-                self.cur = self.bucket(unkey(top).0);
-            } else {
-                self.cur += 1;
-            }
-            self.admit();
-            if let Some(k) = self.ring[self.cur % RING].pop() {
-                self.len -= 1;
-                return Some(k as usize);
-            }
         }
     }
 }
@@ -508,8 +507,8 @@ pub fn repair_field(
             }
         }
     }
-    // The new front: every open cell next to a kept distance.
-    // Found branch-free a row at a time (the pattern follows the map), queued in index order.
+    // The new front: every open cell next to a kept distance, found branch-free a row at a
+    // time (the pattern follows the map) and queued in index order.
     let mut front = BucketFront::new(h);
     let mut on_front = vec![false; width];
     for j in PAD..depth + PAD {

@@ -195,9 +195,10 @@ pub fn frontier_mask(
     for r in 0..window.rows as usize {
         let row = r + pad;
         let (here, above, below) = (closed.row(row), closed.row(row - 1), closed.row(row + 1));
+        let blocked = blocked.row(row);
         for (j, f) in frontier.iter_mut().enumerate() {
             let open_next = !shifted(here, 1, j) | !shifted(here, -1, j) | !above[j] | !below[j];
-            *f = here[j] & !blocked.row(row)[j] & open_next;
+            *f = here[j] & !blocked[j] & open_next;
         }
         for j in 0..out.stride {
             out.words[r * out.stride + j] = shifted(&frontier, -(pad as i32), j) & out.word_mask(j);

@@ -6,10 +6,10 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::Stepping;
 use ferret_components::agent::{AgentPose, CameraPitch};
-use ferret_components::grid::{Cell, GridFrame, TILE, TiledGrid};
+use ferret_components::grid::{Cell, GridFrame, TILE, TiledGrid, bit_run};
 use ferret_components::maps::{
     ExploredMap, ExploredMode, FrontierConfig, Frontiers, MapChanges, MapFrame, MapScratch,
-    MappingConfig, ObstacleMap, SemanticMaps,
+    MappingConfig, ObstacleMap, SemanticMaps, band_points, explored_points, obstacle_points,
 };
 use ferret_components::perception::Detections;
 use ferret_components::sensors::{CameraRig, DepthFrame};
@@ -143,7 +143,7 @@ pub fn project_frame(
             let reading = (d > 0.0) & (d < config.max_reading_m);
             let in_obstacle = reading & (*h >= ob.0) & (*h < ob.1);
             let in_explored = reading & (*h >= eb.0) & (*h < eb.1);
-            *points = in_obstacle as u32 | (in_explored as u32) << 16;
+            *points = band_points(in_obstacle, in_explored);
             let kept = *points != 0;
             bounds = (
                 bounds.0.min(if kept { cell.r } else { i32::MAX }),
@@ -207,7 +207,7 @@ pub fn project_frame(
                 let (mut ob_bits, mut ex_bits) = (0u64, 0u64);
                 let run = &row[(lo - c0) as usize..=(hi - c0) as usize];
                 for (k, &points) in (lo - tc * TILE..).zip(run) {
-                    let (o, e) = ((points & 0xffff) as u16, (points >> 16) as u16);
+                    let (o, e) = (obstacle_points(points), explored_points(points));
                     // A cell without points is never set, whatever the thresholds.
                     let seen = points != 0;
                     ob_bits |= ((seen && o >= config.obstacle_threshold) as u64) << k;
@@ -267,7 +267,7 @@ pub fn project_frame(
             for tc in lo.div_euclid(TILE)..=hi.div_euclid(TILE) {
                 let a = lo.max(tc * TILE) - tc * TILE;
                 let b = hi.min(tc * TILE + TILE - 1) - tc * TILE;
-                let bits = (u64::MAX >> (63 - (b - a))) << a;
+                let bits = bit_run(a as u32, (b - a + 1) as u32);
                 changes.add_tile_row(r, tc, explored.mark_tile_row(r, tc, bits));
             }
         }

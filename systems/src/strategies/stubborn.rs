@@ -14,7 +14,7 @@ use ferret_components::episode::{Episode, TaskConfig};
 use ferret_components::grid::{Cell, GridWindow};
 use ferret_components::maps::{
     FrontierConfig, Frontiers, MapChanges, MapFrame, MapScratch, MappingConfig, ObstacleMap,
-    SemanticMaps,
+    SemanticMaps, explored_points,
 };
 use ferret_components::perception::Detections;
 use ferret_components::planning::{
@@ -317,7 +317,7 @@ pub fn accumulate_stubborn_evidence(
             let mut last = None;
             for &(cell, points) in &scratch.counts {
                 let block = block_of(cell);
-                if points >> 16 > 0 && last != Some(block) {
+                if explored_points(points) > 0 && last != Some(block) {
                     evidence.frame_blocks.push((block, 0.0));
                     last = Some(block);
                 }
