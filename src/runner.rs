@@ -221,15 +221,8 @@ pub fn run_prepared(
     )
     .map_err(|e| anyhow!("{e}"))?;
     app.insert_resource(service);
-    // Unknown strategies are an error before anything runs.
-    {
-        let registry = app.world().resource::<StrategyRegistry>();
-        for s in &suite.strategies {
-            registry
-                .get(&s.name)
-                .map_err(|e| anyhow!("suite {}: {e}", suite.name))?;
-        }
-    }
+    // Unknown strategies and bad parameters are an error before anything runs.
+    suite.check_strategies(app.world().resource::<StrategyRegistry>())?;
     let previous = read_finished(&out.join(crate::results::EPISODES_FILE))?;
     let done = finished_keys(&previous);
     let mut queue: VecDeque<Job> = episodes

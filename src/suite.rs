@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow};
 use ferret_components::episode::TaskConfig;
+use ferret_components::strategy::StrategyRegistry;
 use ferret_components::sensors::CameraRig;
 use ferret_scenes::Category;
 use ferret_scenes::generate::HouseConfig;
@@ -91,6 +92,9 @@ pub struct Suite {
     /// Folder of the suite file, for relative paths (set when loading).
     #[serde(skip)]
     pub base_dir: PathBuf,
+    /// The file it was read from and its text, for errors that name a line (set when loading).
+    #[serde(skip)]
+    pub source: Option<(PathBuf, String)>,
 }
 
 /// Suites shipped inside the binary.
@@ -114,9 +118,10 @@ impl Suite {
     /// Loads a suite by embedded name (`default`, `smoke`) or by path.
     pub fn load(name_or_path: &str) -> Result<Suite> {
         if let Some((name, text)) = EMBEDDED_SUITES.iter().find(|(n, _)| *n == name_or_path) {
-            let mut suite: Suite =
-                parse_ron(text, Path::new(&format!("config/suites/{name}.ron")))?;
+            let origin = PathBuf::from(format!("config/suites/{name}.ron"));
+            let mut suite: Suite = parse_ron(text, &origin)?;
             suite.base_dir = PathBuf::from(".");
+            suite.source = Some((origin, text.to_string()));
             return suite.checked();
         }
         let path = Path::new(name_or_path);
@@ -124,6 +129,7 @@ impl Suite {
             .with_context(|| format!("{}: cannot read suite", path.display()))?;
         let mut suite: Suite = parse_ron(&text, path)?;
         suite.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        suite.source = Some((path.to_path_buf(), text));
         suite.checked()
     }
 
@@ -152,6 +158,41 @@ impl Suite {
         Ok(self)
     }
 
+    /// Checks every strategy's name and parameters against the registry: an unknown name, or
+    /// a parameter its type does not take, is an error naming the file, line, column and field
+    /// (`strategies[2].params.fusion`) when the suite came from a file, else the strategy.
+    pub fn check_strategies(&self, registry: &StrategyRegistry) -> Result<()> {
+        for s in &self.strategies {
+            registry
+                .get(&s.name)
+                .map_err(|e| anyhow!("suite {}: {e}", self.name))?;
+        }
+        let from_file = self.source.as_ref().filter(|(_, text)| {
+            // A suite changed after loading (strategies filtered, parameters set) is checked
+            // by its values.
+            parse_ron::<Suite>(text, Path::new("")).is_ok_and(|s| s.strategies == self.strategies)
+        });
+        if let Some((origin, text)) = from_file {
+            ferret_scenes::io::parse_ron_seed(text, origin, params_check::SuiteSeed(registry))?;
+            return Ok(());
+        }
+        for (i, s) in self.strategies.iter().enumerate() {
+            if let Some(check) = registry.params_check(&s.name) {
+                let mut track = serde_path_to_error::Track::new();
+                let value = serde_path_to_error::Deserializer::new(s.params.clone(), &mut track);
+                check(&mut <dyn erased_serde::Deserializer>::erase(value)).map_err(|e| {
+                    anyhow!(
+                        "suite {}: strategies[{i}] ({}): params.{}: {e}",
+                        self.name,
+                        s.label(),
+                        track.path()
+                    )
+                })?;
+            }
+        }
+        Ok(())
+    }
+
     /// Goal categories episodes are drawn from.
     pub fn goal_categories(&self) -> Vec<Category> {
         if self.categories.is_empty() {
@@ -177,6 +218,102 @@ impl Suite {
                     })?;
                 parse_ron(text, Path::new(&format!("config/sensors/{name}.ron")))
             }
+        }
+    }
+}
+
+/// The second read of a suite file: each strategy's `params` through the type its name
+/// registered, so that serde's error stops at the bad token.
+mod params_check {
+    use std::fmt;
+
+    use ferret_components::strategy::{ParamsCheck, StrategyRegistry};
+    use serde::de::{self, DeserializeSeed, IgnoredAny, MapAccess, SeqAccess, Visitor};
+
+    /// The whole suite: only `strategies` is read, the rest skipped.
+    pub struct SuiteSeed<'a>(pub &'a StrategyRegistry);
+
+    impl<'de> DeserializeSeed<'de> for SuiteSeed<'_> {
+        type Value = ();
+        fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+            d.deserialize_struct("Suite", &[], self)
+        }
+    }
+
+    impl<'de> Visitor<'de> for SuiteSeed<'_> {
+        type Value = ();
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("a suite")
+        }
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+            while let Some(key) = map.next_key::<String>()? {
+                if key == "strategies" {
+                    map.next_value_seed(StrategiesSeed(self.0))?;
+                } else {
+                    map.next_value::<IgnoredAny>()?;
+                }
+            }
+            Ok(())
+        }
+    }
+
+    /// The list of strategies.
+    struct StrategiesSeed<'a>(&'a StrategyRegistry);
+
+    impl<'de> DeserializeSeed<'de> for StrategiesSeed<'_> {
+        type Value = ();
+        fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+            d.deserialize_seq(self)
+        }
+    }
+
+    impl<'de> Visitor<'de> for StrategiesSeed<'_> {
+        type Value = ();
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("a list of strategies")
+        }
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+            while seq.next_element_seed(StrategySeed(self.0))?.is_some() {}
+            Ok(())
+        }
+    }
+
+    /// One strategy entry: its `params` read by the check its `name` (written before them)
+    /// registered.
+    struct StrategySeed<'a>(&'a StrategyRegistry);
+
+    impl<'de> DeserializeSeed<'de> for StrategySeed<'_> {
+        type Value = ();
+        fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+            d.deserialize_struct("StrategySpec", &["name", "label", "params"], self)
+        }
+    }
+
+    impl<'de> Visitor<'de> for StrategySeed<'_> {
+        type Value = ();
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("a strategy entry")
+        }
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+            let mut check = None;
+            while let Some(key) = map.next_key::<String>()? {
+                match (key.as_str(), check) {
+                    ("name", _) => check = self.0.params_check(&map.next_value::<String>()?),
+                    ("params", Some(check)) => map.next_value_seed(ParamsSeed(check))?,
+                    _ => map.next_value::<IgnoredAny>().map(drop)?,
+                }
+            }
+            Ok(())
+        }
+    }
+
+    /// A strategy's parameters, read by its check.
+    struct ParamsSeed(ParamsCheck);
+
+    impl<'de> DeserializeSeed<'de> for ParamsSeed {
+        type Value = ();
+        fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+            (self.0)(&mut <dyn erased_serde::Deserializer>::erase(d)).map_err(de::Error::custom)
         }
     }
 }

@@ -4,7 +4,8 @@
 use std::path::Path;
 
 use anyhow::{Result, anyhow, bail};
-use ferret_components::stubborn::{StubbornClassifier, StubbornModelFile};
+use ferret_components::stubborn::StubbornModelFile;
+use ferret_systems::strategies::StubbornClassifier;
 use ferret_systems::strategies::StubbornSamples;
 
 use crate::runner::{RunOptions, run_suite};

@@ -300,16 +300,38 @@ pub enum ValueFusion {
     MaxConfidence,
 }
 
+/// The map categories of L3MVN and HuLE-Nav that ferret has (METHODS.md §2.6 table).
+pub const MAP_CATEGORIES: [ferret_scenes::Category; 17] = [
+    ferret_scenes::Category::Chair,
+    ferret_scenes::Category::Sofa,
+    ferret_scenes::Category::Plant,
+    ferret_scenes::Category::Bed,
+    ferret_scenes::Category::Toilet,
+    ferret_scenes::Category::TvMonitor,
+    ferret_scenes::Category::Bathtub,
+    ferret_scenes::Category::Shower,
+    ferret_scenes::Category::Fireplace,
+    ferret_scenes::Category::Refrigerator,
+    ferret_scenes::Category::Oven,
+    ferret_scenes::Category::Microwave,
+    ferret_scenes::Category::Washer,
+    ferret_scenes::Category::Towel,
+    ferret_scenes::Category::Sink,
+    ferret_scenes::Category::ChestOfDrawers,
+    ferret_scenes::Category::Table,
+];
+
 /// An agent whose value map is fed by a view-score request every step: the rules, and the
-/// request in flight with the pose it was asked from.
+/// pose the question in flight was asked from (the question itself waits in the agent's
+/// view-score slot).
 #[derive(Component, Clone, Debug, Default)]
 pub struct ViewScoring {
     /// Confidence across the view.
     pub confidence: ConeConfidence,
     /// Fusion into the layers.
     pub fusion: ValueFusion,
-    /// The request in flight and the agent's pose when it asked.
-    pub asking: Option<(Entity, crate::agent::AgentPose)>,
+    /// The agent's pose when it asked the question in flight.
+    pub asked_from: Option<crate::agent::AgentPose>,
 }
 
 /// One frontier cluster (METHODS.md §1.4).

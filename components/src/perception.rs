@@ -4,7 +4,7 @@ use std::sync::Arc;
 
 use bevy_ecs::prelude::*;
 use ferret_scenes::{Category, InstanceId};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// A Beta distribution's parameters.
 #[derive(Deserialize, Clone, Copy, Debug, PartialEq)]
@@ -88,9 +88,36 @@ impl DetectorProfile {
     }
 }
 
-/// The agent's detector.
+/// A simulated detector profile by name, as strategies' parameters give it (`"noisy"` or
+/// `"ground_truth"`, the files of `config/detectors/`).
+#[derive(Deserialize, Serialize, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Detector {
+    /// Every visible instance, exact masks, confidence 1.
+    GroundTruth,
+    /// Distance and area detection probability, confusions, Beta confidences, false positives.
+    #[default]
+    Noisy,
+}
+
+impl Detector {
+    /// The profile's file stem in `config/detectors/`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Detector::GroundTruth => "ground_truth",
+            Detector::Noisy => "noisy",
+        }
+    }
+
+    /// The embedded profile.
+    pub fn profile(self) -> DetectorProfile {
+        DetectorProfile::builtin(self.name()).expect("the embedded detector profiles parse")
+    }
+}
+
+/// The detector model an agent perceives with (a component).
 #[derive(Component, Clone, Debug)]
-pub struct Detector(pub Arc<DetectorProfile>);
+pub struct DetectorModel(pub Arc<DetectorProfile>);
 
 /// One detection of this frame.
 #[derive(Clone, Copy, Debug, PartialEq)]

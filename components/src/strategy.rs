@@ -32,10 +32,30 @@ pub enum StrategyError {
 pub type SpawnFn =
     Arc<dyn Fn(&mut EntityWorldMut<'_>, &ron::Value) -> Result<(), String> + Send + Sync>;
 
+/// Reads a strategy's parameters through its own type from any deserializer (a suite file as
+/// it is parsed, or a RON value), for the error alone.
+pub type ParamsCheck =
+    fn(&mut dyn erased_serde::Deserializer<'_>) -> Result<(), erased_serde::Error>;
+
+/// A registered strategy: how it spawns, and how its parameters are checked when it has a
+/// parameter type.
+#[derive(Clone)]
+struct Entry {
+    spawn: SpawnFn,
+    check: Option<ParamsCheck>,
+}
+
 /// Registered strategies by name.
 #[derive(Resource, Default, Clone)]
 pub struct StrategyRegistry {
-    entries: BTreeMap<String, SpawnFn>,
+    entries: BTreeMap<String, Entry>,
+}
+
+/// The check of parameter type `P`.
+fn check_as<P: serde::de::DeserializeOwned>(
+    de: &mut dyn erased_serde::Deserializer<'_>,
+) -> Result<(), erased_serde::Error> {
+    erased_serde::deserialize::<P>(de).map(drop)
 }
 
 impl StrategyRegistry {
@@ -48,7 +68,33 @@ impl StrategyRegistry {
         + Sync
         + 'static,
     ) {
-        self.entries.insert(name.to_string(), Arc::new(spawn));
+        let entry = Entry {
+            spawn: Arc::new(spawn),
+            check: None,
+        };
+        self.entries.insert(name.to_string(), entry);
+    }
+
+    /// Registers (or replaces) a strategy with a parameter type: `spawn` gets the parameters
+    /// read into `P` (`()` in a suite means `P::default()`), and suites are checked against
+    /// `P` when they load.
+    pub fn register_params<P>(
+        &mut self,
+        name: &str,
+        spawn: impl Fn(&mut EntityWorldMut<'_>, P) -> Result<(), String> + Send + Sync + 'static,
+    ) where
+        P: serde::de::DeserializeOwned + Default + 'static,
+    {
+        let entry = Entry {
+            spawn: Arc::new(move |agent, params| spawn(agent, parse_params::<P>(params)?)),
+            check: Some(check_as::<P>),
+        };
+        self.entries.insert(name.to_string(), entry);
+    }
+
+    /// The parameter check of `name`, when it registered a parameter type.
+    pub fn params_check(&self, name: &str) -> Option<ParamsCheck> {
+        self.entries.get(name).and_then(|e| e.check)
     }
 
     /// Names of every registered strategy, sorted.
@@ -60,7 +106,7 @@ impl StrategyRegistry {
     pub fn get(&self, name: &str) -> Result<SpawnFn, StrategyError> {
         self.entries
             .get(name)
-            .cloned()
+            .map(|e| e.spawn.clone())
             .ok_or_else(|| StrategyError::Unknown {
                 name: name.to_string(),
                 known: self.names().join(", "),
@@ -74,6 +120,27 @@ pub fn parse_params<T: serde::de::DeserializeOwned + Default>(
 ) -> Result<T, String> {
     match params {
         ron::Value::Unit => Ok(T::default()),
-        v => v.clone().into_rust::<T>().map_err(|e| e.to_string()),
+        v => {
+            let value = v.clone();
+            serde_path_to_error::deserialize(value).map_err(|e| {
+                let field = e.path().to_string();
+                format!("{field}: {}", e.into_inner())
+            })
+        }
     }
+}
+
+/// Reads a parameter enum written as a string (`detector: "noisy"`): the string names the
+/// variant as serde spells it, so a typo is serde's "unknown variant" error listing the
+/// variants. Use as `#[serde(deserialize_with = "by_name")]` on the field.
+pub fn by_name<'de, D, T>(deserializer: D) -> Result<T, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: serde::de::DeserializeOwned,
+{
+    use serde::Deserialize;
+    use serde::de::Error;
+    let name = String::deserialize(deserializer)?;
+    T::deserialize(serde::de::value::StringDeserializer::<serde::de::value::Error>::new(name))
+        .map_err(D::Error::custom)
 }

@@ -51,6 +51,16 @@ pub enum SceneError {
 /// Parses RON text into any serde type; errors carry file, line, column and the field path
 /// (`path` only names the source). Scenes, suites, house configs and profiles all use it.
 pub fn parse_ron<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Result<T, SceneError> {
+    parse_ron_seed(text, path, std::marker::PhantomData::<T>)
+}
+
+/// [`parse_ron`] through a seed: for reads that depend on what was read before (a suite's
+/// strategy parameters, checked by the type the strategy's name registered).
+pub fn parse_ron_seed<'de, S: serde::de::DeserializeSeed<'de>>(
+    text: &'de str,
+    path: &Path,
+    seed: S,
+) -> Result<S::Value, SceneError> {
     let parse_error = |e: ron::error::SpannedError, field: &str| SceneError::Parse {
         path: path.to_owned(),
         line: e.span.start.line,
@@ -59,11 +69,13 @@ pub fn parse_ron<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Res
         message: e.code.to_string(),
     };
     let mut de = ron::Deserializer::from_str(text).map_err(|e| parse_error(e, "(top level)"))?;
-    let value: T = match serde_path_to_error::deserialize(&mut de) {
+    let mut track = serde_path_to_error::Track::new();
+    let read = seed.deserialize(serde_path_to_error::Deserializer::new(&mut de, &mut track));
+    let value = match read {
         Ok(v) => v,
         Err(e) => {
-            let field = e.path().to_string();
-            let spanned = de.span_error(e.into_inner());
+            let field = track.path().to_string();
+            let spanned = de.span_error(e);
             return Err(parse_error(spanned, &field));
         }
     };

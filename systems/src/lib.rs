@@ -3,7 +3,8 @@
 //!
 //! | plugin | set | systems |
 //! |---|---|---|
-//! | [`StepPlugin`] | — | the `Step` schedule with its eight ordered sets |
+//! | [`StepPlugin`] | — | the `Step` schedule with its eight ordered sets (and the sub-sets [`MapSet`], [`ReasonSet`]) |
+//! | [`kit::KitPlugin`] | Reason (Send, Receive) | the typed request slots' `send_requests`, `receive_replies` |
 //! | [`sense::SensePlugin`] | Sense | `render_camera_frames`, `update_gps_compass`, `probe_gt_semantics` |
 //! | [`perception::PerceptionPlugin`] | Perceive | `detect_objects` |
 //! | [`mapping::MappingPlugin`] | Map | `project_depth` |
@@ -25,6 +26,7 @@
 //! | [`strategies::StubbornPlugin`] | Map, Decide, Measure | `accumulate_stubborn_evidence`, `decide_stubborn`, `label_stubborn_candidates` (training only) |
 
 pub mod frontiers;
+pub mod kit;
 pub mod mapping;
 pub mod measure;
 pub mod objects;
@@ -39,7 +41,7 @@ pub mod vlm;
 
 use bevy_app::{App, Plugin, PluginGroup, PluginGroupBuilder};
 
-pub use schedule::{Step, StepPlugin, StepSet};
+pub use schedule::{MapSet, ReasonSet, Step, StepPlugin, StepSet};
 
 /// The simulation without strategies: schedule, sensing, physics, measurement.
 pub struct SimPlugins;
@@ -48,6 +50,7 @@ impl PluginGroup for SimPlugins {
     fn build(self) -> PluginGroupBuilder {
         PluginGroupBuilder::start::<Self>()
             .add(StepPlugin)
+            .add(kit::KitPlugin)
             .add(sense::SensePlugin)
             .add(perception::PerceptionPlugin)
             .add(mapping::MappingPlugin)

@@ -30,6 +30,38 @@ pub enum StepSet {
     Measure,
 }
 
+/// The parts of Map, in order: the depth projection, then what is derived from its layers.
+#[derive(SystemSet, Clone, Debug, PartialEq, Eq, Hash)]
+pub enum MapSet {
+    /// Depth and detections into the obstacle, explored and semantic layers (`project_depth`).
+    Project,
+    /// Read the fresh layers: frontiers, object beliefs, visited and collision cells, goal
+    /// evidence.
+    Derive,
+}
+
+/// The parts of Reason, in order: the model traffic of a step.
+///
+/// A question a strategy decides in Decide of step t waits in its typed slot until Send of
+/// step t + 1, is answered in Dispatch (at once by an inline backend, later by a blocking
+/// one) and lands in the slot in Receive; Read books it before Decide of that step. So a
+/// strategy's answer is never read in the step it decided to ask, and the agent acts once
+/// without it. Per-step questions about the step's own frames (view scores) are asked in Ask
+/// and read in the same step.
+#[derive(SystemSet, Clone, Debug, PartialEq, Eq, Hash)]
+pub enum ReasonSet {
+    /// Per-step questions from this step's frames (view scores).
+    Ask,
+    /// Questions waiting in typed slots become request entities.
+    Send,
+    /// The backend answers: `dispatch_vlm_requests`, `collect_vlm_replies`.
+    Dispatch,
+    /// Replies move into their slots, typed.
+    Receive,
+    /// Blocks and strategies book the answers (value fusion, relevance tables, verdicts).
+    Read,
+}
+
 /// Adds the [`Step`] schedule and orders its sets.
 pub struct StepPlugin;
 
@@ -50,6 +82,24 @@ impl Plugin for StepPlugin {
                 StepSet::Measure,
             )
                 .chain(),
+        );
+        app.configure_sets(
+            Step,
+            (MapSet::Project, MapSet::Derive)
+                .chain()
+                .in_set(StepSet::Map),
+        );
+        app.configure_sets(
+            Step,
+            (
+                ReasonSet::Ask,
+                ReasonSet::Send,
+                ReasonSet::Dispatch,
+                ReasonSet::Receive,
+                ReasonSet::Read,
+            )
+                .chain()
+                .in_set(StepSet::Reason),
         );
         app.init_resource::<StrategyRegistry>();
     }

@@ -13,8 +13,7 @@ use ferret_components::maps::{
 };
 use glam::Vec2;
 
-use crate::mapping::project_depth;
-use crate::schedule::{Step, StepSet};
+use crate::schedule::{MapSet, Step};
 
 /// Adds the frontier system after mapping.
 pub struct FrontierPlugin;
@@ -23,7 +22,7 @@ impl Plugin for FrontierPlugin {
     fn build(&self, app: &mut App) {
         app.add_systems(
             Step,
-            extract_frontiers.in_set(StepSet::Map).after(project_depth),
+            extract_frontiers.in_set(MapSet::Derive),
         );
     }
 }

@@ -16,14 +16,14 @@ use ferret_components::sensors::{CameraRig, DepthFrame};
 use ferret_scenes::viewpoints::camera_basis;
 use glam::Vec3;
 
-use crate::schedule::{Step, StepSet};
+use crate::schedule::{MapSet, Step};
 
 /// Adds the Map systems.
 pub struct MappingPlugin;
 
 impl Plugin for MappingPlugin {
     fn build(&self, app: &mut App) {
-        app.add_systems(Step, project_depth.in_set(StepSet::Map));
+        app.add_systems(Step, project_depth.in_set(MapSet::Project));
     }
 }
 

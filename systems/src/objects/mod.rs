@@ -10,8 +10,7 @@ use ferret_components::maps::MapScratch;
 use ferret_components::objects::{KnownObjects, ObjectBelief};
 use ferret_components::perception::Detections;
 
-use crate::mapping::project_depth;
-use crate::schedule::{Step, StepSet};
+use crate::schedule::{MapSet, Step};
 
 /// Adds the object tracker after mapping.
 pub struct ObjectTrackingPlugin;
@@ -20,9 +19,7 @@ impl Plugin for ObjectTrackingPlugin {
     fn build(&self, app: &mut App) {
         app.add_systems(
             Step,
-            track_object_instances
-                .in_set(StepSet::Map)
-                .after(project_depth),
+            track_object_instances.in_set(MapSet::Derive),
         );
     }
 }

@@ -6,7 +6,7 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::Stepping;
 use ferret_components::episode::{Episode, EpisodeRng};
-use ferret_components::perception::{BetaParams, Detection, Detections, Detector, DetectorProfile};
+use ferret_components::perception::{BetaParams, Detection, Detections, DetectorModel, DetectorProfile};
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::{CameraRig, DepthFrame, SemanticFrame};
 use ferret_scenes::{Category, InstanceId};
@@ -182,7 +182,7 @@ pub fn detect_objects(
     mut agents: Query<
         (
             &Episode,
-            &Detector,
+            &DetectorModel,
             &CameraRig,
             &SemanticFrame,
             Option<&DepthFrame>,

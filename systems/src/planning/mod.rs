@@ -16,8 +16,7 @@ use ferret_components::planning::{
 use ferret_scenes::geodesic::{Until, march_from, repair_field};
 use glam::{Vec2, Vec3};
 
-use crate::mapping::project_depth;
-use crate::schedule::{Step, StepSet};
+use crate::schedule::{MapSet, Step, StepSet};
 
 /// Adds collision/visited marking (Map) and the local planner (Plan).
 pub struct PlannerPlugin;
@@ -26,9 +25,7 @@ impl Plugin for PlannerPlugin {
     fn build(&self, app: &mut App) {
         app.add_systems(
             Step,
-            mark_visited_and_collisions
-                .in_set(StepSet::Map)
-                .after(project_depth),
+            mark_visited_and_collisions.in_set(MapSet::Derive),
         );
         app.add_systems(Step, plan_local_path.in_set(StepSet::Plan));
     }

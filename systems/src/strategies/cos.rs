@@ -7,27 +7,37 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::agent::Stepping;
-use ferret_components::agent::{Action, AgentPose, CameraPitch, NextAction, Odometry};
+use bevy_ecs::query::QueryData;
+use ferret_components::agent::{Action, AgentPose, CameraPitch, NextAction, Odometry, Stepping};
 use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, GridFrame};
 use ferret_components::maps::{
     ConeConfidence, ExploredMode, Frontiers, MapFrame, MapScratch, MappingConfig, ValueFusion,
-    ValueLayers, ViewScoring,
+    ValueLayers,
 };
 use ferret_components::objects::RejectedTargets;
-use ferret_components::perception::Detections;
+use ferret_components::perception::{Detections, Detector};
 use ferret_components::planning::NavGoal;
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::CameraRig;
-use ferret_components::strategy::{StrategyRegistry, parse_params};
-use ferret_components::vlm::{VlmAnswer, VlmQuery, VlmReply, VlmRequest};
+use ferret_components::strategy::{StrategyRegistry, by_name};
+use ferret_components::vlm::PixelBox;
 use glam::{Vec2, Vec3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
+use crate::kit::frontier_choice::still_there;
+use crate::kit::perception::{POINT_GOAL_STOP_M, insert_perception, point_goal_planner};
+use crate::kit::requests::{Asking, VerifyTarget};
+use crate::kit::target_check::{
+    COCO_CONFIDENCE, TargetCheck, detected_target_points, target_box, target_check_components,
+    verify_request,
+};
 use crate::planning::planner_components;
-use crate::schedule::{Step, StepSet};
-use crate::vlm::views::capture_view;
+use crate::schedule::{ReasonSet, Step, StepSet};
+use crate::values::view_scoring_components;
+
+#[cfg(test)]
+mod tests;
 
 /// Cost map constant C (CoS eq. 5).
 const COST_C: f32 = 1e-5;
@@ -38,8 +48,9 @@ const COST_MIN_DIST_M: f32 = 0.5;
 const KEEP_SHARE: f32 = 0.10;
 
 /// How a frontier's score combines the maps (CoS eq. 6 and our variants).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum FrontierScore {
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Fusion {
     /// s̄ × cs̄ (default: the paper's "sc" read as the cost map).
     SemTimesCost,
     /// s̄ × c̄.
@@ -48,76 +59,71 @@ pub enum FrontierScore {
     SemTimesConfTimesCost,
 }
 
-/// Chain-of-Search parameters and state.
-#[derive(Component, Deserialize, Clone, Debug, PartialEq)]
+/// The confidence across a view (CoS eq. 3, or its ablation).
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Confidence {
+    /// cos², 1 on the heading and 0 at the edge (eq. 3).
+    Cos2,
+    /// 1 everywhere in the view (ablation "w/o confidence map, averaged").
+    Uniform,
+}
+
+/// Chain-of-Search's parameters (the switches are the ablations).
+#[derive(Component, Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct ChainOfSearch {
-    /// Detector profile (`noisy` or `ground_truth`).
-    pub detector: String,
+    /// Detector profile.
+    #[serde(deserialize_with = "by_name")]
+    pub detector: Detector,
     /// TURN_LEFTs at the start (12 = a full turn).
     pub initial_turns: u32,
-    /// `"cos2"` (eq. 3) or `"uniform"` (ablation "w/o confidence map, averaged").
-    pub confidence: String,
+    /// Confidence across the view.
+    #[serde(deserialize_with = "by_name")]
+    pub confidence: Confidence,
     /// Use the cost map (off: S = s̄).
     pub cost_map: bool,
     /// Use the semantic map (off: S = cs̄, nearest-frontier-like).
     pub semantic_map: bool,
     /// Verify candidates with the VLM (off: accept the first detection).
     pub rdv: bool,
-    /// `"sem_times_cost"`, `"sem_times_conf"` or `"sem_times_conf_times_cost"`.
-    pub fusion: String,
+    /// How the frontier score combines the maps.
+    #[serde(deserialize_with = "by_name")]
+    pub fusion: Fusion,
     /// Cost map exponent k (eq. 5; our choice 1).
     pub k: f32,
     /// Frontier radius r (m; our choice 0.5).
     pub radius_m: f32,
     /// Steps between verifications while the candidate stays in view.
     pub verify_every: u32,
-    /// The destination frontier and its score.
-    #[serde(skip)]
-    pub destination: Option<(Cell, f32)>,
-    /// Verification in flight.
-    #[serde(skip)]
-    pub asking: Option<Entity>,
-    /// Step of the last verification.
-    #[serde(skip)]
-    pub verified_at: Option<u32>,
-    /// The candidate the VLM said yes to (its goal point, world x, z).
-    #[serde(skip)]
-    pub confirmed: Option<Vec2>,
 }
 
 impl Default for ChainOfSearch {
     fn default() -> Self {
         ChainOfSearch {
-            detector: "noisy".into(),
+            detector: Detector::Noisy,
             initial_turns: 12,
-            confidence: "cos2".into(),
+            confidence: Confidence::Cos2,
             cost_map: true,
             semantic_map: true,
             rdv: true,
-            fusion: "sem_times_cost".into(),
+            fusion: Fusion::SemTimesCost,
             k: 1.0,
             radius_m: 0.5,
             verify_every: 5,
-            destination: None,
-            asking: None,
-            verified_at: None,
-            confirmed: None,
         }
     }
 }
 
-impl ChainOfSearch {
-    fn score_rule(&self) -> Result<FrontierScore, String> {
-        match self.fusion.as_str() {
-            "sem_times_cost" => Ok(FrontierScore::SemTimesCost),
-            "sem_times_conf" => Ok(FrontierScore::SemTimesConf),
-            "sem_times_conf_times_cost" => Ok(FrontierScore::SemTimesConfTimesCost),
-            f => Err(format!(
-                "fusion: `{f}` is not sem_times_cost, sem_times_conf or sem_times_conf_times_cost"
-            )),
-        }
-    }
+/// Chain-of-Search's state between steps.
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct CosState {
+    /// The destination frontier and its score.
+    pub destination: Option<(Cell, f32)>,
+    /// Step of the last verification.
+    pub verified_at: Option<u32>,
+    /// The goal point of the candidate the VLM said yes to (world x, z).
+    pub goal_point: Option<Vec2>,
 }
 
 /// Registers `chain_of_search` and its systems.
@@ -125,59 +131,45 @@ pub struct ChainOfSearchPlugin;
 
 impl Plugin for ChainOfSearchPlugin {
     fn build(&self, app: &mut App) {
-        app.world_mut().resource_mut::<StrategyRegistry>().register(
-            "chain_of_search",
-            |agent, params| {
-                let cos = parse_params::<ChainOfSearch>(params)?;
-                cos.score_rule()?;
-                let confidence = match cos.confidence.as_str() {
-                    "cos2" => ConeConfidence::Cos2,
-                    "uniform" => ConeConfidence::Uniform,
-                    c => return Err(format!("confidence: `{c}` is not cos2 or uniform")),
+        app.world_mut()
+            .resource_mut::<StrategyRegistry>()
+            .register_params::<ChainOfSearch>("chain_of_search", |agent, cos| {
+                let confidence = match cos.confidence {
+                    Confidence::Cos2 => ConeConfidence::Cos2,
+                    Confidence::Uniform => ConeConfidence::Uniform,
                 };
-                let detector = cos.detector.clone();
-                let scoring = ViewScoring {
-                    confidence,
-                    fusion: ValueFusion::Weighted,
-                    asking: None,
-                };
-                agent.insert((
-                    cos,
-                    scoring,
-                    ValueLayers::default(),
-                    RejectedTargets::default(),
-                ));
                 let mapping = MappingConfig {
                     explored: ExploredMode::FogOfWar,
                     ..MappingConfig::default()
                 };
-                super::insert_perception(agent, &detector, None, mapping, true)?;
-                agent.insert(planner_components(super::point_goal_planner()));
+                insert_perception(agent, cos.detector, None, mapping, true)?;
+                agent.insert(view_scoring_components(confidence, ValueFusion::Weighted));
+                agent.insert((cos, CosState::default(), target_check_components()));
+                agent.insert(planner_components(point_goal_planner()));
                 Ok(())
-            },
-        );
+            });
         app.add_systems(
             Step,
-            (verify_cos_candidate, decide_cos)
-                .chain()
-                .in_set(StepSet::Decide),
+            (
+                read_cos_verdict.in_set(ReasonSet::Read),
+                (verify_cos_candidate, decide_cos)
+                    .chain()
+                    .in_set(StepSet::Decide),
+            ),
         );
     }
 }
 
 /// The score of a frontier waypoint from the mean semantic value, confidence and cost over the
-/// cells within `radius` cells (CoS eq. 6); `agent` in world (x, z).
-#[allow(clippy::too_many_arguments)]
+/// cells within the radius (CoS eq. 6, with the parameters' switches); `agent` in world (x, z).
 pub fn frontier_score(
+    cos: &ChainOfSearch,
     layers: &ValueLayers,
     frame: &GridFrame,
     waypoint: Cell,
-    radius: i32,
     agent: Vec2,
-    k: f32,
-    rule: FrontierScore,
-    (semantic_map, cost_map): (bool, bool),
 ) -> f32 {
+    let radius = (cos.radius_m / frame.cell_m).round() as i32;
     let (mut s, mut c, mut cs, mut n) = (0.0f32, 0.0f32, 0.0f32, 0usize);
     for dr in -radius..=radius {
         for dc in -radius..=radius {
@@ -188,21 +180,20 @@ pub fn frontier_score(
             s += layers.value.get(cell);
             c += layers.confidence.get(cell);
             let d = frame.centre_xz(cell).distance(agent).max(COST_MIN_DIST_M);
-            cs += 1.0 / (d.powf(k) + COST_C);
+            cs += 1.0 / (d.powf(cos.k) + COST_C);
             n += 1;
         }
     }
     let n = n.max(1) as f32;
     let (s, c, cs) = (s / n, c / n, cs / n);
-    let sem = if semantic_map { s } else { 1.0 };
-    let cost = if cost_map { cs } else { 1.0 };
-    if !semantic_map {
+    let cost = if cos.cost_map { cs } else { 1.0 };
+    if !cos.semantic_map {
         return cost;
     }
-    match rule {
-        FrontierScore::SemTimesCost => sem * cost,
-        FrontierScore::SemTimesConf => sem * c,
-        FrontierScore::SemTimesConfTimesCost => sem * c * cost,
+    match cos.fusion {
+        Fusion::SemTimesCost => s * cost,
+        Fusion::SemTimesConf => s * c,
+        Fusion::SemTimesConfTimesCost => s * c * cost,
     }
 }
 
@@ -217,30 +208,12 @@ pub fn choose_destination(
         .copied()
         .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))?;
     if let Some((p, _)) = previous
-        && let Some(&kept) = scored.iter().find(|(w, _)| super::still_there([*w], p))
+        && let Some(&kept) = scored.iter().find(|(w, _)| still_there([*w], p))
         && best.1 <= kept.1 * (1.0 + KEEP_SHARE)
     {
         return Some(kept);
     }
     Some(best)
-}
-
-/// The target's points this frame, with the box of the largest confident target detection.
-fn target_points(
-    episode: &Episode,
-    detections: &Detections,
-    scratch: &MapScratch,
-    frame: &GridFrame,
-    rejected: &[Vec2],
-) -> (Vec<Vec2>, Option<[u32; 4]>) {
-    let points = super::detected_target_points(episode, detections, scratch, frame, rejected);
-    let bbox = detections
-        .list
-        .iter()
-        .filter(|d| d.category == episode.spec.category && d.confidence >= super::COCO_CONFIDENCE)
-        .max_by_key(|d| d.pixels)
-        .map(|d| d.bbox);
-    (points, bbox)
 }
 
 /// The XZ centroid of the nearest quarter of the points to `at` (RDV's goal).
@@ -254,249 +227,146 @@ pub fn nearest_quarter_centroid(points: &[Vec2], at: Vec2) -> Option<Vec2> {
     Some(sorted[..n].iter().copied().sum::<Vec2>() / n as f32)
 }
 
-/// RDV (Decide, before `decide_cos`): reads a verification reply; while a candidate is in view
-/// and unconfirmed, asks VerifyTarget on its first frame and then every few steps.
-#[allow(clippy::type_complexity)]
-pub fn verify_cos_candidate(
-    mut commands: Commands,
-    library: Res<SceneLibrary>,
-    replies: Query<&VlmReply>,
+/// What RDV reads of the agent's view: the detections, the pixels' map cells, the frame.
+#[derive(QueryData)]
+pub struct DetectedView {
+    /// This frame's detections.
+    pub detections: &'static Detections,
+    /// This frame's detected pixels' cells.
+    pub scratch: &'static MapScratch,
+    /// The map frame.
+    pub frame: &'static MapFrame,
+    /// The agent's pose.
+    pub pose: &'static AgentPose,
+}
+
+impl DetectedViewItem<'_, '_> {
+    /// The agent in world (x, z).
+    fn at(&self) -> Vec2 {
+        Vec2::new(self.pose.position.x, self.pose.position.z)
+    }
+
+    /// The target's points this frame away from `rejected`, and the box of the largest
+    /// confident target detection.
+    fn target_points(&self, episode: &Episode, rejected: &[Vec2]) -> (Vec<Vec2>, Option<PixelBox>) {
+        let (detections, scratch) = (self.detections, self.scratch);
+        let points = detected_target_points(episode, detections, scratch, &self.frame.0, rejected);
+        (points, target_box(detections, episode.spec.category, COCO_CONFIDENCE))
+    }
+}
+
+/// RDV's verdict (Reason, Read): "no" rejects the candidate (the nearest quarter of its
+/// points) and goes back to exploring; "yes", or a failed call, fixes the goal point there.
+pub fn read_cos_verdict(
     mut agents: Query<
         (
-            Entity,
-            &mut ChainOfSearch,
-            &Episode,
-            (&CameraRig, &CameraPitch, &AgentPose, &Odometry),
-            (&Detections, &MapScratch, &MapFrame),
-            &mut RejectedTargets,
+            (&mut CosState, &mut TargetCheck, &mut Asking<VerifyTarget>, &mut RejectedTargets),
+            (&Episode, &Odometry),
+            DetectedView,
         ),
         Stepping,
     >,
 ) {
-    for (
-        entity,
-        mut cos,
-        episode,
-        (rig, pitch, pose, odometry),
-        (detections, scratch, frame),
-        mut rejected,
-    ) in &mut agents
+    for ((mut state, mut check, mut slot, mut rejected), (episode, odometry), view) in &mut agents
     {
-        if !cos.rdv || odometry.steps < cos.initial_turns {
+        let (points, _) = view.target_points(episode, &rejected.0);
+        let centre = nearest_quarter_centroid(&points, view.at());
+        match check.read(&mut slot, &mut rejected, odometry.steps, || centre) {
+            Some(true) => state.goal_point = centre.or(state.goal_point),
+            Some(false) => state.goal_point = None,
+            None => {}
+        }
+    }
+}
+
+/// RDV (Decide, before `decide_cos`): while a candidate is in view and unconfirmed, asks
+/// VerifyTarget on its first frame and then every few steps.
+pub fn verify_cos_candidate(
+    library: Res<SceneLibrary>,
+    mut agents: Query<
+        (
+            Entity,
+            (&ChainOfSearch, &mut CosState, &mut TargetCheck, &mut Asking<VerifyTarget>),
+            (&Episode, &Odometry, &RejectedTargets),
+            (&CameraRig, &CameraPitch),
+            DetectedView,
+        ),
+        Stepping,
+    >,
+) {
+    for (entity, (cos, mut state, mut check, mut slot), (episode, odometry, rejected), (rig, pitch), view) in
+        &mut agents
+    {
+        let steps = odometry.steps;
+        if !cos.rdv || steps < cos.initial_turns || slot.is_waiting() || check.answered_at(steps) {
             continue;
         }
-        let at = Vec2::new(pose.position.x, pose.position.z);
-        let (points, bbox) = target_points(episode, detections, scratch, &frame.0, &rejected.0);
-        if cos.asking.is_some() {
-            let Some(answer) = super::take_reply(&mut commands, &replies, cos.asking) else {
-                continue;
-            };
-            cos.asking = None;
-            match answer {
-                Some(VlmAnswer::Verify { yes: false, .. }) => {
-                    // Back to exploring; the candidate's cells are blacklisted.
-                    if let Some(c) = nearest_quarter_centroid(&points, at) {
-                        rejected.0.push(c);
-                    }
-                    cos.confirmed = None;
-                }
-                // "yes", or no usable answer: trust the detection.
-                _ => cos.confirmed = nearest_quarter_centroid(&points, at).or(cos.confirmed),
-            }
-            continue;
-        }
-        if points.is_empty() {
-            continue;
-        }
-        let due = cos
-            .verified_at
-            .is_none_or(|s| odometry.steps >= s + cos.verify_every);
-        if cos.confirmed.is_some() || !due {
+        let (points, bbox) = view.target_points(episode, &rejected.0);
+        let due = state.verified_at.is_none_or(|s| steps >= s + cos.verify_every);
+        if points.is_empty() || state.goal_point.is_some() || !due {
             continue;
         }
         let scene = library.get(episode.spec.scene);
-        let request = commands
-            .spawn(VlmRequest::new(
-                entity,
-                episode,
-                odometry.steps,
-                VlmQuery::VerifyTarget {
-                    target: episode.spec.category,
-                    view: capture_view(scene, rig, pose, pitch.0),
-                    region: bbox,
-                },
-            ))
-            .id();
-        cos.asking = Some(request);
-        cos.verified_at = Some(odometry.steps);
+        let request = verify_request(entity, episode, steps, scene, (rig, view.pose, pitch), bbox);
+        check.ask(&mut slot, request, None);
+        state.verified_at = Some(steps);
     }
 }
 
 /// The start turns, the point goal of a verified (or, without RDV, any) detection, else the
 /// best frontier by the multi-map score (Decide).
-#[allow(clippy::type_complexity)]
 pub fn decide_cos(
     mut agents: Query<
         (
-            &mut ChainOfSearch,
-            &Episode,
-            (&MapFrame, &AgentPose, &Odometry),
-            (&Detections, &MapScratch, &Frontiers, &ValueLayers),
-            &RejectedTargets,
-            &mut NavGoal,
-            &mut NextAction,
+            (&ChainOfSearch, &mut CosState, &Asking<VerifyTarget>, &RejectedTargets),
+            (&Episode, &Odometry, &Frontiers, &ValueLayers),
+            (&mut NavGoal, &mut NextAction),
+            DetectedView,
         ),
         Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(
-        |(
-            mut cos,
-            episode,
-            (frame, pose, odometry),
-            (detections, scratch, frontiers, layers),
-            rejected,
-            mut goal,
-            mut next,
-        )| {
+        |((cos, mut state, slot, rejected), (episode, odometry, frontiers, layers), (mut goal, mut next), view)| {
             if odometry.steps < cos.initial_turns {
                 next.0 = Some(Action::TurnLeft);
                 return;
             }
-            let at = Vec2::new(pose.position.x, pose.position.z);
+            let (at, frame) = (view.at(), &view.frame.0);
+            let point_goal = |p: Vec2| vec![frame.cell_of(Vec3::new(p.x, 0.0, p.y))];
             if !cos.rdv {
-                let (points, _) = target_points(episode, detections, scratch, &frame.0, &[]);
+                let (points, _) = view.target_points(episode, &[]);
                 if let Some(c) = nearest_quarter_centroid(&points, at) {
-                    cos.confirmed = Some(c);
+                    state.goal_point = Some(c);
                 }
-            } else if cos.asking.is_some() {
+            } else if slot.is_waiting() {
                 // Approach the candidate while the verifier thinks.
-                let (points, _) =
-                    target_points(episode, detections, scratch, &frame.0, &rejected.0);
+                let (points, _) = view.target_points(episode, &rejected.0);
                 if let Some(c) = nearest_quarter_centroid(&points, at) {
-                    goal.set(vec![frame.0.cell_of(Vec3::new(c.x, 0.0, c.y))], false);
+                    goal.set(point_goal(c), false);
                     return;
                 }
             }
-            if let Some(g) = cos.confirmed {
-                if at.distance(g) < super::POINT_GOAL_STOP_M {
+            if let Some(g) = state.goal_point {
+                if at.distance(g) < POINT_GOAL_STOP_M {
                     next.0 = Some(Action::Stop);
                     return;
                 }
-                goal.set(vec![frame.0.cell_of(Vec3::new(g.x, 0.0, g.y))], false);
+                goal.set(point_goal(g), false);
                 return;
             }
-            let Ok(rule) = cos.score_rule() else {
-                return;
-            };
-            let radius = (cos.radius_m / frame.0.cell_m).round() as i32;
             let scored: Vec<(Cell, f32)> = frontiers
                 .clusters
                 .iter()
-                .map(|f| {
-                    let s = frontier_score(
-                        layers,
-                        &frame.0,
-                        f.waypoint,
-                        radius,
-                        at,
-                        cos.k,
-                        rule,
-                        (cos.semantic_map, cos.cost_map),
-                    );
-                    (f.waypoint, s)
-                })
+                .map(|f| (f.waypoint, frontier_score(cos, layers, frame, f.waypoint, at)))
                 .collect();
-            match choose_destination(&scored, cos.destination) {
+            match choose_destination(&scored, state.destination) {
                 Some(d) => {
-                    cos.destination = Some(d);
+                    state.destination = Some(d);
                     goal.set(vec![d.0], false);
                 }
                 None => next.0 = Some(Action::TurnLeft),
             }
         },
     );
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use ferret_components::grid::TiledGrid;
-
-    #[test]
-    fn frontier_scores_follow_the_multi_map_and_its_ablations() {
-        let frame = GridFrame {
-            origin: Vec2::ZERO,
-            cell_m: 0.05,
-        };
-        let mut layers = ValueLayers {
-            value: TiledGrid::new(),
-            confidence: TiledGrid::new(),
-        };
-        // A high-value frontier far away and a low-value one near the agent.
-        let (far, near) = (Cell::new(0, 100), Cell::new(0, 20));
-        for dc in -10..=10 {
-            layers.value.set(Cell::new(0, far.c + dc), 0.9);
-            layers.value.set(Cell::new(0, near.c + dc), 0.3);
-            layers.confidence.set(Cell::new(0, far.c + dc), 0.5);
-            layers.confidence.set(Cell::new(0, near.c + dc), 1.0);
-        }
-        let agent = frame.centre_xz(Cell::new(0, 0));
-        let score = |w, rule, maps| frontier_score(&layers, &frame, w, 10, agent, 1.0, rule, maps);
-        let full = (true, true);
-        // S = s̄ × cs̄: value 3× higher but 4× farther (5 m vs 1 m): the near one wins.
-        assert!(
-            score(near, FrontierScore::SemTimesCost, full)
-                > score(far, FrontierScore::SemTimesCost, full)
-        );
-        // Without the cost map the value decides.
-        let no_cost = (true, false);
-        assert!(
-            score(far, FrontierScore::SemTimesCost, no_cost)
-                > score(near, FrontierScore::SemTimesCost, no_cost)
-        );
-        // Without the semantic map only the cost counts, whatever the values.
-        let no_sem = (false, true);
-        assert!(
-            score(near, FrontierScore::SemTimesCost, no_sem)
-                > score(far, FrontierScore::SemTimesCost, no_sem)
-        );
-        // s̄ × c̄: the near frontier's confidence (1.0 vs 0.5) does not make up for its value.
-        assert!(
-            score(far, FrontierScore::SemTimesConf, full)
-                > score(near, FrontierScore::SemTimesConf, full)
-        );
-        // Exact value at the near waypoint: 21 of the 317 disk cells hold 0.3.
-        let s = score(near, FrontierScore::SemTimesConf, full);
-        let n = 317.0;
-        assert!((s - (21.0 * 0.3 / n) * (21.0 / n)).abs() < 1e-6, "{s}");
-    }
-
-    #[test]
-    fn the_destination_holds_unless_beaten_by_ten_percent() {
-        let (a, b) = (Cell::new(0, 0), Cell::new(40, 40));
-        assert_eq!(
-            choose_destination(&[(a, 1.0), (b, 1.05)], None),
-            Some((b, 1.05))
-        );
-        assert_eq!(
-            choose_destination(&[(a, 1.0), (b, 1.05)], Some((a, 1.0))),
-            Some((a, 1.0))
-        );
-        assert_eq!(
-            choose_destination(&[(a, 1.0), (b, 1.2)], Some((a, 1.0))),
-            Some((b, 1.2))
-        );
-        assert_eq!(choose_destination(&[], Some((a, 1.0))), None);
-    }
-
-    #[test]
-    fn the_goal_is_the_centroid_of_the_nearest_quarter() {
-        let pts: Vec<Vec2> = (0..8).map(|k| Vec2::new(k as f32, 0.0)).collect();
-        assert_eq!(
-            nearest_quarter_centroid(&pts, Vec2::ZERO),
-            Some(Vec2::new(0.5, 0.0))
-        );
-        assert_eq!(nearest_quarter_centroid(&[], Vec2::ZERO), None);
-    }
 }

@@ -7,204 +7,138 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::agent::Stepping;
-use ferret_components::agent::{AgentPose, CameraPitch, Odometry};
-use ferret_components::episode::Episode;
-use ferret_components::grid::{Cell, GridWindow};
-use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps};
+use ferret_components::agent::{AgentPose, CameraPitch, Odometry, Stepping};
+use ferret_components::episode::{Episode, EpisodeEnded};
+use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, SemanticMaps};
 use ferret_components::objects::RejectedTargets;
-use ferret_components::perception::Detections;
-use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, PlannerState, VisitedMap};
+use ferret_components::perception::{Detections, Detector};
+use ferret_components::planning::{NavGoal, PlannerConfig, PlannerState};
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::CameraRig;
-use ferret_components::strategy::{StrategyRegistry, parse_params};
-use ferret_components::vlm::{VlmAnswer, VlmQuery, VlmReply, VlmRequest};
-use glam::Vec2;
-use serde::Deserialize;
+use ferret_components::strategy::{StrategyRegistry, by_name};
+use serde::{Deserialize, Serialize};
 
-use crate::planning::{PlanMaps, goal_field, planner_components, traversable};
-use crate::schedule::{Step, StepSet};
-use crate::vlm::views::capture_view;
-use ferret_scenes::geodesic::Until;
+use crate::kit::frontier_choice::{FrontierChoice, Keep, PlanView, Reach, nearest, spin_goal};
+use crate::kit::perception::insert_perception;
+use crate::kit::requests::{Asking, VerifyTarget};
+use crate::kit::target_check::{
+    TargetCheck, centre_of, target_box, target_cells, target_check_components, verify_request,
+};
+use crate::planning::planner_components;
+use crate::schedule::{ReasonSet, Step, StepSet};
 
-/// FBE parameters and state.
-#[derive(Component, Deserialize, Clone, Debug, PartialEq)]
+/// FBE's parameters.
+#[derive(Component, Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct Fbe {
-    /// Detector profile (`noisy` or `ground_truth`).
-    pub detector: String,
+    /// Detector profile.
+    #[serde(deserialize_with = "by_name")]
+    pub detector: Detector,
     /// Steps between frontier choices (SemExp's global step).
     pub reselect_every: u32,
     /// Frontiers closer than this (cells) are skipped (METHODS.md §1.4: 0.5 m).
     pub min_distance_cells: f32,
     /// Ask the VLM to verify the target before STOP (`fbe_verify`).
     pub verify: bool,
-    /// Step of the last choice.
-    #[serde(skip)]
-    pub chosen_at: u32,
-    /// Verification in flight: the request entity.
-    #[serde(skip)]
-    pub asking: Option<Entity>,
-    /// The VLM said yes (or could not answer): STOP at the target.
-    #[serde(skip)]
-    pub confirmed: bool,
-    /// Turns taken at the target without the detector seeing it.
-    #[serde(skip)]
-    pub turns_at_target: u32,
-    /// The goal handed to the planner is the mapped target (not a frontier).
-    #[serde(skip)]
-    pub on_target: bool,
 }
 
 impl Default for Fbe {
     fn default() -> Self {
         Fbe {
-            detector: "noisy".into(),
+            detector: Detector::Noisy,
             reselect_every: 25,
             min_distance_cells: 10.0,
             verify: false,
-            chosen_at: 0,
-            asking: None,
-            confirmed: false,
-            turns_at_target: 0,
-            on_target: false,
         }
     }
 }
 
-/// Registers `fbe` and its decision system.
+/// FBE's state between steps.
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct FbeState {
+    /// Turns taken at the target without the detector seeing it.
+    pub turns_at_target: u32,
+    /// The goal handed to the planner is the mapped target (not a frontier).
+    pub on_target: bool,
+}
+
+/// Registers `fbe`, `fbe_verify` and their systems.
 pub struct FbePlugin;
 
 impl Plugin for FbePlugin {
     fn build(&self, app: &mut App) {
-        app.world_mut()
-            .resource_mut::<StrategyRegistry>()
-            .register("fbe", |agent, params| spawn_fbe(agent, params, false));
-        app.world_mut()
-            .resource_mut::<StrategyRegistry>()
-            .register("fbe_verify", |agent, params| spawn_fbe(agent, params, true));
+        let mut registry = app.world_mut().resource_mut::<StrategyRegistry>();
+        registry.register_params::<Fbe>("fbe", |agent, fbe| spawn_fbe(agent, fbe, false));
+        registry.register_params::<Fbe>("fbe_verify", |agent, fbe| spawn_fbe(agent, fbe, true));
         app.add_systems(
             Step,
-            (verify_fbe_target, decide_fbe)
-                .chain()
-                .in_set(StepSet::Decide),
+            (
+                read_fbe_verdict.in_set(ReasonSet::Read),
+                (verify_fbe_target, decide_fbe)
+                    .chain()
+                    .in_set(StepSet::Decide),
+            ),
         );
     }
 }
 
 /// Inserts FBE's components; `verify` is the registered name's default for the parameter.
-fn spawn_fbe(agent: &mut EntityWorldMut, params: &ron::Value, verify: bool) -> Result<(), String> {
-    let mut fbe = parse_params::<Fbe>(params)?;
+fn spawn_fbe(agent: &mut EntityWorldMut, mut fbe: Fbe, verify: bool) -> Result<(), String> {
     fbe.verify |= verify;
-    let detector = fbe.detector.clone();
-    agent.insert(fbe);
-    super::insert_perception(agent, &detector, None, MappingConfig::default(), false)?;
+    insert_perception(agent, fbe.detector, None, MappingConfig::default(), false)?;
+    let choice = FrontierChoice::new(
+        Keep::GoalNearFrontier,
+        fbe.reselect_every,
+        fbe.min_distance_cells,
+    );
+    agent.insert((fbe, FbeState::default(), choice, target_check_components()));
     agent.insert(planner_components(PlannerConfig::default()));
-    agent.insert(RejectedTargets::default());
     Ok(())
 }
 
 /// Sets the planner's goal: the mapped target if any, else the nearest reachable frontier.
-#[allow(clippy::type_complexity)]
 pub fn decide_fbe(
     mut agents: Query<
         (
-            &mut Fbe,
-            &Episode,
-            &MapFrame,
-            &AgentPose,
-            &SemanticMaps,
-            &mut Frontiers,
-            &ObstacleMap,
-            (&CollisionMap, &VisitedMap, &RejectedTargets),
-            &PlannerConfig,
-            &PlannerState,
-            &Odometry,
-            &mut NavGoal,
+            (&Fbe, &mut FbeState, &mut TargetCheck, &RejectedTargets),
+            (&Episode, &Odometry, &SemanticMaps),
+            (&mut Frontiers, &mut FrontierChoice, &mut NavGoal),
+            PlanView,
         ),
         Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(
         |(
-            mut fbe,
-            episode,
-            frame,
-            pose,
-            semantic,
-            mut frontiers,
-            obstacle,
-            (collision, visited, rejected),
-            config,
-            state,
-            odometry,
-            mut goal,
+            (fbe, mut state, mut check, rejected),
+            (episode, odometry, semantic),
+            (mut frontiers, mut choice, mut goal),
+            plan,
         )| {
-            let agent = frame.0.cell_of(pose.position);
-            let window = GridWindow::centred(agent, config.window_cells);
-            // The target on the map: every cell of its layer in the window.
-            let target = super::target_cells(
+            let (agent, window) = (plan.agent(), plan.window());
+            let target = target_cells(
                 semantic,
                 episode.spec.category,
                 &window,
-                &frame.0,
+                &plan.frame.0,
                 &rejected.0,
             );
             if !target.is_empty() {
                 // Verifying agents only STOP once the VLM agreed.
-                goal.set(target, !fbe.verify || fbe.confirmed);
-                fbe.on_target = true;
+                goal.set(target, !fbe.verify || check.confirmed);
+                state.on_target = true;
                 return;
             }
-            fbe.confirmed = false;
-            fbe.on_target = false;
-            let current = goal.cells.first().copied();
-            let still_there = current.is_some_and(|c| {
-                super::still_there(frontiers.clusters.iter().map(|f| f.waypoint), c)
-            });
-            let due = odometry.steps >= fbe.chosen_at + fbe.reselect_every;
-            if current.is_some() && still_there && !due && !state.at_goal && !state.unreachable {
+            check.confirmed = false;
+            state.on_target = false;
+            let steps = odometry.steps;
+            if !choice.should_choose(&goal, &frontiers, plan.state, steps) {
                 return;
             }
-            super::note_reached(&mut frontiers, &goal, state);
-            // Nearest frontier waypoint by FMM from the agent on its own traversable map.
-            let maps = PlanMaps::of(obstacle, collision, None, visited);
-            let trav = traversable(window, &maps, true, config, agent);
-            // The march stops at the nearest candidate, so the field is only as large as
-            // the distance to it.
-            let candidates: Vec<Cell> = frontiers
-                .clusters
-                .iter()
-                .map(|f| f.waypoint)
-                .filter(|&w| super::unreached(&frontiers, w))
-                .collect();
-            let mut targets = vec![false; window.area()];
-            for &w in &candidates {
-                if let Some(k) = window.index(w) {
-                    targets[k] = true;
-                }
-            }
-            let until = Until::Nearest {
-                targets: &targets,
-                min: fbe.min_distance_cells,
-            };
-            let from_agent = goal_field(window, &trav, &[agent], 0, until);
-            let best = candidates
-                .iter()
-                .filter_map(|&w| {
-                    let d = from_agent[window.index(w)?];
-                    (d.is_finite() && d >= fbe.min_distance_cells).then_some((d, w))
-                })
-                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            fbe.chosen_at = odometry.steps;
-            match best {
-                Some((_, waypoint)) => goal.set(vec![waypoint], false),
-                // Nothing left to explore in reach: spin in place and wait for the map to grow.
-                None => goal.set(
-                    vec![Cell::new(agent.r, agent.c + 2 * config.step_cells)],
-                    false,
-                ),
-            }
+            let candidates = choice.candidates(&mut frontiers, &goal, &plan, Reach::Nearest);
+            // Nothing left to explore in reach: spin in place and wait for the map to grow.
+            let spin = spin_goal(agent, plan.config);
+            choice.commit(&mut goal, steps, nearest(&candidates), || spin);
         },
     );
 }
@@ -213,89 +147,63 @@ pub fn decide_fbe(
 /// without a box.
 const TURNS_BEFORE_ASKING: u32 = 12;
 
+/// Books a verification's verdict (Reason, Read): "no" rejects the target cells' centre.
+pub fn read_fbe_verdict(
+    mut agents: Query<
+        (
+            &mut FbeState,
+            &mut TargetCheck,
+            &mut Asking<VerifyTarget>,
+            &mut RejectedTargets,
+            (&NavGoal, &MapFrame, &Odometry),
+        ),
+        Without<EpisodeEnded>,
+    >,
+) {
+    for (mut state, mut check, mut slot, mut rejected, (goal, frame, odometry)) in &mut agents {
+        let centre = || centre_of(&goal.cells, &frame.0);
+        if check
+            .read(&mut slot, &mut rejected, odometry.steps, centre)
+            .is_some()
+        {
+            state.turns_at_target = 0;
+        }
+    }
+}
+
 /// `fbe_verify` (Decide, before `decide_fbe`): at the target (the planner reached it without
 /// stopping) asks the VLM to verify it with the current view and the target detection's box;
-/// on "yes", or when the call failed (unverified FBE's behaviour), lets the agent STOP; on
-/// "no", blacklists the target cells so exploration goes on.
-#[allow(clippy::type_complexity)]
+/// `decide_fbe` lets the agent STOP once it is confirmed.
 pub fn verify_fbe_target(
-    mut commands: Commands,
     library: Res<SceneLibrary>,
-    replies: Query<&VlmReply>,
     mut agents: Query<
         (
             Entity,
-            &mut Fbe,
-            &Episode,
-            (&CameraRig, &CameraPitch, &AgentPose, &Odometry),
-            &Detections,
-            &NavGoal,
-            &PlannerState,
-            &MapFrame,
-            &mut RejectedTargets,
+            (&Fbe, &mut FbeState, &mut TargetCheck, &mut Asking<VerifyTarget>),
+            (&Episode, &Odometry, &Detections, &PlannerState),
+            (&CameraRig, &AgentPose, &CameraPitch),
         ),
         Stepping,
     >,
 ) {
-    for (
-        entity,
-        mut fbe,
-        episode,
-        (rig, pitch, pose, odometry),
-        detections,
-        goal,
-        state,
-        frame,
-        mut rejected,
-    ) in &mut agents
+    for (entity, (fbe, mut state, mut check, mut slot), (episode, odometry, detections, planner), camera) in
+        &mut agents
     {
-        if !fbe.verify {
+        if !fbe.verify || slot.is_waiting() || check.answered_at(odometry.steps) {
             continue;
         }
-        if fbe.asking.is_some() {
-            let Some(answer) = super::take_reply(&mut commands, &replies, fbe.asking) else {
-                continue;
-            };
-            match answer {
-                Some(VlmAnswer::Verify { yes: false, .. }) if !goal.cells.is_empty() => {
-                    let sum: Vec2 = goal.cells.iter().map(|&c| frame.0.centre_xz(c)).sum();
-                    rejected.0.push(sum / goal.cells.len() as f32);
-                    fbe.confirmed = false;
-                }
-                // "yes", or no usable answer: fall back to trusting the detector.
-                _ => fbe.confirmed = true,
-            }
-            fbe.asking = None;
-            fbe.turns_at_target = 0;
-            continue;
-        }
-        if !fbe.on_target || fbe.confirmed || !state.at_goal {
-            fbe.turns_at_target = 0;
+        if !state.on_target || check.confirmed || !planner.at_goal {
+            state.turns_at_target = 0;
             continue;
         }
         // The planner turns the agent in place at the goal: ask once the target is in view.
-        let seen = detections
-            .list
-            .iter()
-            .filter(|d| d.category == episode.spec.category)
-            .max_by_key(|d| d.pixels);
-        fbe.turns_at_target += 1;
-        if seen.is_none() && fbe.turns_at_target < TURNS_BEFORE_ASKING {
+        let seen = target_box(detections, episode.spec.category, f32::MIN);
+        state.turns_at_target += 1;
+        if seen.is_none() && state.turns_at_target < TURNS_BEFORE_ASKING {
             continue;
         }
         let scene = library.get(episode.spec.scene);
-        let request = commands
-            .spawn(VlmRequest::new(
-                entity,
-                episode,
-                odometry.steps,
-                VlmQuery::VerifyTarget {
-                    target: episode.spec.category,
-                    view: capture_view(scene, rig, pose, pitch.0),
-                    region: seen.map(|d| d.bbox),
-                },
-            ))
-            .id();
-        fbe.asking = Some(request);
+        let request = verify_request(entity, episode, odometry.steps, scene, camera, seen);
+        check.ask(&mut slot, request, None);
     }
 }

@@ -10,31 +10,43 @@ use std::collections::{BTreeMap, VecDeque};
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::{
     Action, AgentPose, CameraPitch, NextAction, Odometry, Stepping, Trajectory,
 };
 use ferret_components::episode::{Episode, EpisodeEnded};
-use ferret_components::grid::{Cell, GridWindow, TiledGrid};
+use ferret_components::grid::{Cell, TiledGrid};
 use ferret_components::maps::{
-    Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps, ValueLayers,
+    Frontiers, MAP_CATEGORIES, MappingConfig, SemanticMaps, ValueLayers,
 };
 use ferret_components::objects::RejectedTargets;
-use ferret_components::perception::Detections;
-use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, PlannerState, VisitedMap};
+use ferret_components::perception::{Detections, Detector};
+use ferret_components::planning::{NavGoal, PlannerConfig};
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::{CameraRig, DepthFrame};
-use ferret_components::strategy::{StrategyRegistry, parse_params};
-use ferret_components::vlm::{VlmAnswer, VlmQuery, VlmReply, VlmRequest, VlmView};
+use ferret_components::strategy::{StrategyRegistry, by_name};
+use ferret_components::vlm::{VlmQuery, VlmRequest, VlmView};
 use ferret_scenes::Category;
-use ferret_scenes::geodesic::Until;
 use glam::Vec2;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
-use super::l3mvn::MAP_CATEGORIES;
+use crate::kit::cells::components;
+use crate::kit::frontier_choice::{
+    FrontierChoice, Keep, MIN_FRONTIER_CELLS, PlanView, PlanViewItem, Reach, spin_goal,
+};
+use crate::kit::perception::insert_perception;
+use crate::kit::requests::{Asking, DirectionScores, EscapePlan, ObjectRelevance, VerifyTarget};
+use crate::kit::target_check::{
+    TargetCheck, centre_of, target_box, target_cells, target_check_components, target_goal,
+    verify_request,
+};
 use crate::mapping::view_cone_cells;
-use crate::planning::{PlanMaps, goal_field, line_cells, planner_components, traversable};
-use crate::schedule::{Step, StepSet};
+use crate::planning::{line_cells, planner_components};
+use crate::schedule::{ReasonSet, Step, StepSet};
 use crate::vlm::views::capture_view;
+
+#[cfg(test)]
+mod tests;
 
 /// Views in a circular scan, 60° apart (HuLE-Nav §3.2).
 const SCAN_VIEWS: usize = 6;
@@ -57,12 +69,13 @@ const ESCAPE_COOLDOWN_STEPS: u32 = 20;
 /// Actions and collision flags the escape request carries.
 const ESCAPE_HISTORY: usize = 10;
 
-/// HuLE-Nav parameters (the switches are the ablations) and state.
-#[derive(Component, Deserialize, Clone, Debug, PartialEq)]
+/// HuLE-Nav's parameters (the switches are the ablations).
+#[derive(Component, Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct HuleNav {
-    /// Detector profile (`noisy` or `ground_truth`).
-    pub detector: String,
+    /// Detector profile.
+    #[serde(deserialize_with = "by_name")]
+    pub detector: Detector,
     /// Steps between long-term-goal choices.
     pub reselect_every: u32,
     /// Eq. 7 weight of the trajectory value (α = 0.5).
@@ -89,15 +102,12 @@ pub struct HuleNav {
     pub escape: bool,
     /// Verify a detected target before STOP.
     pub verify: bool,
-    /// The conversation with the VLM and the exploration loop's state.
-    #[serde(skip)]
-    pub state: HuleState,
 }
 
 impl Default for HuleNav {
     fn default() -> Self {
         HuleNav {
-            detector: "noisy".into(),
+            detector: Detector::Noisy,
             reselect_every: 25,
             alpha: 0.5,
             beta: 0.3,
@@ -111,7 +121,6 @@ impl Default for HuleNav {
             distance_term: true,
             escape: true,
             verify: true,
-            state: HuleState::default(),
         }
     }
 }
@@ -127,42 +136,35 @@ pub struct Scan {
     pub cells: Vec<Vec<Cell>>,
 }
 
-/// HuLE-Nav's state between steps.
-#[derive(Clone, Debug, Default, PartialEq)]
+/// HuLE-Nav's state between steps (its long-term goal L is the agent's `FrontierChoice`).
+#[derive(Component, Clone, Debug, Default, PartialEq)]
 pub struct HuleState {
     /// Whether the start (relevance question, first scan) happened.
     pub started: bool,
     /// R(k) for every map category vs the target, once answered (empty if the call failed).
     pub relevance: BTreeMap<Category, f32>,
-    /// The relevance request in flight.
-    pub relevance_asking: Option<Entity>,
     /// The scan under way.
     pub scan: Option<Scan>,
-    /// The direction request in flight, with the cells each view saw.
-    pub scan_asking: Option<(Entity, Vec<Vec<Cell>>)>,
+    /// The cells each view of the scan whose direction scores are asked saw.
+    pub scan_cells: Vec<Vec<Cell>>,
     /// Step of the last scan's start.
     pub last_scan_step: u32,
     /// Where the scans were taken.
     pub observation_points: Vec<Cell>,
-    /// A scan's answer came in: choose the long-term goal now.
-    pub choose_now: bool,
-    /// The long-term goal L and the step it was last changed.
-    pub goal: Option<(Cell, u32)>,
-    /// Step of the last choice.
-    pub chosen_at: u32,
     /// The last actions and whether each collided, oldest first.
     pub recent: VecDeque<(Action, bool)>,
-    /// The escape request in flight.
-    pub escape_asking: Option<Entity>,
     /// Escape actions still to run, in order.
     pub escape_plan: VecDeque<Action>,
     /// No escape request before this step.
     pub escape_ready_at: u32,
-    /// The verification in flight and the candidate's centre (world x, z).
-    pub verify_asking: Option<(Entity, Vec2)>,
-    /// The VLM confirmed the mapped target (or could not answer).
-    pub confirmed: bool,
 }
+
+/// HuLE-Nav's question slots.
+type HuleSlots = (
+    Asking<ObjectRelevance>,
+    Asking<DirectionScores>,
+    Asking<EscapePlan>,
+);
 
 /// Registers `hule_nav` and its systems.
 pub struct HuleNavPlugin;
@@ -171,25 +173,27 @@ impl Plugin for HuleNavPlugin {
     fn build(&self, app: &mut App) {
         app.world_mut()
             .resource_mut::<StrategyRegistry>()
-            .register("hule_nav", |agent, params| {
-                let hule = parse_params::<HuleNav>(params)?;
-                let detector = hule.detector.clone();
-                agent.insert((hule, ValueLayers::default(), RejectedTargets::default()));
-                super::insert_perception(
-                    agent,
-                    &detector,
-                    Some(&MAP_CATEGORIES),
-                    MappingConfig::default(),
-                    false,
-                )?;
+            .register_params::<HuleNav>("hule_nav", |agent, hule| {
+                let mapping = MappingConfig::default();
+                insert_perception(agent, hule.detector, Some(&MAP_CATEGORIES), mapping, false)?;
+                let choice = FrontierChoice::new(
+                    Keep::ChosenNearFrontier,
+                    hule.reselect_every,
+                    MIN_FRONTIER_CELLS,
+                );
+                agent.insert((hule, HuleState::default(), choice, ValueLayers::default()));
+                agent.insert((target_check_components(), HuleSlots::default()));
                 agent.insert(planner_components(PlannerConfig::default()));
                 Ok(())
             });
         app.add_systems(
             Step,
-            (read_hule_replies, ask_hule_queries, decide_hule_nav)
-                .chain()
-                .in_set(StepSet::Decide),
+            (
+                read_hule_replies.in_set(ReasonSet::Read),
+                (ask_hule_queries, decide_hule_nav)
+                    .chain()
+                    .in_set(StepSet::Decide),
+            ),
         );
     }
 }
@@ -326,496 +330,288 @@ pub fn is_observation_point(
         .any(|&c| sees(agent, c) && earlier.iter().all(|&o| !sees(o, c)))
 }
 
-/// Books HuLE-Nav's VLM answers: the relevance table, a scan's direction scores (projected
-/// into the direction map), an escape plan, a verification (Decide, first).
-#[allow(clippy::type_complexity)]
+/// Books HuLE-Nav's VLM answers (Reason, Read): the relevance table, a scan's direction scores
+/// (projected into the direction map, then the long-term goal is chosen again), an escape
+/// plan, a verification ("no" rejects the candidate).
 pub fn read_hule_replies(
-    mut commands: Commands,
-    replies: Query<&VlmReply>,
     mut agents: Query<
-        (&mut HuleNav, &mut ValueLayers, &mut RejectedTargets),
+        (
+            (&mut HuleState, &mut FrontierChoice, &mut ValueLayers),
+            (&mut Asking<ObjectRelevance>, &mut Asking<DirectionScores>, &mut Asking<EscapePlan>),
+            (&mut TargetCheck, &mut Asking<VerifyTarget>, &mut RejectedTargets),
+            &Odometry,
+        ),
         Without<EpisodeEnded>,
     >,
 ) {
-    for (mut hule, mut layers, mut rejected) in &mut agents {
-        let s = &mut hule.state;
-        let mut take = |asking: Option<Entity>| super::take_reply(&mut commands, &replies, asking);
-        if let Some(answer) = take(s.relevance_asking) {
-            s.relevance_asking = None;
-            if let Some(VlmAnswer::Relevance(r)) = answer {
-                s.relevance = r;
-            }
+    for (
+        (mut s, mut choice, mut layers),
+        (mut relevance, mut directions, mut escape),
+        (mut check, mut verify, mut rejected),
+        odometry,
+    ) in &mut agents
+    {
+        if let Some(a) = relevance.take()
+            && let Some(r) = a.answer
+        {
+            s.relevance = r;
         }
-        if let Some(answer) = take(s.scan_asking.as_ref().map(|(e, _)| *e)) {
-            let (_, cells) = s.scan_asking.take().expect("asked");
+        if let Some(a) = directions.take() {
+            let cells = std::mem::take(&mut s.scan_cells);
             // A failed call leaves the map as it was: the direction is unknown, not zero.
-            if let Some(VlmAnswer::Directions(probs)) = answer
+            if let Some(probs) = a.answer
                 && probs.len() == cells.len()
             {
                 for (view_cells, p) in cells.iter().zip(probs) {
                     add_direction_score(&mut layers, view_cells, p);
                 }
             }
-            s.choose_now = true;
+            choice.choose_now = true;
         }
-        if let Some(answer) = take(s.escape_asking) {
-            s.escape_asking = None;
-            // An unusable plan leaves the planner's brute-force untrap to it (§1.7).
-            if let Some(VlmAnswer::Escape(actions)) = answer {
-                s.escape_plan = actions.into_iter().collect();
-            }
+        // An unusable plan leaves the planner's brute-force untrap to it (§1.7).
+        if let Some(a) = escape.take()
+            && let Some(actions) = a.answer
+        {
+            s.escape_plan = actions.into_iter().collect();
         }
-        if let Some(answer) = take(s.verify_asking.map(|(e, _)| e)) {
-            let (_, centre) = s.verify_asking.take().expect("asked");
-            match answer {
-                Some(VlmAnswer::Verify { yes: false, .. }) => {
-                    rejected.0.push(centre);
-                    s.confirmed = false;
-                }
-                // "yes", or no usable answer: trust the detector.
-                _ => s.confirmed = true,
-            }
-        }
+        check.read(&mut verify, &mut rejected, odometry.steps, || None);
     }
 }
 
-/// Asks what HuLE-Nav asks and runs its open-loop actions: the relevance table and a scan at
-/// the start, a scan at each observation point (capturing a view every two left turns), the
-/// escape plan when stuck, the verification of a newly mapped target.
-#[allow(clippy::type_complexity)]
-pub fn ask_hule_queries(
-    mut commands: Commands,
-    library: Res<SceneLibrary>,
-    mut agents: Query<
-        (
-            Entity,
-            &mut HuleNav,
-            &Episode,
-            (&CameraRig, &CameraPitch, &AgentPose, &Odometry, &DepthFrame),
-            &Trajectory,
-            (&MapFrame, &MappingConfig, &ObstacleMap, &Frontiers),
-            (&SemanticMaps, &Detections, &RejectedTargets, &PlannerConfig),
-            &mut NextAction,
-        ),
-        Stepping,
-    >,
-) {
-    for (
-        entity,
-        mut hule,
-        episode,
-        (rig, pitch, pose, odometry, depth),
-        trajectory,
-        (frame, mapping, obstacle, frontiers),
-        (semantic, detections, rejected, config),
-        mut next,
-    ) in &mut agents
-    {
-        let target = episode.spec.category;
-        let scene = library.get(episode.spec.scene);
-        let ask = |commands: &mut Commands, query: VlmQuery| {
-            commands
-                .spawn(VlmRequest::new(entity, episode, odometry.steps, query))
-                .id()
-        };
-        let agent = frame.0.cell_of(pose.position);
-        let (verify, escape, direction_map, escape_after) = (
-            hule.verify,
-            hule.escape,
-            hule.direction_map,
-            hule.escape_after,
-        );
-        let s = &mut hule.state;
-        if let Some(a) = odometry.last_action {
-            s.recent.push_back((a, odometry.collided));
+/// What HuLE-Nav's open loop reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct HuleLoop {
+    entity: Entity,
+    hule: &'static HuleNav,
+    state: &'static mut HuleState,
+    choice: &'static mut FrontierChoice,
+    slots: (
+        &'static mut Asking<ObjectRelevance>,
+        &'static mut Asking<DirectionScores>,
+        &'static mut Asking<EscapePlan>,
+    ),
+    check: (&'static mut TargetCheck, &'static mut Asking<VerifyTarget>, &'static RejectedTargets),
+    episode: &'static Episode,
+    camera: (&'static CameraRig, &'static AgentPose, &'static CameraPitch, &'static DepthFrame),
+    odometry: &'static Odometry,
+    trajectory: &'static Trajectory,
+    maps: (&'static MappingConfig, &'static SemanticMaps, &'static Frontiers, &'static Detections),
+    plan: PlanView,
+    next: &'static mut NextAction,
+}
+
+/// Decides what HuLE-Nav asks and runs what is open-loop (Decide, before `decide_hule_nav`):
+/// the relevance table and a scan at the start, the verification of a newly mapped target, an
+/// escape plan's actions, a scan at each observation point (a view every two left turns, then
+/// the direction question), the escape question when stuck.
+pub fn ask_hule_queries(library: Res<SceneLibrary>, mut agents: Query<HuleLoop, Stepping>) {
+    agents.par_iter_mut().for_each(|mut a| {
+        let scene = library.get(a.episode.spec.scene);
+        let (rig, pose, pitch, depth) = a.camera;
+        let (mapping, semantic, frontiers, detections) = a.maps;
+        let (steps, target) = (a.odometry.steps, a.episode.spec.category);
+        let ask = |query| VlmRequest::new(a.entity, a.episode, steps, query);
+        let agent = a.plan.agent();
+        let (relevance, directions, escape) = &mut a.slots;
+        let s = &mut *a.state;
+        if let Some(last) = a.odometry.last_action {
+            s.recent.push_back((last, a.odometry.collided));
             if s.recent.len() > ESCAPE_HISTORY {
                 s.recent.pop_front();
             }
         }
         if !s.started {
             s.started = true;
-            s.relevance_asking = Some(ask(
-                &mut commands,
-                VlmQuery::ObjectRelevance {
-                    target,
-                    categories: MAP_CATEGORIES.to_vec(),
-                },
-            ));
-            s.scan = Some(Scan::default());
-            s.last_scan_step = odometry.steps;
-            s.observation_points.push(agent);
+            let categories = MAP_CATEGORIES.to_vec();
+            relevance.ask(ask(VlmQuery::ObjectRelevance { target, categories }));
+            start_scan(s, agent, steps);
         }
         // A newly mapped target (away from rejected ones) is verified before anything else.
-        let window = GridWindow::centred(agent, config.window_cells);
-        let candidate = super::target_cells(semantic, target, &window, &frame.0, &rejected.0);
+        let (check, verify, rejected) = &mut a.check;
+        let frame = &a.plan.frame.0;
+        let candidate = target_cells(semantic, target, &a.plan.window(), frame, &rejected.0);
         if candidate.is_empty() {
-            s.confirmed = false;
-        } else if verify && !s.confirmed && s.verify_asking.is_none() {
-            let seen = detections
-                .list
-                .iter()
-                .filter(|d| d.category == target)
-                .max_by_key(|d| d.pixels);
-            let centre = candidate
-                .iter()
-                .map(|&c| frame.0.centre_xz(c))
-                .sum::<Vec2>()
-                / candidate.len() as f32;
-            let request = ask(
-                &mut commands,
-                VlmQuery::VerifyTarget {
-                    target,
-                    view: capture_view(scene, rig, pose, pitch.0),
-                    region: seen.map(|d| d.bbox),
-                },
-            );
-            s.verify_asking = Some((request, centre));
-            continue;
+            check.confirmed = false;
+        } else if a.hule.verify && !check.confirmed && !verify.is_waiting() {
+            let seen = target_box(detections, target, f32::MIN);
+            let request = verify_request(a.entity, a.episode, steps, scene, (rig, pose, pitch), seen);
+            check.ask(verify, request, centre_of(&candidate, frame));
+            return;
         }
         if !candidate.is_empty() {
             // Going for the target: no scans, no escapes.
             s.scan = None;
             s.escape_plan.clear();
-            continue;
+            return;
         }
-        if let Some(a) = s.escape_plan.pop_front() {
-            next.0 = Some(a);
-            continue;
+        if let Some(action) = s.escape_plan.pop_front() {
+            a.next.0 = Some(action);
+            return;
         }
         if s.scan.is_none()
-            && s.scan_asking.is_none()
-            && odometry.steps >= s.last_scan_step + SCAN_SPACING_STEPS
+            && !directions.is_waiting()
+            && steps >= s.last_scan_step + SCAN_SPACING_STEPS
         {
             let centroids: Vec<Cell> = frontiers
                 .clusters
                 .iter()
-                .map(|f| {
-                    frame
-                        .0
-                        .cell_of(glam::Vec3::new(f.centroid.x, 0.0, f.centroid.y))
-                })
+                .map(|f| frame.cell_of(glam::Vec3::new(f.centroid.x, 0.0, f.centroid.y)))
                 .collect();
-            if is_observation_point(agent, &s.observation_points, &centroids, &obstacle.0) {
-                s.scan = Some(Scan::default());
-                s.last_scan_step = odometry.steps;
-                s.observation_points.push(agent);
+            let obstacle = &a.plan.obstacle.0;
+            if is_observation_point(agent, &s.observation_points, &centroids, obstacle) {
+                start_scan(s, agent, steps);
             }
         }
         if let Some(mut scan) = s.scan.take() {
+            let direction_map = a.hule.direction_map;
             if scan.turns % 2 == 0 {
-                scan.cells.push(view_cone_cells(
-                    rig,
-                    &depth.0,
-                    pose,
-                    mapping,
-                    &frame.0,
-                    &obstacle.0,
-                ));
+                let obstacle = &a.plan.obstacle.0;
+                scan.cells.push(view_cone_cells(rig, &depth.0, pose, mapping, frame, obstacle));
                 if direction_map {
                     scan.views.push(capture_view(scene, rig, pose, pitch.0));
                 }
             }
-            if scan.cells.len() == SCAN_VIEWS {
-                if direction_map {
-                    let request = ask(
-                        &mut commands,
-                        VlmQuery::DirectionScores {
-                            target,
-                            views: std::mem::take(&mut scan.views),
-                        },
-                    );
-                    s.scan_asking = Some((request, scan.cells));
-                } else {
-                    s.choose_now = true;
-                }
-            } else {
+            if scan.cells.len() < SCAN_VIEWS {
                 scan.turns += 1;
-                next.0 = Some(Action::TurnLeft);
+                a.next.0 = Some(Action::TurnLeft);
                 s.scan = Some(scan);
+            } else if direction_map {
+                let views = scan.views;
+                directions.ask(ask(VlmQuery::DirectionScores { target, views }));
+                s.scan_cells = scan.cells;
+            } else {
+                a.choice.choose_now = true;
             }
-            continue;
+            return;
         }
-        // Stuck: the goal has not changed for long and the agent has barely moved.
-        let path = &trajectory.0;
-        let moved = if path.len() > STUCK_WINDOW_STEPS {
-            let (a, b) = (
-                path[path.len() - 1 - STUCK_WINDOW_STEPS],
-                path[path.len() - 1],
-            );
-            Vec2::new(a.x, a.z).distance(Vec2::new(b.x, b.z))
-        } else {
-            f32::INFINITY
-        };
-        if escape
-            && s.escape_asking.is_none()
-            && odometry.steps >= s.escape_ready_at
-            && s.goal
-                .is_some_and(|(_, since)| odometry.steps >= since + escape_after)
-            && moved < STUCK_DISPLACEMENT_M
-        {
-            let request = ask(
-                &mut commands,
-                VlmQuery::EscapePlan {
-                    target,
-                    view: capture_view(scene, rig, pose, pitch.0),
-                    recent: s.recent.iter().copied().collect(),
-                },
-            );
-            s.escape_asking = Some(request);
-            s.escape_ready_at = odometry.steps + ESCAPE_COOLDOWN_STEPS;
+        if a.hule.escape && !escape.is_waiting() && stuck(a.hule, s, &a.choice, a.trajectory, steps) {
+            let view = capture_view(scene, rig, pose, pitch.0);
+            let recent = s.recent.iter().copied().collect();
+            escape.ask(ask(VlmQuery::EscapePlan { target, view, recent }));
+            s.escape_ready_at = steps + ESCAPE_COOLDOWN_STEPS;
         }
-    }
+    });
+}
+
+/// Starts a circular scan at the agent's cell.
+fn start_scan(s: &mut HuleState, agent: Cell, steps: u32) {
+    s.scan = Some(Scan::default());
+    s.last_scan_step = steps;
+    s.observation_points.push(agent);
+}
+
+/// Stuck: out of the escape cool-down, the long-term goal unchanged for `escape_after` steps
+/// and the agent moved less than 0.5 m in the last 20.
+fn stuck(
+    hule: &HuleNav,
+    s: &HuleState,
+    choice: &FrontierChoice,
+    trajectory: &Trajectory,
+    steps: u32,
+) -> bool {
+    let path = &trajectory.0;
+    let moved = if path.len() > STUCK_WINDOW_STEPS {
+        let (a, b) = (path[path.len() - 1 - STUCK_WINDOW_STEPS], path[path.len() - 1]);
+        Vec2::new(a.x, a.z).distance(Vec2::new(b.x, b.z))
+    } else {
+        f32::INFINITY
+    };
+    steps >= s.escape_ready_at
+        && choice
+            .chosen
+            .is_some_and(|(_, since)| steps >= since + hule.escape_after)
+        && moved < STUCK_DISPLACEMENT_M
 }
 
 /// The verified target's largest component, else the long-term goal by eq. 7, re-chosen after
 /// a scan, every 25 steps, on arrival, when unreachable or when its frontier vanished (Decide).
-#[allow(clippy::type_complexity)]
 pub fn decide_hule_nav(
     mut agents: Query<
         (
-            &mut HuleNav,
-            &Episode,
-            (&MapFrame, &AgentPose, &Odometry, &Trajectory),
-            (
-                &SemanticMaps,
-                &mut Frontiers,
-                &ValueLayers,
-                &RejectedTargets,
-            ),
-            (&ObstacleMap, &CollisionMap, &VisitedMap),
-            (&PlannerConfig, &PlannerState),
-            &mut NavGoal,
-            &mut NextAction,
+            (&HuleNav, &HuleState, &TargetCheck, &RejectedTargets, &Asking<DirectionScores>),
+            (&Episode, &Odometry, &Trajectory),
+            (&SemanticMaps, &mut Frontiers, &ValueLayers),
+            (&mut FrontierChoice, &mut NavGoal, &mut NextAction),
+            PlanView,
         ),
         Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(
         |(
-            mut hule,
-            episode,
-            (frame, pose, odometry, trajectory),
-            (semantic, mut frontiers, layers, rejected),
-            (obstacle, collision, visited),
-            (config, state),
-            mut goal,
-            mut next,
+            (hule, s, check, rejected, directions),
+            (episode, odometry, trajectory),
+            (semantic, mut frontiers, layers),
+            (mut choice, mut goal, mut next),
+            plan,
         )| {
             if next.0.is_some() {
                 return;
             }
-            let agent = frame.0.cell_of(pose.position);
-            let window = GridWindow::centred(agent, config.window_cells);
             let target = episode.spec.category;
-            let candidate = super::target_cells(semantic, target, &window, &frame.0, &rejected.0);
+            let frame = &plan.frame.0;
+            let candidate = target_cells(semantic, target, &plan.window(), frame, &rejected.0);
             if !candidate.is_empty() {
-                let comp = super::largest(super::components_of(candidate));
-                let stop = !hule.verify || hule.state.confirmed;
-                goal.set(comp, stop);
+                goal.set(target_goal(candidate), !hule.verify || check.confirmed);
                 return;
             }
-            let s = &hule.state;
-            if s.scan_asking.is_some() && goal.cells.is_empty() {
+            if directions.is_waiting() && goal.cells.is_empty() {
                 next.0 = Some(Action::TurnLeft);
                 return;
             }
-            let still_there = s.goal.is_some_and(|(c, _)| {
-                goal.cells == [c]
-                    && super::still_there(frontiers.clusters.iter().map(|f| f.waypoint), c)
-            });
-            let due = odometry.steps >= s.chosen_at + hule.reselect_every;
-            if !s.choose_now && still_there && !due && !state.at_goal && !state.unreachable {
+            let steps = odometry.steps;
+            if !choice.should_choose(&goal, &frontiers, plan.state, steps) {
                 return;
             }
-            let plan = PlanMaps::of(obstacle, collision, None, visited);
-            let trav = traversable(window, &plan, true, config, agent);
-            let field = goal_field(window, &trav, &[agent], 0, Until::Done);
-            super::note_reached(&mut frontiers, &goal, state);
-            let reachable: Vec<(Cell, f32)> = frontiers
-                .clusters
-                .iter()
-                .filter(|f| super::unreached(&frontiers, f.waypoint))
-                .filter_map(|f| {
-                    let d = field[window.index(f.waypoint)?];
-                    (d.is_finite() && d >= super::MIN_FRONTIER_CELLS).then_some((f.waypoint, d))
-                })
-                .collect();
-            let max_d = reachable.iter().map(|c| c.1).fold(0.0f32, f32::max);
-            let objects: Vec<(f32, Vec<Cell>)> = if hule.object_map {
-                semantic
-                    .classes
-                    .iter()
-                    .zip(&semantic.layers)
-                    .filter(|(c, _)| **c != target)
-                    .filter_map(|(c, layer)| Some((*s.relevance.get(c)?, layer)))
-                    .flat_map(|(r, layer)| {
-                        super::components(layer, &window)
-                            .into_iter()
-                            .filter(|o| o.len() >= OBJECT_MIN_CELLS)
-                            .map(move |o| (r, o))
-                    })
-                    .collect()
-            } else {
-                Vec::new()
-            };
-            let path: Vec<Cell> = trajectory.0.iter().map(|p| frame.0.cell_of(*p)).collect();
-            let candidates: Vec<(Cell, HuleTerms)> = reachable
-                .iter()
-                .map(|&(w, d)| {
-                    let terms = HuleTerms {
-                        direction: direction_value(layers, w),
-                        trajectory: trajectory_value(&path, w, hule.radius_cells, hule.lambda),
-                        object: object_value(&objects, w, hule.radius_cells),
-                        distance: if max_d > 0.0 { d / max_d } else { 0.0 },
-                    };
-                    (w, terms)
-                })
-                .collect();
-            let chosen = choose_long_term_goal(&hule, &candidates);
-            let steps = odometry.steps;
-            let s = &mut hule.state;
-            s.choose_now = false;
-            s.chosen_at = steps;
-            match chosen {
-                Some(w) => {
-                    if s.goal.map(|(c, _)| c) != Some(w) {
-                        s.goal = Some((w, steps));
-                    }
-                    goal.set(vec![w], false);
-                }
-                // Nothing left to explore in reach: spin in place while the map grows.
-                None => {
-                    s.goal = None;
-                    goal.set(
-                        vec![Cell::new(agent.r, agent.c + 2 * config.step_cells)],
-                        false,
-                    );
-                }
-            }
+            let reachable = choice.candidates(&mut frontiers, &goal, &plan, Reach::All);
+            let terms = value_terms((hule, s, target), (semantic, layers, trajectory), &plan, &reachable);
+            let chosen = choose_long_term_goal(hule, &terms);
+            // Nothing left to explore in reach: spin in place while the map grows.
+            let spin = spin_goal(plan.agent(), plan.config);
+            choice.commit(&mut goal, steps, chosen, || spin);
         },
     );
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn hule() -> HuleNav {
-        HuleNav::default()
-    }
-
-    #[test]
-    fn eq7_picks_the_frontier_the_equations_say() {
-        // Frontier a: a scan scored its direction 0.5, the agent lingered 6 cells from it
-        // (10 steps), no object near. Frontier b: direction 0.3, an object of relevance 0.8
-        // 3 cells away, far from the path, twice as far by FMM.
-        let (a, b) = (Cell::new(0, 50), Cell::new(0, 120));
-        let mut layers = ValueLayers::default();
-        add_direction_score(&mut layers, &[a], 0.5);
-        add_direction_score(&mut layers, &[b], 0.3);
-        let path = vec![Cell::new(0, 44); 10];
-        let objects = vec![(0.8, vec![Cell::new(3, 120), Cell::new(4, 120)])];
-        let r = 30.0;
-        let terms = |w: Cell, d: f32| HuleTerms {
-            direction: direction_value(&layers, w),
-            trajectory: trajectory_value(&path, w, r, 10.0),
-            object: object_value(&objects, w, r),
-            distance: d,
-        };
-        let (ta, tb) = (terms(a, 0.5), terms(b, 1.0));
-        // S_t(a) = −(1 − 6/30)·10/20 = −0.4; S_o(b) = 0.8·(1 − 3/30) = 0.72.
-        assert!((ta.trajectory + 0.4).abs() < 1e-6, "{ta:?}");
-        assert!((tb.object - 0.72).abs() < 1e-6, "{tb:?}");
-        assert_eq!((ta.object, tb.trajectory), (0.0, 0.0));
-        // Eq. 7: a = 0.5 − 0.5·0.4 − 0.1·0.5 = 0.25; b = 0.3 + 0.3·0.72 − 0.1 = 0.416.
-        let h = hule();
-        assert!((h.score(&ta) - 0.25).abs() < 1e-6);
-        assert!((h.score(&tb) - 0.416).abs() < 1e-6);
-        assert_eq!(choose_long_term_goal(&h, &[(a, ta), (b, tb)]), Some(b));
-        // Without the object map b scores 0.2 and a wins; without the trajectory map a scores
-        // 0.45 and wins too.
-        let no_object = HuleNav {
-            object_map: false,
-            ..hule()
-        };
-        assert_eq!(
-            choose_long_term_goal(&no_object, &[(a, ta), (b, tb)]),
-            Some(a)
-        );
-        let no_trajectory = HuleNav {
-            trajectory_map: false,
-            ..hule()
-        };
-        assert_eq!(
-            choose_long_term_goal(&no_trajectory, &[(a, ta), (b, tb)]),
-            Some(a)
-        );
-    }
-
-    #[test]
-    fn the_object_value_keeps_the_strongest_term_and_its_sign() {
-        let p = Cell::new(0, 0);
-        // A toilet (R = −0.6) 3 cells away outweighs a towel (R = 0.5) 15 cells away.
-        let objects = vec![(0.5, vec![Cell::new(0, 15)]), (-0.6, vec![Cell::new(0, 3)])];
-        let v = object_value(&objects, p, 30.0);
-        assert!((v + 0.6 * 0.9).abs() < 1e-6, "{v}");
-        assert_eq!(object_value(&[(0.9, vec![Cell::new(0, 31)])], p, 30.0), 0.0);
-    }
-
-    #[test]
-    fn trajectory_value_saturates_with_lingering() {
-        let p = Cell::new(0, 0);
-        let once = trajectory_value(&[Cell::new(0, 0)], p, 30.0, 10.0);
-        let often = trajectory_value(&vec![Cell::new(0, 0); 90], p, 30.0, 10.0);
-        assert!((once + 1.0 / 11.0).abs() < 1e-6);
-        assert!((often + 0.9).abs() < 1e-6);
-        assert_eq!(trajectory_value(&[Cell::new(0, 40)], p, 30.0, 10.0), 0.0);
-    }
-
-    #[test]
-    fn overlapping_views_average_their_direction_scores() {
-        let mut layers = ValueLayers::default();
-        let (shared, alone) = (Cell::new(0, 0), Cell::new(0, 3));
-        add_direction_score(&mut layers, &[shared, alone], 0.6);
-        add_direction_score(&mut layers, &[shared], 0.2);
-        assert!((direction_value(&layers, shared) - 0.4).abs() < 1e-6);
-        assert!((direction_value(&layers, alone) - 0.6).abs() < 1e-6);
-        // An unscanned cell takes the mean of the scanned ones within 5 cells.
-        assert!((direction_value(&layers, Cell::new(0, 6)) - 0.6).abs() < 1e-6);
-        assert!((direction_value(&layers, Cell::new(0, 2)) - 0.5).abs() < 1e-6);
-        assert_eq!(direction_value(&layers, Cell::new(0, 20)), 0.0);
-    }
-
-    #[test]
-    fn observation_points_need_a_new_frontier_in_sight() {
-        let mut obstacle = TiledGrid::new();
-        for r in -50..50 {
-            obstacle.set(Cell::new(r, 30), true);
-        }
-        let agent = Cell::new(0, 0);
-        let open = Cell::new(0, -60);
-        let walled = Cell::new(0, 60);
-        assert!(is_observation_point(agent, &[], &[open], &obstacle));
-        assert!(!is_observation_point(agent, &[], &[walled], &obstacle));
-        // An earlier point that saw the frontier, or one closer than 2 m, rules it out.
-        assert!(!is_observation_point(
-            agent,
-            &[Cell::new(0, -100)],
-            &[open],
-            &obstacle
-        ));
-        assert!(!is_observation_point(
-            agent,
-            &[Cell::new(20, 0)],
-            &[Cell::new(0, -60)],
-            &obstacle
-        ));
-        // Farther than 100 cells is out of sight.
-        assert!(!is_observation_point(
-            agent,
-            &[],
-            &[Cell::new(0, -101)],
-            &obstacle
-        ));
-    }
+/// The value terms of each reachable waypoint `(waypoint, FMM distance)`.
+fn value_terms(
+    (hule, s, target): (&HuleNav, &HuleState, Category),
+    (semantic, layers, trajectory): (&SemanticMaps, &ValueLayers, &Trajectory),
+    plan: &PlanViewItem,
+    reachable: &[(Cell, f32)],
+) -> Vec<(Cell, HuleTerms)> {
+    let window = plan.window();
+    let max_d = reachable.iter().map(|c| c.1).fold(0.0f32, f32::max);
+    let objects: Vec<(f32, Vec<Cell>)> = if hule.object_map {
+        semantic
+            .classes
+            .iter()
+            .zip(&semantic.layers)
+            .filter(|(c, _)| **c != target)
+            .filter_map(|(c, layer)| Some((*s.relevance.get(c)?, layer)))
+            .flat_map(|(r, layer)| {
+                components(layer, &window)
+                    .into_iter()
+                    .filter(|o| o.len() >= OBJECT_MIN_CELLS)
+                    .map(move |o| (r, o))
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let path: Vec<Cell> = trajectory.0.iter().map(|p| plan.frame.0.cell_of(*p)).collect();
+    reachable
+        .iter()
+        .map(|&(w, d)| {
+            let terms = HuleTerms {
+                direction: direction_value(layers, w),
+                trajectory: trajectory_value(&path, w, hule.radius_cells, hule.lambda),
+                object: object_value(&objects, w, hule.radius_cells),
+                distance: if max_d > 0.0 { d / max_d } else { 0.0 },
+            };
+            (w, terms)
+        })
+        .collect()
 }
+

@@ -6,42 +6,24 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::agent::Stepping;
-use ferret_components::agent::{Action, AgentPose, NextAction, Odometry};
+use ferret_components::agent::{Action, NextAction, Odometry, Stepping};
 use ferret_components::episode::{Episode, EpisodeEnded, EpisodeRng};
 use ferret_components::grid::{Cell, GridWindow};
-use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, ObstacleMap, SemanticMaps};
-use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, PlannerState, VisitedMap};
-use ferret_components::strategy::{StrategyRegistry, parse_params};
-use ferret_components::vlm::{VlmAnswer, VlmQuery, VlmReply, VlmRequest};
+use ferret_components::maps::{Frontiers, MAP_CATEGORIES, MappingConfig, SemanticMaps};
+use ferret_components::perception::Detector;
+use ferret_components::planning::{NavGoal, PlannerConfig};
+use ferret_components::strategy::{StrategyRegistry, by_name};
+use ferret_components::vlm::{VlmQuery, VlmRequest};
 use ferret_scenes::Category;
-use ferret_scenes::geodesic::Until;
 use rand::Rng;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
-use crate::planning::{PlanMaps, goal_field, planner_components, traversable};
-use crate::schedule::{Step, StepSet};
-
-/// The map categories of L3MVN and HuLE-Nav that ferret has (METHODS.md §2.6 table).
-pub const MAP_CATEGORIES: [Category; 17] = [
-    Category::Chair,
-    Category::Sofa,
-    Category::Plant,
-    Category::Bed,
-    Category::Toilet,
-    Category::TvMonitor,
-    Category::Bathtub,
-    Category::Shower,
-    Category::Fireplace,
-    Category::Refrigerator,
-    Category::Oven,
-    Category::Microwave,
-    Category::Washer,
-    Category::Towel,
-    Category::Sink,
-    Category::ChestOfDrawers,
-    Category::Table,
-];
+use crate::kit::frontier_choice::{FrontierChoice, Keep, MIN_FRONTIER_CELLS, PlanView, Reach};
+use crate::kit::perception::insert_perception;
+use crate::kit::requests::{Asking, ObjectRelevance};
+use crate::kit::target_check::{target_cells, target_goal};
+use crate::planning::planner_components;
+use crate::schedule::{ReasonSet, Step, StepSet};
 
 /// Frontiers scored per decision (L3MVN).
 const MAX_FRONTIERS: usize = 4;
@@ -52,39 +34,33 @@ const TAKE_BEST_ABOVE: f32 = 0.3;
 /// … else the first (cost order) above this.
 const TAKE_FIRST_ABOVE: f32 = 0.1;
 
-/// L3MVN parameters and state.
-#[derive(Component, Deserialize, Clone, Debug, PartialEq)]
+/// L3MVN's parameters.
+#[derive(Component, Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct L3mvn {
-    /// Detector profile (`noisy` or `ground_truth`).
-    pub detector: String,
+    /// Detector profile.
+    #[serde(deserialize_with = "by_name")]
+    pub detector: Detector,
     /// Steps between frontier choices (the global step).
     pub reselect_every: u32,
-    /// The relevance requests in flight, one per goal label.
-    #[serde(skip)]
-    pub asking: Vec<(Category, Entity)>,
-    /// R(label, object) per goal label, once answered (failed labels stay empty).
-    #[serde(skip)]
-    pub relevance: Vec<(Category, Vec<(Category, f32)>)>,
-    /// Whether the start questions were asked.
-    #[serde(skip)]
-    pub asked: bool,
-    /// Step of the last frontier choice.
-    #[serde(skip)]
-    pub chosen_at: u32,
 }
 
 impl Default for L3mvn {
     fn default() -> Self {
         L3mvn {
-            detector: "noisy".into(),
+            detector: Detector::Noisy,
             reselect_every: 25,
-            asking: Vec::new(),
-            relevance: Vec::new(),
-            asked: false,
-            chosen_at: 0,
         }
     }
+}
+
+/// L3MVN's state between steps.
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct L3mvnState {
+    /// Whether the start questions were asked.
+    pub asked: bool,
+    /// R(label, object) per goal label, once answered (failed labels stay empty), by label.
+    pub relevance: Vec<(Category, Vec<(Category, f32)>)>,
 }
 
 /// Registers `l3mvn` and its systems.
@@ -94,79 +70,40 @@ impl Plugin for L3mvnPlugin {
     fn build(&self, app: &mut App) {
         app.world_mut()
             .resource_mut::<StrategyRegistry>()
-            .register("l3mvn", |agent, params| {
-                let l3mvn = parse_params::<L3mvn>(params)?;
-                let detector = l3mvn.detector.clone();
-                agent.insert(l3mvn);
-                super::insert_perception(
-                    agent,
-                    &detector,
-                    Some(&MAP_CATEGORIES),
-                    MappingConfig::default(),
-                    false,
-                )?;
+            .register_params::<L3mvn>("l3mvn", |agent, l3mvn| {
+                let mapping = MappingConfig::default();
+                insert_perception(agent, l3mvn.detector, Some(&MAP_CATEGORIES), mapping, false)?;
+                let choice =
+                    FrontierChoice::new(Keep::UntilDue, l3mvn.reselect_every, MIN_FRONTIER_CELLS);
+                agent.insert((l3mvn, L3mvnState::default(), choice));
+                agent.insert(Asking::<ObjectRelevance>::default());
                 agent.insert(planner_components(PlannerConfig::default()));
                 Ok(())
             });
         app.add_systems(
             Step,
-            (ask_relevance_l3mvn, read_relevance_l3mvn, decide_l3mvn)
-                .chain()
-                .in_set(StepSet::Decide),
+            (
+                read_relevance_l3mvn.in_set(ReasonSet::Read),
+                decide_l3mvn.in_set(StepSet::Decide),
+            ),
         );
-    }
-}
-
-/// At the first step, asks the relevance of every map category to each goal label.
-#[allow(clippy::type_complexity)]
-pub fn ask_relevance_l3mvn(
-    mut commands: Commands,
-    mut agents: Query<(Entity, &mut L3mvn, &Episode, &Odometry), Stepping>,
-) {
-    for (entity, mut l3mvn, episode, odometry) in &mut agents {
-        if l3mvn.asked {
-            continue;
-        }
-        l3mvn.asked = true;
-        for label in Category::GOALS {
-            let request = commands
-                .spawn(VlmRequest::new(
-                    entity,
-                    episode,
-                    odometry.steps,
-                    VlmQuery::ObjectRelevance {
-                        target: label,
-                        categories: MAP_CATEGORIES.to_vec(),
-                    },
-                ))
-                .id();
-            l3mvn.asking.push((label, request));
-        }
     }
 }
 
 /// Stores the relevance answers as they come back (a failed label scores every object 0).
 pub fn read_relevance_l3mvn(
-    mut commands: Commands,
-    replies: Query<&VlmReply>,
-    mut agents: Query<&mut L3mvn, Without<EpisodeEnded>>,
+    mut agents: Query<(&mut L3mvnState, &mut Asking<ObjectRelevance>), Without<EpisodeEnded>>,
 ) {
-    for mut l3mvn in &mut agents {
-        let mut waiting = Vec::new();
-        for (label, request) in std::mem::take(&mut l3mvn.asking) {
-            match super::take_reply(&mut commands, &replies, Some(request)) {
-                Some(answer) => {
-                    let scores = match answer {
-                        Some(VlmAnswer::Relevance(r)) => r.into_iter().collect(),
-                        _ => Vec::new(),
-                    };
-                    l3mvn.relevance.push((label, scores));
-                }
-                None => waiting.push((label, request)),
-            }
+    for (mut state, mut slot) in &mut agents {
+        let mut landed = false;
+        while let Some(a) = slot.take() {
+            let scores = a.answer.map(|r| r.into_iter().collect()).unwrap_or_default();
+            state.relevance.push((a.target, scores));
+            landed = true;
         }
-        l3mvn.asking = waiting;
-        l3mvn.relevance.sort_by_key(|(c, _)| *c as u8);
+        if landed {
+            state.relevance.sort_by_key(|(c, _)| *c as u8);
+        }
     }
 }
 
@@ -226,96 +163,76 @@ pub fn choose_l3mvn(scored: &[(Cell, f32)]) -> Option<Cell> {
         .map(|(c, _)| *c)
 }
 
-/// The target's largest mapped component, else a frontier by L3MVN's rule (Decide).
-#[allow(clippy::type_complexity)]
+/// At the first step the relevance of every map category to each goal label is asked (the
+/// agent turns while the answers are out); then the target's largest mapped component, else
+/// a frontier by L3MVN's rule (Decide).
 pub fn decide_l3mvn(
     mut agents: Query<
         (
-            &mut L3mvn,
-            &Episode,
-            (&MapFrame, &AgentPose, &Odometry),
-            (&SemanticMaps, &mut Frontiers),
-            (&ObstacleMap, &CollisionMap, &VisitedMap),
-            (&PlannerConfig, &PlannerState),
-            &mut EpisodeRng,
-            &mut NavGoal,
-            &mut NextAction,
+            (Entity, &L3mvn, &mut L3mvnState, &mut Asking<ObjectRelevance>),
+            (&Episode, &Odometry, &SemanticMaps, &mut Frontiers),
+            (&mut FrontierChoice, &mut EpisodeRng, &mut NavGoal, &mut NextAction),
+            PlanView,
         ),
         Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(
         |(
-            mut l3mvn,
-            episode,
-            (frame, pose, odometry),
-            (maps, mut frontiers),
-            (obstacle, collision, visited),
-            (config, state),
-            mut rng,
-            mut goal,
-            mut next,
+            (entity, _, mut state, mut slot),
+            (episode, odometry, maps, mut frontiers),
+            (mut choice, mut rng, mut goal, mut next),
+            plan,
         )| {
-            if !l3mvn.asking.is_empty() {
+            if !state.asked {
+                state.asked = true;
+                for label in Category::GOALS {
+                    let query = VlmQuery::ObjectRelevance {
+                        target: label,
+                        categories: MAP_CATEGORIES.to_vec(),
+                    };
+                    slot.ask(VlmRequest::new(entity, episode, odometry.steps, query));
+                }
+            }
+            if slot.is_waiting() {
                 // Waiting for the start answers: look around meanwhile.
                 next.0 = Some(Action::TurnLeft);
                 return;
             }
-            let agent = frame.0.cell_of(pose.position);
-            let window = GridWindow::centred(agent, config.window_cells);
+            let (agent, window) = (plan.agent(), plan.window());
             let target = episode.spec.category;
-            if let Some(layer) = maps.layer(target) {
-                let comp = super::largest_component(layer, &window);
-                if !comp.is_empty() {
-                    goal.set(comp, true);
-                    return;
-                }
-            }
-            let due = odometry.steps >= l3mvn.chosen_at + l3mvn.reselect_every;
-            if !goal.cells.is_empty() && !due && !state.at_goal && !state.unreachable {
+            let comp = target_goal(target_cells(maps, target, &window, &plan.frame.0, &[]));
+            if !comp.is_empty() {
+                goal.set(comp, true);
                 return;
             }
-            l3mvn.chosen_at = odometry.steps;
-            super::note_reached(&mut frontiers, &goal, state);
-            let plan = PlanMaps::of(obstacle, collision, None, visited);
-            let trav = traversable(window, &plan, true, config, agent);
-            let field = goal_field(window, &trav, &[agent], 0, Until::Done);
-            let mut by_cost: Vec<(f32, Cell)> = frontiers
-                .clusters
-                .iter()
-                .filter(|f| super::unreached(&frontiers, f.waypoint))
-                .filter_map(|f| {
-                    let d = field[window.index(f.waypoint)?];
-                    (d.is_finite() && d >= super::MIN_FRONTIER_CELLS).then_some((d, f.waypoint))
-                })
-                .collect();
-            by_cost.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let steps = odometry.steps;
+            if !choice.should_choose(&goal, &frontiers, plan.state, steps) {
+                return;
+            }
+            let mut by_cost = choice.candidates(&mut frontiers, &goal, &plan, Reach::All);
+            by_cost.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
             by_cost.truncate(MAX_FRONTIERS);
-            let max_cost = by_cost.iter().map(|c| c.0).fold(0.0f32, f32::max).max(1e-6);
+            let max_cost = by_cost.iter().map(|c| c.1).fold(0.0f32, f32::max).max(1e-6);
             let scored: Vec<(Cell, f32)> = by_cost
                 .iter()
-                .map(|&(cost, w)| {
+                .map(|&(w, cost)| {
                     let objects = objects_near(maps, w);
-                    let s = if objects.is_empty() || l3mvn.relevance.is_empty() {
+                    let s = if objects.is_empty() || state.relevance.is_empty() {
                         0.1 + 0.1 * cost / max_cost
                     } else {
-                        frontier_text_score(&l3mvn.relevance, &objects, target)
+                        frontier_text_score(&state.relevance, &objects, target)
                     };
                     (w, s)
                 })
                 .collect();
-            match choose_l3mvn(&scored) {
-                Some(w) => goal.set(vec![w], false),
-                None => {
-                    // No frontier: a random cell of the window (L3MVN).
-                    let half = config.window_cells / 2;
-                    let c = Cell::new(
-                        agent.r + rng.0.random_range(-half..half),
-                        agent.c + rng.0.random_range(-half..half),
-                    );
-                    goal.set(vec![c], false);
-                }
-            }
+            // No frontier: a random cell of the window (L3MVN).
+            let half = plan.config.window_cells / 2;
+            let random_cell = || {
+                let (dr, dc) = (rng.0.random_range(-half..half), rng.0.random_range(-half..half));
+                Cell::new(agent.r + dr, agent.c + dc)
+            };
+            choice.commit(&mut goal, steps, choose_l3mvn(&scored), random_cell);
         },
     );
 }

@@ -8,71 +8,73 @@ use std::collections::BTreeSet;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::agent::Stepping;
-use ferret_components::agent::{Action, AgentPose, NextAction, Odometry};
+use ferret_components::agent::{Action, NextAction, Odometry, Stepping};
 use ferret_components::episode::Episode;
-use ferret_components::grid::{Cell, GridWindow, TiledGrid};
+use ferret_components::grid::{Cell, TiledGrid};
 use ferret_components::maps::{
-    ConeConfidence, ExploredMode, Frontiers, MapFrame, MapScratch, MappingConfig, ObstacleMap,
-    ValueFusion, ValueLayers, ViewScoring,
+    ConeConfidence, ExploredMode, Frontiers, MapScratch, MappingConfig, ValueFusion, ValueLayers,
 };
-use ferret_components::perception::Detections;
-use ferret_components::planning::{CollisionMap, NavGoal, PlannerConfig, VisitedMap};
-use ferret_components::strategy::{StrategyRegistry, parse_params};
-use ferret_scenes::geodesic::Until;
+use ferret_components::perception::{Detections, Detector};
+use ferret_components::planning::NavGoal;
+use ferret_components::strategy::{StrategyRegistry, by_name};
 use glam::{Vec2, Vec3};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
-use crate::planning::{PlanMaps, goal_field, planner_components, traversable};
+use crate::kit::frontier_choice::{PlanView, still_there};
+use crate::kit::perception::{POINT_GOAL_STOP_M, insert_perception, point_goal_planner};
+use crate::kit::target_check::detected_target_points;
+use crate::planning::planner_components;
 use crate::schedule::{Step, StepSet};
+use crate::values::view_scoring_components;
 
 /// Frontier value: cells within this radius of the waypoint (cells; 0.5 m).
 const FRONTIER_RADIUS_CELLS: i32 = 10;
 /// The previous frontier is kept while its value has not dropped by more than this.
 const KEEP_MARGIN: f32 = 0.01;
 
-/// VLFM parameters and state.
-#[derive(Component, Deserialize, Clone, Debug, PartialEq)]
+/// How VLFM fuses a view score into its value map.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Fusion {
+    /// Confidence-weighted; a low-confidence reading never lowers a better-seen cell (VLFM).
+    Weighted,
+    /// Replace when the new confidence is higher (ablation).
+    MaxConfidence,
+}
+
+/// VLFM's parameters.
+#[derive(Component, Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct Vlfm {
-    /// Detector profile (`noisy` or `ground_truth`).
-    pub detector: String,
+    /// Detector profile.
+    #[serde(deserialize_with = "by_name")]
+    pub detector: Detector,
     /// TURN_LEFTs at the start (12 = a full turn).
     pub initial_turns: u32,
-    /// `"weighted"` or `"max_confidence"`.
-    pub fusion: String,
-    /// The frontier chosen last and its value then.
-    #[serde(skip)]
-    pub last: Option<(Cell, f32)>,
-    /// Cycle guard: hashes of (agent cell, frontier, top-two values) already chosen.
-    #[serde(skip)]
-    pub guard: BTreeSet<u64>,
-    /// The point goal once the target was detected (world x, z).
-    #[serde(skip)]
-    pub point_goal: Option<Vec2>,
+    /// Value-map fusion.
+    #[serde(deserialize_with = "by_name")]
+    pub fusion: Fusion,
 }
 
 impl Default for Vlfm {
     fn default() -> Self {
         Vlfm {
-            detector: "noisy".into(),
+            detector: Detector::Noisy,
             initial_turns: 12,
-            fusion: "weighted".into(),
-            last: None,
-            guard: BTreeSet::new(),
-            point_goal: None,
+            fusion: Fusion::Weighted,
         }
     }
 }
 
-impl Vlfm {
-    fn fusion(&self) -> ValueFusion {
-        if self.fusion == "max_confidence" {
-            ValueFusion::MaxConfidence
-        } else {
-            ValueFusion::Vlfm
-        }
-    }
+/// VLFM's state between steps.
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct VlfmState {
+    /// The frontier chosen last and its value then.
+    pub last: Option<(Cell, f32)>,
+    /// Cycle guard: hashes of (agent cell, frontier, top-two values) already chosen.
+    pub guard: BTreeSet<u64>,
+    /// The point goal once the target was detected (world x, z).
+    pub point_goal: Option<Vec2>,
 }
 
 /// Registers `vlfm` and its systems.
@@ -82,27 +84,19 @@ impl Plugin for VlfmPlugin {
     fn build(&self, app: &mut App) {
         app.world_mut()
             .resource_mut::<StrategyRegistry>()
-            .register("vlfm", |agent, params| {
-                let vlfm = parse_params::<Vlfm>(params)?;
-                if !["weighted", "max_confidence"].contains(&vlfm.fusion.as_str()) {
-                    return Err(format!(
-                        "fusion: `{}` is not \"weighted\" or \"max_confidence\"",
-                        vlfm.fusion
-                    ));
-                }
-                let scoring = ViewScoring {
-                    confidence: ConeConfidence::VlfmCos2,
-                    fusion: vlfm.fusion(),
-                    asking: None,
+            .register_params::<Vlfm>("vlfm", |agent, vlfm| {
+                let fusion = match vlfm.fusion {
+                    Fusion::Weighted => ValueFusion::Vlfm,
+                    Fusion::MaxConfidence => ValueFusion::MaxConfidence,
                 };
-                let detector = vlfm.detector.clone();
-                agent.insert((vlfm, scoring, ValueLayers::default()));
                 let mapping = MappingConfig {
                     explored: ExploredMode::FogOfWar,
                     ..MappingConfig::default()
                 };
-                super::insert_perception(agent, &detector, None, mapping, true)?;
-                agent.insert(planner_components(super::point_goal_planner()));
+                insert_perception(agent, vlfm.detector, None, mapping, true)?;
+                agent.insert(view_scoring_components(ConeConfidence::VlfmCos2, fusion));
+                agent.insert((vlfm, VlfmState::default()));
+                agent.insert(planner_components(point_goal_planner()));
                 Ok(())
             });
         app.add_systems(Step, decide_vlfm.in_set(StepSet::Decide));
@@ -146,7 +140,7 @@ pub fn choose_frontier(
     nearest: impl FnOnce(&[(Cell, f32)]) -> Option<Cell>,
 ) -> Option<(Cell, f32)> {
     if let Some((prev, prev_value)) = last
-        && let Some(&(w, v)) = valued.iter().find(|(w, _)| super::still_there([*w], prev))
+        && let Some(&(w, v)) = valued.iter().find(|(w, _)| still_there([*w], prev))
         && v + KEEP_MARGIN > prev_value
     {
         return Some((w, v));
@@ -172,89 +166,66 @@ pub fn choose_frontier(
 }
 
 /// The start turns, the point-goal routine on a detection, else the frontier choice (Decide).
-#[allow(clippy::type_complexity)]
 pub fn decide_vlfm(
     mut agents: Query<
         (
-            &mut Vlfm,
-            &Episode,
-            (&MapFrame, &AgentPose, &Odometry),
+            (&Vlfm, &mut VlfmState, &Episode, &Odometry),
             (&Detections, &MapScratch, &Frontiers, &ValueLayers),
-            (&ObstacleMap, &CollisionMap, &VisitedMap),
-            &PlannerConfig,
-            &mut NavGoal,
-            &mut NextAction,
+            (&mut NavGoal, &mut NextAction),
+            PlanView,
         ),
         Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(
         |(
-            mut vlfm,
-            episode,
-            (frame, pose, odometry),
+            (vlfm, mut state, episode, odometry),
             (detections, scratch, frontiers, layers),
-            (obstacle, collision, visited),
-            config,
-            mut goal,
-            mut next,
+            (mut goal, mut next),
+            plan,
         )| {
             if odometry.steps < vlfm.initial_turns {
                 next.0 = Some(Action::TurnLeft);
                 return;
             }
+            let (pose, frame) = (plan.pose, &plan.frame.0);
             let at = Vec2::new(pose.position.x, pose.position.z);
             // Point goal: the nearest detected target point, moved only when it shifts enough.
-            let nearest_point =
-                super::detected_target_points(episode, detections, scratch, &frame.0, &[])
-                    .into_iter()
-                    .min_by(|a, b| a.distance_squared(at).total_cmp(&b.distance_squared(at)));
+            let nearest_point = detected_target_points(episode, detections, scratch, frame, &[])
+                .into_iter()
+                .min_by(|a, b| a.distance_squared(at).total_cmp(&b.distance_squared(at)));
             if let Some(p) = nearest_point {
-                let moved = vlfm.point_goal.is_none_or(|g| {
+                let moved = state.point_goal.is_none_or(|g| {
                     let shift = g.distance(p);
                     shift > 0.1 || (shift > 0.5 && at.distance(g) > 2.0)
                 });
                 if moved {
-                    vlfm.point_goal = Some(p);
+                    state.point_goal = Some(p);
                 }
             }
-            if let Some(g) = vlfm.point_goal {
-                if at.distance(g) < super::POINT_GOAL_STOP_M {
+            if let Some(g) = state.point_goal {
+                if at.distance(g) < POINT_GOAL_STOP_M {
                     next.0 = Some(Action::Stop);
                     return;
                 }
-                goal.set(vec![frame.0.cell_of(Vec3::new(g.x, 0.0, g.y))], false);
+                goal.set(vec![frame.cell_of(Vec3::new(g.x, 0.0, g.y))], false);
                 return;
             }
-            let agent = frame.0.cell_of(pose.position);
             let mut valued: Vec<(Cell, f32)> = frontiers
                 .clusters
                 .iter()
                 .map(|f| (f.waypoint, frontier_value(&layers.value, f.waypoint)))
                 .collect();
             valued.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-            let last = vlfm.last;
-            let chosen = choose_frontier(&valued, last, &mut vlfm.guard, agent, |valued| {
-                let window = GridWindow::centred(agent, config.window_cells);
-                let maps = PlanMaps::of(obstacle, collision, None, visited);
-                let trav = traversable(window, &maps, true, config, agent);
-                let field = goal_field(window, &trav, &[agent], 0, Until::Done);
-                valued
-                    .iter()
-                    .filter_map(|(w, _)| Some((field[window.index(*w)?], *w)))
-                    .filter(|(d, _)| d.is_finite())
-                    .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
-                    .map(|(_, w)| w)
-            });
-            match chosen {
+            let (last, agent) = (state.last, plan.agent());
+            let nearest = |valued: &[(Cell, f32)]| plan.nearest_reachable(valued.iter().map(|v| v.0));
+            match choose_frontier(&valued, last, &mut state.guard, agent, nearest) {
                 Some((w, v)) => {
-                    vlfm.last = Some((w, v));
+                    state.last = Some((w, v));
                     goal.set(vec![w], false);
                 }
-                None => {
-                    // Nothing to explore in reach: turn and wait for the map to grow.
-                    next.0 = Some(Action::TurnLeft);
-                }
+                // Nothing to explore in reach: turn and wait for the map to grow.
+                None => next.0 = Some(Action::TurnLeft),
             }
         },
     );

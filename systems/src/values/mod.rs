@@ -5,6 +5,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::{AgentPose, Odometry, Stepping};
 use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::maps::{
@@ -12,16 +13,16 @@ use ferret_components::maps::{
 };
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::{CameraRig, DepthFrame, RgbFrame, SemanticFrame};
-use ferret_components::vlm::{VlmAnswer, VlmQuery, VlmReply, VlmRequest};
+use ferret_components::vlm::{VlmQuery, VlmRequest};
 use glam::Vec2;
 
 use crate::mapping::view_cone_cells;
 use crate::planning::signed_angle;
-use crate::schedule::{Step, StepSet};
+use crate::kit::requests::{Asking, ViewScore};
+use crate::schedule::{ReasonSet, Step};
 use crate::vlm::views::view_from_frames;
-use crate::vlm::{collect_vlm_replies, dispatch_vlm_requests};
 
-/// Adds `ask_view_scores` (before dispatch) and `fuse_view_scores` (after collection).
+/// Adds `ask_view_scores` (Reason/Ask) and `fuse_view_scores` (Reason/Read).
 pub struct ValueMapPlugin;
 
 impl Plugin for ValueMapPlugin {
@@ -29,12 +30,24 @@ impl Plugin for ValueMapPlugin {
         app.add_systems(
             Step,
             (
-                ask_view_scores.before(dispatch_vlm_requests),
-                fuse_view_scores.after(collect_vlm_replies),
-            )
-                .in_set(StepSet::Reason),
+                ask_view_scores.in_set(ReasonSet::Ask),
+                fuse_view_scores.in_set(ReasonSet::Read),
+            ),
         );
     }
+}
+
+/// What an agent whose value map is fed by view scores carries.
+pub fn view_scoring_components(confidence: ConeConfidence, fusion: ValueFusion) -> impl Bundle {
+    (
+        ViewScoring {
+            confidence,
+            fusion,
+            asked_from: None,
+        },
+        Asking::<ViewScore>::default(),
+        ValueLayers::default(),
+    )
 }
 
 /// A new reading below this confidence never lowers a better-seen cell (VLFM value_map.py).
@@ -81,93 +94,111 @@ pub fn fuse(old: (f32, f32), new: (f32, f32), rule: ValueFusion) -> (f32, f32) {
     }
 }
 
+/// The frames an agent's view score is asked about.
+#[derive(QueryData)]
+pub struct ScoredView {
+    /// The camera.
+    pub rig: &'static CameraRig,
+    /// Where the agent stands.
+    pub pose: &'static AgentPose,
+    /// This step's depth.
+    pub depth: &'static DepthFrame,
+    /// This step's instance ids.
+    pub ids: &'static SemanticFrame,
+    /// This step's RGB.
+    pub rgb: &'static RgbFrame,
+}
+
 /// Asks the view score of this step's RGB frame.
-#[allow(clippy::type_complexity)]
 pub fn ask_view_scores(
-    mut commands: Commands,
     library: Res<SceneLibrary>,
     mut agents: Query<
         (
             Entity,
             &mut ViewScoring,
+            &mut Asking<ViewScore>,
             &Episode,
-            &CameraRig,
-            &AgentPose,
             &Odometry,
-            (&DepthFrame, &SemanticFrame, &RgbFrame),
+            ScoredView,
         ),
         Stepping,
     >,
 ) {
-    for (entity, mut scoring, episode, rig, pose, odometry, (depth, ids, rgb)) in &mut agents {
-        let n = rig.pixels();
-        if scoring.asking.is_some() || depth.0.len() != n || rgb.0.len() != 3 * n {
+    for (entity, mut scoring, mut slot, episode, odometry, view) in &mut agents {
+        let n = view.rig.pixels();
+        if slot.is_waiting() || view.depth.0.len() != n || view.rgb.0.len() != 3 * n {
             continue;
         }
         let scene = library.get(episode.spec.scene);
-        let view = view_from_frames(scene, rig, pose.yaw, &depth.0, &ids.0, &rgb.0);
-        let request = commands
-            .spawn(VlmRequest::new(
-                entity,
-                episode,
-                odometry.steps,
-                VlmQuery::ViewScore {
-                    target: episode.spec.category,
-                    view,
-                },
-            ))
-            .id();
-        scoring.asking = Some((request, *pose));
+        let picture = view_from_frames(
+            scene,
+            view.rig,
+            view.pose.yaw,
+            &view.depth.0,
+            &view.ids.0,
+            &view.rgb.0,
+        );
+        let query = VlmQuery::ViewScore {
+            target: episode.spec.category,
+            view: picture,
+        };
+        slot.ask(VlmRequest::new(entity, episode, odometry.steps, query));
+        scoring.asked_from = Some(*view.pose);
     }
+}
+
+/// What the fusion of a view score reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct ValueFusionInputs {
+    /// The rules and the pose asked from.
+    pub scoring: &'static mut ViewScoring,
+    /// The view-score slot.
+    pub slot: &'static mut Asking<ViewScore>,
+    /// The camera.
+    pub rig: &'static CameraRig,
+    /// The depth frame the cone is cut by.
+    pub depth: &'static DepthFrame,
+    /// Mapping settings.
+    pub mapping: &'static MappingConfig,
+    /// The map frame.
+    pub frame: &'static MapFrame,
+    /// Obstacles that stop the cone.
+    pub obstacle: &'static ObstacleMap,
+    /// The value and confidence layers.
+    pub layers: &'static mut ValueLayers,
 }
 
 /// Spreads a returned view score over the cone seen from the pose it was asked at (cut at
 /// each depth column's farthest reading) and fuses it into the value layers; a failed call
 /// leaves the layers as they were (the value is unknown, not zero).
-#[allow(clippy::type_complexity)]
-pub fn fuse_view_scores(
-    mut commands: Commands,
-    replies: Query<&VlmReply>,
-    mut agents: Query<
-        (
-            &mut ViewScoring,
-            &CameraRig,
-            &DepthFrame,
-            &MappingConfig,
-            &MapFrame,
-            &ObstacleMap,
-            &mut ValueLayers,
-        ),
-        Without<EpisodeEnded>,
-    >,
-) {
-    for (mut scoring, rig, depth, mapping, frame, obstacle, mut layers) in &mut agents {
-        let Some((request, pose)) = scoring.asking else {
+pub fn fuse_view_scores(mut agents: Query<ValueFusionInputs, Without<EpisodeEnded>>) {
+    for mut a in &mut agents {
+        let Some(answered) = a.slot.take() else {
             continue;
         };
-        let Ok(reply) = replies.get(request) else {
+        let Some(pose) = a.scoring.asked_from.take() else {
             continue;
         };
-        scoring.asking = None;
-        commands.entity(request).despawn();
-        let Some(VlmAnswer::ViewScore(v)) = reply.answer else {
+        let Some(v) = answered.answer else {
             continue;
         };
-        let cells = view_cone_cells(rig, &depth.0, &pose, mapping, &frame.0, &obstacle.0);
+        let cells = view_cone_cells(a.rig, &a.depth.0, &pose, a.mapping, &a.frame.0, &a.obstacle.0);
         let at = Vec2::new(pose.position.x, pose.position.z);
-        let hfov = rig.hfov_deg.to_radians();
+        let hfov = a.rig.hfov_deg.to_radians();
+        let (confidence, fusion) = (a.scoring.confidence, a.scoring.fusion);
         for cell in cells {
-            let d = frame.0.centre_xz(cell) - at;
+            let d = a.frame.0.centre_xz(cell) - at;
             let theta = if d.length_squared() > 1e-9 {
                 signed_angle(pose.yaw, d)
             } else {
                 0.0
             };
-            let c = view_confidence(theta, hfov, scoring.confidence);
-            let old = (layers.value.get(cell), layers.confidence.get(cell));
-            let (nv, nc) = fuse(old, (v, c), scoring.fusion);
-            layers.value.set(cell, nv);
-            layers.confidence.set(cell, nc);
+            let c = view_confidence(theta, hfov, confidence);
+            let old = (a.layers.value.get(cell), a.layers.confidence.get(cell));
+            let (nv, nc) = fuse(old, (v, c), fusion);
+            a.layers.value.set(cell, nv);
+            a.layers.confidence.set(cell, nc);
         }
     }
 }

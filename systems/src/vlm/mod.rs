@@ -34,7 +34,7 @@ use ferret_components::agent::AwaitingVlm;
 use ferret_components::episode::{EpisodeEnded, Measures};
 use ferret_components::vlm::{VlmProfile, VlmReply, VlmRequest};
 
-use crate::schedule::{Step, StepSet};
+use crate::schedule::{ReasonSet, Step};
 
 use cache::VlmCache;
 use prompts::{Prompt, Prompts};
@@ -54,7 +54,7 @@ impl Plugin for VlmPlugin {
             Step,
             (dispatch_vlm_requests, collect_vlm_replies)
                 .chain()
-                .in_set(StepSet::Reason),
+                .in_set(ReasonSet::Dispatch),
         );
     }
 }

@@ -1,0 +1,194 @@
+//! Typed request slots: a strategy asks through an [`Asking<Q>`] component, one per query
+//! type, and reads the typed answer (or the failure) back from it; the request entities, their
+//! replies and their despawning are the slot systems' business (ARCHITECTURE "VLM requests").
+//!
+//! A question put in a slot in Decide of step t is spawned as a [`VlmRequest`] in
+//! [`ReasonSet::Send`](crate::ReasonSet::Send) of step t + 1, answered in `Dispatch` and moved
+//! into the slot in `Receive`, before the strategy's `Read` systems of that step.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::marker::PhantomData;
+
+use bevy_ecs::prelude::*;
+use ferret_components::agent::Action;
+use ferret_components::vlm::{VlmAnswer, VlmReply, VlmRequest};
+use ferret_scenes::Category;
+
+/// A query type: its kind and how its typed answer is read from a reply.
+pub trait VlmAsk: Send + Sync + 'static {
+    /// The typed answer.
+    type Answer: Clone + Send + Sync + 'static;
+    /// The query's kind (`VlmQuery::kind`).
+    const KIND: &'static str;
+    /// The typed answer inside a reply's answer; `None` for an answer of another kind.
+    fn answer(answer: VlmAnswer) -> Option<Self::Answer>;
+}
+
+/// Declares a query type whose answer is one `VlmAnswer` variant.
+macro_rules! query_type {
+    ($(#[$doc:meta])* $name:ident, $kind:literal, $answer:ty, $variant:pat => $value:expr) => {
+        $(#[$doc])*
+        pub struct $name;
+
+        impl VlmAsk for $name {
+            type Answer = $answer;
+            const KIND: &'static str = $kind;
+            fn answer(answer: VlmAnswer) -> Option<$answer> {
+                match answer {
+                    $variant => Some($value),
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
+query_type!(
+    /// Relevance of categories to the target (answer: category → [−1, 1]).
+    ObjectRelevance, "object_relevance", BTreeMap<Category, f32>,
+    VlmAnswer::Relevance(r) => r
+);
+query_type!(
+    /// Which view of a circular scan shows the target (answer: per view, Σ = 1).
+    DirectionScores, "direction_scores", Vec<f32>,
+    VlmAnswer::Directions(p) => p
+);
+query_type!(
+    /// "Is there a <target> in this image?" (answer: yes or no).
+    VerifyTarget, "verify_target", bool,
+    VlmAnswer::Verify { yes, .. } => yes
+);
+query_type!(
+    /// Actions to get unstuck (answer: up to 10 actions).
+    EscapePlan, "escape_plan", Vec<Action>,
+    VlmAnswer::Escape(a) => a
+);
+query_type!(
+    /// The zoom ratio of a top-view map (answer: the ratio).
+    TopViewZoom, "top_view_zoom", f32,
+    VlmAnswer::Zoom(r) => r
+);
+query_type!(
+    /// Target location and marker scores on a top-view map.
+    TopViewLayout, "top_view_layout", Layout,
+    VlmAnswer::Layout { target_xy, layout_scores, .. } => Layout { target_xy, layout_scores }
+);
+query_type!(
+    /// "Is the target likely ahead?" (answer: [0, 1]).
+    ViewScore, "view_score", f32,
+    VlmAnswer::ViewScore(v) => v
+);
+
+/// The answer of a [`TopViewLayout`] question.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layout {
+    /// Target location in picture pixels `(x, y)`.
+    pub target_xy: [f32; 2],
+    /// Per marker id, a score in [0, 1].
+    pub layout_scores: BTreeMap<u32, f32>,
+}
+
+/// One landed answer: the target the question was about and the typed answer, `None` when the
+/// call failed or the answer was of another kind.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Answered<A> {
+    /// The query's target category.
+    pub target: Category,
+    /// The typed answer, or `None` for a failure.
+    pub answer: Option<A>,
+}
+
+/// Where a question of a slot is.
+enum Pending {
+    /// Decided, not sent yet.
+    Wanted(Box<VlmRequest>),
+    /// Sent as this request entity.
+    Sent(Entity, Category),
+}
+
+/// An agent's questions of one type: waiting to be sent, in flight, and answered but not yet
+/// taken (in asking order).
+#[derive(Component)]
+pub struct Asking<Q: VlmAsk> {
+    pending: Vec<Pending>,
+    answered: VecDeque<Answered<Q::Answer>>,
+    query: PhantomData<Q>,
+}
+
+impl<Q: VlmAsk> Default for Asking<Q> {
+    fn default() -> Self {
+        Asking {
+            pending: Vec::new(),
+            answered: VecDeque::new(),
+            query: PhantomData,
+        }
+    }
+}
+
+impl<Q: VlmAsk> Asking<Q> {
+    /// Puts a question in the slot; it is sent at the next `Send`.
+    pub fn ask(&mut self, request: VlmRequest) {
+        debug_assert_eq!(request.query.kind(), Q::KIND, "a question in the wrong slot");
+        self.pending.push(Pending::Wanted(Box::new(request)));
+    }
+
+    /// Whether a question of this slot is waiting, in flight or answered but not taken.
+    pub fn is_waiting(&self) -> bool {
+        !self.pending.is_empty() || !self.answered.is_empty()
+    }
+
+    /// The oldest answer that landed, removed from the slot.
+    pub fn take(&mut self) -> Option<Answered<Q::Answer>> {
+        self.answered.pop_front()
+    }
+}
+
+/// Spawns the questions waiting in slots of type `Q` as request entities (Reason, Send).
+pub fn send_requests<Q: VlmAsk>(mut commands: Commands, mut slots: Query<&mut Asking<Q>>) {
+    for mut slot in &mut slots {
+        if !slot.pending.iter().any(|p| matches!(p, Pending::Wanted(_))) {
+            continue;
+        }
+        let pending = std::mem::take(&mut slot.pending);
+        slot.pending = pending
+            .into_iter()
+            .map(|p| match p {
+                Pending::Wanted(request) => {
+                    let target = request.query.target();
+                    Pending::Sent(commands.spawn(*request).id(), target)
+                }
+                sent => sent,
+            })
+            .collect();
+    }
+}
+
+/// Moves the replies of slots of type `Q` into their slots, typed, and despawns the request
+/// entities (Reason, Receive).
+pub fn receive_replies<Q: VlmAsk>(
+    mut commands: Commands,
+    replies: Query<&VlmReply>,
+    mut slots: Query<&mut Asking<Q>>,
+) {
+    for mut slot in &mut slots {
+        let landed = |p: &Pending| matches!(p, Pending::Sent(e, _) if replies.contains(*e));
+        if !slot.pending.iter().any(landed) {
+            continue;
+        }
+        let slot = &mut *slot;
+        slot.pending.retain(|p| match p {
+            Pending::Sent(request, target) => match replies.get(*request) {
+                Ok(reply) => {
+                    commands.entity(*request).despawn();
+                    slot.answered.push_back(Answered {
+                        target: *target,
+                        answer: reply.answer.clone().and_then(Q::answer),
+                    });
+                    false
+                }
+                Err(_) => true,
+            },
+            Pending::Wanted(_) => true,
+        });
+    }
+}
