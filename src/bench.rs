@@ -299,10 +299,10 @@ fn record_map_memory(
         s.repairs += planner.map_or(0, |p| p.repairs as u64);
         bytes += evidence.map_or(0, |e| e.goal.memory_bytes() + e.conflict.memory_bytes());
         let mut cells = 0usize;
-        if let Some((r0, r1, c0, c1)) = explored.bounds() {
+        if let Some(b) = explored.bounds() {
             explored
                 .0
-                .for_each_in(r0, r1 + 1, c0, c1 + 1, |_, v| cells += v as usize);
+                .for_each_in(b.r0, b.r1 + 1, b.c0, b.c1 + 1, |_, v| cells += v as usize);
         }
         let m2 = cells as f64 * 0.05 * 0.05;
         if bytes > s.peak_bytes {

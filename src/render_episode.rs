@@ -27,7 +27,7 @@ struct Snapshot {
     frame: Option<GridFrame>,
     category: Option<ferret_scenes::Category>,
     explored: TiledGrid<bool>,
-    explored_bounds: Option<(i32, i32, i32, i32)>,
+    explored_bounds: Option<ferret_components::grid::CellBounds>,
     obstacle: TiledGrid<bool>,
     frontiers: Vec<Vec<Cell>>,
     value: Option<TiledGrid<f32>>,
@@ -153,8 +153,8 @@ pub fn render_episode(suite: &Suite, episode_id: &str, strategy: &str, out: &Pat
         .map(|p| frame.cell_of(*p))
         .chain(snap.target.iter().flatten().copied())
         .collect();
-    if let Some((r0, r1, c0, c1)) = snap.explored_bounds {
-        cells.extend([Cell::new(r0, c0), Cell::new(r1, c1)]);
+    if let Some(b) = snap.explored_bounds {
+        cells.extend([Cell::new(b.r0, b.c0), Cell::new(b.r1, b.c1)]);
     }
     let (r0, r1) = (
         cells.iter().map(|c| c.r).min().unwrap_or(0),

@@ -58,10 +58,17 @@ pub fn build_app(
     library: SceneLibrary,
     extra: impl FnOnce(&mut App),
 ) -> Result<App> {
+    let mut app = strategy_app(suite, extra)?;
+    app.insert_resource(library);
+    Ok(app)
+}
+
+/// [`build_app`] without the scenes: enough to check the suite's strategies before its
+/// episodes are prepared.
+fn strategy_app(suite: &Suite, extra: impl FnOnce(&mut App)) -> Result<App> {
     let mut app = App::empty();
     app.add_plugins((SimPlugins, BuiltinStrategies));
     extra(&mut app);
-    app.insert_resource(library);
     app.insert_resource(suite.task.clone());
     app.insert_resource(SuiteCamera(suite.camera()?));
     Ok(app)
@@ -193,8 +200,12 @@ pub fn run_suite(
     options: &RunOptions,
     extra: impl FnOnce(&mut App),
 ) -> Result<RunReport> {
+    // Unknown strategies and bad parameters are an error before any scene is prepared.
+    let mut app = strategy_app(suite, extra)?;
+    suite.check_strategies(app.world().resource::<StrategyRegistry>())?;
     let prepared = prepare(suite);
-    run_prepared(suite, prepared, out, options, extra)
+    app.insert_resource(prepared.library.clone());
+    run_in(app, suite, prepared, out, options)
 }
 
 /// Runs already-prepared episodes of a suite.
@@ -205,15 +216,26 @@ pub fn run_prepared(
     options: &RunOptions,
     extra: impl FnOnce(&mut App),
 ) -> Result<RunReport> {
+    let app = build_app(suite, prepared.library.clone(), extra)?;
+    run_in(app, suite, prepared, out, options)
+}
+
+/// Runs prepared episodes in an app that holds their scenes.
+fn run_in(
+    mut app: App,
+    suite: &Suite,
+    prepared: PreparedSuite,
+    out: &Path,
+    options: &RunOptions,
+) -> Result<RunReport> {
     let PreparedSuite {
-        library,
         episodes,
         mut problems,
+        ..
     } = prepared;
     for p in &problems {
         eprintln!("warning: {p}");
     }
-    let mut app = build_app(suite, library, extra)?;
     let service = ferret_systems::vlm::VlmService::new(
         &options.vlm.profile,
         options.vlm.cache.clone(),

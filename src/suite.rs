@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow};
 use ferret_components::episode::TaskConfig;
-use ferret_components::strategy::StrategyRegistry;
 use ferret_components::sensors::CameraRig;
+use ferret_components::strategy::StrategyRegistry;
 use ferret_scenes::Category;
 use ferret_scenes::generate::HouseConfig;
 use serde::Deserialize;
@@ -181,11 +181,14 @@ impl Suite {
                 let mut track = serde_path_to_error::Track::new();
                 let value = serde_path_to_error::Deserializer::new(s.params.clone(), &mut track);
                 check(&mut <dyn erased_serde::Deserializer>::erase(value)).map_err(|e| {
+                    let field = match track.path().to_string().as_str() {
+                        "." => "params".to_string(),
+                        path => format!("params.{path}"),
+                    };
                     anyhow!(
-                        "suite {}: strategies[{i}] ({}): params.{}: {e}",
+                        "suite {}: strategies[{i}] ({}): {field}: {e}",
                         self.name,
-                        s.label(),
-                        track.path()
+                        s.label()
                     )
                 })?;
             }

@@ -131,6 +131,73 @@ fn unknown_strategies_and_broken_suites_are_one_line_errors_with_exit_code_2() {
 }
 
 #[test]
+fn a_typo_in_a_strategy_parameter_is_rejected_at_load_with_file_line_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let suite = dir.path().join("typo.ron");
+    let text = r#"(
+  name: "typo",
+  seed: 7,
+  scenes: Generated(count: 2, seed: 7),
+  episodes_per_scene: 2,
+  strategies: [
+    (name: "fbe", params: (detector: "ground_truth")),
+    (name: "chain_of_search", label: Some("cos/typo"),
+      params: (rdv: false, fusion: "sem_times_cots")),
+  ],
+  task: (step_limit: 20),
+  sensor: "fast",
+  max_live_episodes: 8,
+)"#;
+    std::fs::write(&suite, text).unwrap();
+    let out_dir = dir.path().join("out");
+    let out = ferret()
+        .args(["run"])
+        .arg(&suite)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("typo.ron:9:")
+            && err.contains("strategies[1].params.fusion")
+            && err.contains("unknown variant `sem_times_cots`")
+            && err.contains("sem_times_cost"),
+        "{err}"
+    );
+    // Rejected before anything ran.
+    assert!(!out_dir.join("episodes.jsonl").exists());
+
+    // A suite built in code (no file to point into) names the strategy and the field.
+    let registry = {
+        let mut app = bevy_app::App::empty();
+        app.add_plugins((
+            ferret::systems::SimPlugins,
+            ferret::systems::BuiltinStrategies,
+        ));
+        app.world()
+            .resource::<ferret::components::strategy::StrategyRegistry>()
+            .clone()
+    };
+    let mut loaded = Suite::load("smoke").unwrap();
+    loaded.check_strategies(&registry).unwrap();
+    loaded.strategies = vec![ferret::suite::StrategySpec {
+        name: "stubborn".into(),
+        label: None,
+        params: ron::from_str("(identification: \"max_confidense\")").unwrap(),
+    }];
+    let err = loaded.check_strategies(&registry).unwrap_err().to_string();
+    assert!(
+        err.contains(
+            "strategies[0] (stubborn): params.identification: unknown variant `max_confidense`"
+        ),
+        "{err}"
+    );
+}
+
+#[test]
 fn bad_vlm_profiles_and_backends_are_one_line_errors_naming_the_file_and_field() {
     let dir = tempfile::tempdir().unwrap();
     let profile = dir.path().join("vlm.ron");

@@ -269,9 +269,9 @@ fn a_mapping_agent_builds_its_maps_and_frontiers_in_the_schedule() {
     assert!((0..12).any(|dr| obstacle.get(Cell::new(chair.r + dr, chair.c))));
     assert!(!obstacle.get(frame.cell_of(Vec3::new(2.0, 0.0, 2.0))));
     let explored = world.get::<ExploredMap>(agent).unwrap();
-    let (r0, r1, c0, c1) = explored.bounds().unwrap();
+    let b = explored.bounds().unwrap();
     assert!(
-        r1 - r0 > 40 && c1 - c0 > 40,
+        b.r1 - b.r0 > 40 && b.c1 - b.c0 > 40,
         "a full turn explores most of the room"
     );
     assert!(world.get::<Frontiers>(agent).unwrap().recomputed > 0);

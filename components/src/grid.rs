@@ -135,10 +135,60 @@ impl GridWindow {
         )
     }
 
-    /// Whether the inclusive cell bounds (r0, r1, c0, c1) overlap the window.
-    pub fn overlaps(&self, bounds: (i32, i32, i32, i32)) -> bool {
-        let (r0, r1, c0, c1) = bounds;
-        r1 >= self.r0 && r0 < self.r0 + self.rows && c1 >= self.c0 && c0 < self.c0 + self.cols
+    /// Whether the inclusive cell bounds overlap the window.
+    pub fn overlaps(&self, b: CellBounds) -> bool {
+        b.r1 >= self.r0
+            && b.r0 < self.r0 + self.rows
+            && b.c1 >= self.c0
+            && b.c0 < self.c0 + self.cols
+    }
+}
+
+/// Inclusive cell bounds: rows `r0..=r1`, columns `c0..=c1`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CellBounds {
+    /// First row.
+    pub r0: i32,
+    /// Last row.
+    pub r1: i32,
+    /// First column.
+    pub c0: i32,
+    /// Last column.
+    pub c1: i32,
+}
+
+impl CellBounds {
+    /// The bounds of one cell.
+    pub fn of(cell: Cell) -> CellBounds {
+        CellBounds {
+            r0: cell.r,
+            r1: cell.r,
+            c0: cell.c,
+            c1: cell.c,
+        }
+    }
+
+    /// `bounds` (none yet: `None`) grown to contain `cell`.
+    pub fn grown(bounds: Option<CellBounds>, cell: Cell) -> CellBounds {
+        match bounds {
+            None => CellBounds::of(cell),
+            Some(b) => CellBounds {
+                r0: b.r0.min(cell.r),
+                r1: b.r1.max(cell.r),
+                c0: b.c0.min(cell.c),
+                c1: b.c1.max(cell.c),
+            },
+        }
+    }
+
+    /// The window these bounds cover.
+    pub fn window(&self) -> GridWindow {
+        GridWindow {
+            r0: self.r0,
+            c0: self.c0,
+            rows: self.r1 - self.r0 + 1,
+            cols: self.c1 - self.c0 + 1,
+        }
     }
 }
 

@@ -3,7 +3,7 @@
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::grid::{Cell, GridFrame, TILE, TiledGrid};
+use crate::grid::{Cell, CellBounds, GridFrame, TILE, TiledGrid};
 
 /// How the explored layer is grown (METHODS.md §1.3).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -72,19 +72,6 @@ pub struct MapFrame(pub GridFrame);
 #[derive(Component, Clone, Default)]
 pub struct ObstacleMap(pub TiledGrid<bool>);
 
-/// Inclusive cell bounds (r0, r1, c0, c1) grown to contain `cell`.
-pub fn grow_bounds(bounds: Option<(i32, i32, i32, i32)>, cell: Cell) -> (i32, i32, i32, i32) {
-    match bounds {
-        None => (cell.r, cell.r, cell.c, cell.c),
-        Some(b) => (
-            b.0.min(cell.r),
-            b.1.max(cell.r),
-            b.2.min(cell.c),
-            b.3.max(cell.c),
-        ),
-    }
-}
-
 /// One point's bands packed for summing per cell in one add: the obstacle band in the low 16
 /// bits, the explored band in the high 16 (a frame has fewer than 2¹⁶ points).
 pub fn band_points(obstacle: bool, explored: bool) -> u32 {
@@ -102,11 +89,8 @@ pub fn explored_points(packed: u32) -> u16 {
 }
 
 /// `bounds` grown to contain a span of cells (its first and last).
-fn grow_by_span(
-    bounds: Option<(i32, i32, i32, i32)>,
-    (lo, hi): (Cell, Cell),
-) -> (i32, i32, i32, i32) {
-    grow_bounds(Some(grow_bounds(bounds, lo)), hi)
+fn grow_by_span(bounds: Option<CellBounds>, (lo, hi): (Cell, Cell)) -> CellBounds {
+    CellBounds::grown(Some(CellBounds::grown(bounds, lo)), hi)
 }
 
 /// The first and last cell of a tile row's set bits (bit k: column 64·`tc` + k), if any.
@@ -122,7 +106,7 @@ pub fn tile_row_span(r: i32, tc: i32, bits: u64) -> Option<(Cell, Cell)> {
 
 /// Explored layer, with the bounds of what was ever marked.
 #[derive(Component, Clone, Default)]
-pub struct ExploredMap(pub TiledGrid<bool>, pub Option<(i32, i32, i32, i32)>);
+pub struct ExploredMap(pub TiledGrid<bool>, pub Option<CellBounds>);
 
 impl ExploredMap {
     /// Marks a cell explored; returns whether it was new.
@@ -131,7 +115,7 @@ impl ExploredMap {
             return false;
         }
         self.0.set(cell, true);
-        self.1 = Some(grow_bounds(self.1, cell));
+        self.1 = Some(CellBounds::grown(self.1, cell));
         true
     }
 
@@ -145,8 +129,8 @@ impl ExploredMap {
         new
     }
 
-    /// Bounds (r0, r1, c0, c1) inclusive of the explored cells, if any.
-    pub fn bounds(&self) -> Option<(i32, i32, i32, i32)> {
+    /// Bounds of the explored cells, if any.
+    pub fn bounds(&self) -> Option<CellBounds> {
         self.1
     }
 }
@@ -218,18 +202,18 @@ pub struct MapScratch {
 pub struct MapChanges {
     /// Cells newly set this step.
     pub cells: u32,
-    /// Bounding box of the change: (r0, r1, c0, c1) inclusive, when `cells > 0`.
-    pub bounds: (i32, i32, i32, i32),
+    /// Bounds of the change, when `cells > 0`.
+    pub bounds: CellBounds,
     /// Of those, obstacle cells (what changes traversability).
     pub obstacle_cells: u32,
     /// Bounding box of the obstacle changes, when `obstacle_cells > 0`.
-    pub obstacle_bounds: (i32, i32, i32, i32),
+    pub obstacle_bounds: CellBounds,
 }
 
 impl MapChanges {
     /// Records a new obstacle cell (also counted as a change).
     pub fn add_obstacle(&mut self, cell: Cell) {
-        self.obstacle_bounds = grow_bounds(
+        self.obstacle_bounds = CellBounds::grown(
             (self.obstacle_cells > 0).then_some(self.obstacle_bounds),
             cell,
         );
@@ -239,7 +223,7 @@ impl MapChanges {
 
     /// Records a changed cell.
     pub fn add(&mut self, cell: Cell) {
-        self.bounds = grow_bounds((self.cells > 0).then_some(self.bounds), cell);
+        self.bounds = CellBounds::grown((self.cells > 0).then_some(self.bounds), cell);
         self.cells += 1;
     }
 
@@ -406,7 +390,15 @@ mod tests {
         }
         assert_eq!(rows, cells);
         assert_eq!(by_row.bounds(), by_cell.bounds());
-        assert_eq!(rows.bounds, (7, 7, -61, -24));
+        assert_eq!(
+            rows.bounds,
+            CellBounds {
+                r0: 7,
+                r1: 7,
+                c0: -61,
+                c1: -24
+            }
+        );
         assert_eq!((rows.cells, rows.obstacle_cells), (2, 2));
         assert!(by_row.0.get(Cell::new(7, -24)) && !by_row.0.get(Cell::new(7, -25)));
         assert_eq!(tile_row_span(0, 0, 0), None);

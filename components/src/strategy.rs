@@ -51,11 +51,25 @@ pub struct StrategyRegistry {
     entries: BTreeMap<String, Entry>,
 }
 
-/// The check of parameter type `P`.
+/// The check of parameter type `P`: `()` stands for the defaults, anything else must read as
+/// a `P`.
 fn check_as<P: serde::de::DeserializeOwned>(
     de: &mut dyn erased_serde::Deserializer<'_>,
 ) -> Result<(), erased_serde::Error> {
-    erased_serde::deserialize::<P>(de).map(drop)
+    struct UnitOr<P>(std::marker::PhantomData<P>);
+    impl<'de, P: serde::de::DeserializeOwned> serde::de::Visitor<'de> for UnitOr<P> {
+        type Value = ();
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("the strategy's parameters, or () for its defaults")
+        }
+        fn visit_unit<E: serde::de::Error>(self) -> Result<(), E> {
+            Ok(())
+        }
+        fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<(), A::Error> {
+            P::deserialize(serde::de::value::MapAccessDeserializer::new(map)).map(drop)
+        }
+    }
+    serde::Deserializer::deserialize_any(de, UnitOr::<P>(std::marker::PhantomData))
 }
 
 impl StrategyRegistry {
@@ -141,6 +155,8 @@ where
     use serde::Deserialize;
     use serde::de::Error;
     let name = String::deserialize(deserializer)?;
-    T::deserialize(serde::de::value::StringDeserializer::<serde::de::value::Error>::new(name))
-        .map_err(D::Error::custom)
+    T::deserialize(serde::de::value::StringDeserializer::<
+        serde::de::value::Error,
+    >::new(name))
+    .map_err(D::Error::custom)
 }

@@ -202,5 +202,4 @@ mod tests {
         let w = block_window((-1, 1));
         assert!(w.index(Cell::new(-1, 24)).is_some() && w.index(Cell::new(0, 24)).is_none());
     }
-
 }

@@ -20,41 +20,27 @@ pub struct FrontierPlugin;
 
 impl Plugin for FrontierPlugin {
     fn build(&self, app: &mut App) {
-        app.add_systems(
-            Step,
-            extract_frontiers.in_set(MapSet::Derive),
-        );
+        app.add_systems(Step, extract_frontiers.in_set(MapSet::Derive));
     }
 }
 
 /// Updates an agent's frontiers around what its maps changed this step (Map set, after
 /// projection).
-#[allow(clippy::type_complexity)]
 pub fn extract_frontiers(
     mut agents: Query<
         (
-            &MapFrame,
-            &ExploredMap,
-            &ObstacleMap,
-            &MapChanges,
-            &FrontierConfig,
-            &mut Frontiers,
+            (&MapFrame, &ExploredMap, &ObstacleMap),
+            (&MapChanges, &FrontierConfig, &mut Frontiers),
         ),
         Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(
-        |(frame, explored, obstacle, changes, config, mut frontiers)| {
+        |((frame, explored, obstacle), (changes, config, mut frontiers))| {
             if changes.cells == 0 {
                 return;
             }
-            let (r0, r1, c0, c1) = changes.bounds;
-            let changed = GridWindow {
-                r0,
-                c0,
-                rows: r1 - r0 + 1,
-                cols: c1 - c0 + 1,
-            };
+            let changed = changes.bounds.window();
             update_frontiers(
                 &mut frontiers,
                 &explored.0,

@@ -125,7 +125,6 @@ pub fn dbscan(points: &[Cell], eps: f32, min_points: usize) -> Vec<Vec<Cell>> {
     clusters
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -161,7 +160,12 @@ mod tests {
     #[test]
     fn components_are_eight_connected_and_the_largest_is_the_first_of_equals() {
         // A diagonal pair touches; a cell two columns away does not.
-        let cells = vec![Cell::new(1, 1), Cell::new(0, 0), Cell::new(0, 3), Cell::new(5, 5)];
+        let cells = vec![
+            Cell::new(1, 1),
+            Cell::new(0, 0),
+            Cell::new(0, 3),
+            Cell::new(5, 5),
+        ];
         let comps = components_of(cells);
         assert_eq!(
             comps,

@@ -128,7 +128,11 @@ impl<Q: VlmAsk> Default for Asking<Q> {
 impl<Q: VlmAsk> Asking<Q> {
     /// Puts a question in the slot; it is sent at the next `Send`.
     pub fn ask(&mut self, request: VlmRequest) {
-        debug_assert_eq!(request.query.kind(), Q::KIND, "a question in the wrong slot");
+        debug_assert_eq!(
+            request.query.kind(),
+            Q::KIND,
+            "a question in the wrong slot"
+        );
         self.pending.push(Pending::Wanted(Box::new(request)));
     }
 

@@ -108,7 +108,11 @@ pub fn verify_request(
 
 /// The box of the largest detection of `target` with at least `min_confidence` (the last of
 /// equals).
-pub fn target_box(detections: &Detections, target: Category, min_confidence: f32) -> Option<PixelBox> {
+pub fn target_box(
+    detections: &Detections,
+    target: Category,
+    min_confidence: f32,
+) -> Option<PixelBox> {
     detections
         .list
         .iter()

@@ -4,6 +4,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::Stepping;
 use ferret_components::agent::{AgentPose, CameraPitch};
 use ferret_components::grid::{Cell, GridFrame, TILE, TiledGrid, bit_run};
@@ -399,42 +400,41 @@ pub fn visible_cells(
     }
 }
 
+/// What the depth projection reads and writes on a mapping agent.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct Projection {
+    rig: &'static CameraRig,
+    depth: &'static DepthFrame,
+    pose: &'static AgentPose,
+    pitch: &'static CameraPitch,
+    config: &'static MappingConfig,
+    frame: &'static MapFrame,
+    obstacle: &'static mut ObstacleMap,
+    explored: &'static mut ExploredMap,
+    scratch: &'static mut MapScratch,
+    changes: &'static mut MapChanges,
+    detections: Option<&'static Detections>,
+    maps: Option<&'static mut SemanticMaps>,
+}
+
 /// Projects every mapping agent's depth frame (Map set).
-#[allow(clippy::type_complexity)]
-pub fn project_depth(
-    mut agents: Query<
-        (
-            &CameraRig,
-            &DepthFrame,
-            &AgentPose,
-            &CameraPitch,
-            &MappingConfig,
-            &MapFrame,
-            &mut ObstacleMap,
-            &mut ExploredMap,
-            &mut MapScratch,
-            &mut MapChanges,
-            Option<&Detections>,
-            Option<&mut SemanticMaps>,
-        ),
-        Stepping,
-    >,
-) {
+pub fn project_depth(mut agents: Query<Projection, Stepping>) {
     agents.par_iter_mut().for_each(
-        |(
-            rig,
-            depth,
-            pose,
-            pitch,
-            config,
-            frame,
-            mut obstacle,
-            mut explored,
-            mut scratch,
-            mut changes,
-            detections,
-            maps,
-        )| {
+        |ProjectionItem {
+             rig,
+             depth,
+             pose,
+             pitch,
+             config,
+             frame,
+             mut obstacle,
+             mut explored,
+             mut scratch,
+             mut changes,
+             detections,
+             maps,
+         }| {
             *changes = MapChanges::default();
             if depth.0.len() != rig.pixels() {
                 return;

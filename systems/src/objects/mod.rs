@@ -17,10 +17,7 @@ pub struct ObjectTrackingPlugin;
 
 impl Plugin for ObjectTrackingPlugin {
     fn build(&self, app: &mut App) {
-        app.add_systems(
-            Step,
-            track_object_instances.in_set(MapSet::Derive),
-        );
+        app.add_systems(Step, track_object_instances.in_set(MapSet::Derive));
     }
 }
 

@@ -6,7 +6,9 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use ferret_components::agent::Stepping;
 use ferret_components::episode::{Episode, EpisodeRng};
-use ferret_components::perception::{BetaParams, Detection, Detections, DetectorModel, DetectorProfile};
+use ferret_components::perception::{
+    BetaParams, Detection, Detections, DetectorModel, DetectorProfile,
+};
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::{CameraRig, DepthFrame, SemanticFrame};
 use ferret_scenes::{Category, InstanceId};
@@ -176,24 +178,19 @@ pub fn detect_frame(
 }
 
 /// Runs each agent's detector on its semantic (and depth) frame.
-#[allow(clippy::type_complexity)]
 pub fn detect_objects(
     library: Res<SceneLibrary>,
     mut agents: Query<
         (
-            &Episode,
-            &DetectorModel,
-            &CameraRig,
-            &SemanticFrame,
-            Option<&DepthFrame>,
-            &mut EpisodeRng,
-            &mut Detections,
+            (&Episode, &DetectorModel, &CameraRig),
+            (&SemanticFrame, Option<&DepthFrame>),
+            (&mut EpisodeRng, &mut Detections),
         ),
         Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(
-        |(episode, detector, rig, semantic, depth, mut rng, mut detections)| {
+        |((episode, detector, rig), (semantic, depth), (mut rng, mut detections))| {
             if semantic.0.len() != rig.pixels() {
                 return;
             }

@@ -5,6 +5,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::Stepping;
 use ferret_components::agent::{Action, AgentPose, NextAction, Odometry};
 use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
@@ -23,10 +24,7 @@ pub struct PlannerPlugin;
 
 impl Plugin for PlannerPlugin {
     fn build(&self, app: &mut App) {
-        app.add_systems(
-            Step,
-            mark_visited_and_collisions.in_set(MapSet::Derive),
-        );
+        app.add_systems(Step, mark_visited_and_collisions.in_set(MapSet::Derive));
         app.add_systems(Step, plan_local_path.in_set(StepSet::Plan));
     }
 }
@@ -383,24 +381,26 @@ pub fn signed_angle(yaw: f32, d: Vec2) -> f32 {
 
 /// Marks the visited 5 × 5 and, after a forward that moved less than the threshold, the
 /// collision cells ahead of the agent by the config's rule (METHODS.md §1.6).
-#[allow(clippy::type_complexity)]
 pub fn mark_visited_and_collisions(
     mut agents: Query<
         (
-            &MapFrame,
-            &AgentPose,
-            &Odometry,
-            &PlannerConfig,
-            &mut VisitedMap,
-            &mut CollisionMap,
-            Option<&mut PessimisticCollisionMap>,
+            (&MapFrame, &AgentPose, &Odometry, &PlannerConfig),
+            (
+                &mut VisitedMap,
+                &mut CollisionMap,
+                Option<&mut PessimisticCollisionMap>,
+            ),
             &mut PlannerState,
         ),
         Stepping,
     >,
 ) {
     agents.par_iter_mut().for_each(
-        |(frame, pose, odometry, config, mut visited, mut collision, pessimistic, mut state)| {
+        |(
+            (frame, pose, odometry, config),
+            (mut visited, mut collision, pessimistic),
+            mut state,
+        )| {
             let at = frame.0.cell_of(pose.position);
             for dr in -2..=2 {
                 for dc in -2..=2 {
@@ -479,18 +479,10 @@ pub fn line_cells(a: Cell, b: Cell) -> impl Iterator<Item = Cell> {
 const RECENTRE_MARGIN: i32 = 40;
 
 /// Turns the strategy's goal into the next action, for agents whose strategy left it open.
-#[allow(clippy::type_complexity)]
 pub fn plan_local_path(
     mut agents: Query<
         (
-            &MapFrame,
-            &AgentPose,
-            &ObstacleMap,
-            &CollisionMap,
-            Option<&PessimisticCollisionMap>,
-            &VisitedMap,
-            &MapChanges,
-            &PlannerConfig,
+            PlannerInputs,
             &NavGoal,
             &Odometry,
             &mut PlannerState,
@@ -499,30 +491,14 @@ pub fn plan_local_path(
         Stepping,
     >,
 ) {
-    agents.par_iter_mut().for_each(
-        |(
-            frame,
-            pose,
-            obstacle,
-            collision,
-            pessimistic,
-            visited,
-            changes,
-            config,
-            goal,
-            odometry,
-            mut state,
-            mut next,
-        )| {
+    agents
+        .par_iter_mut()
+        .for_each(|(inputs, goal, odometry, mut state, mut next)| {
             if next.0.is_some() || goal.cells.is_empty() {
                 return;
             }
-            let maps = PlanMaps::of(obstacle, collision, pessimistic, visited);
-            next.0 = Some(plan_step(
-                &frame.0, pose, &maps, changes, config, goal, odometry, &mut state,
-            ));
-        },
-    );
+            next.0 = Some(plan_step(&inputs.context(), goal, odometry, &mut state));
+        });
 }
 
 /// SemExp's ring look-ahead: the ring cell at radius s around the agent's sub-cell position
@@ -563,18 +539,76 @@ fn look_ahead(
     best
 }
 
+/// What one planner decision reads: where the agent is on which map, the layers it plans on,
+/// what changed this step, and the settings.
+#[derive(Clone, Copy)]
+pub struct PlanContext<'a> {
+    /// The agent's map frame.
+    pub frame: &'a GridFrame,
+    /// The agent's pose.
+    pub pose: &'a AgentPose,
+    /// The layers planned on.
+    pub maps: PlanMaps<'a>,
+    /// What the map changed this step.
+    pub changes: &'a MapChanges,
+    /// Planner settings.
+    pub config: &'a PlannerConfig,
+}
+
+/// The planner's inputs on an agent.
+#[derive(QueryData)]
+pub struct PlannerInputs {
+    /// The agent's map frame.
+    pub frame: &'static MapFrame,
+    /// The agent's pose.
+    pub pose: &'static AgentPose,
+    /// Depth obstacles.
+    pub obstacle: &'static ObstacleMap,
+    /// The (optimistic) collision layer.
+    pub collision: &'static CollisionMap,
+    /// Stubborn's pessimistic collision layer, when the agent keeps one.
+    pub pessimistic: Option<&'static PessimisticCollisionMap>,
+    /// Visited area and trajectory line.
+    pub visited: &'static VisitedMap,
+    /// What the map changed this step.
+    pub changes: &'static MapChanges,
+    /// Planner settings.
+    pub config: &'static PlannerConfig,
+}
+
+impl PlannerInputsItem<'_, '_> {
+    /// The context of one planner decision.
+    pub fn context(&self) -> PlanContext<'_> {
+        PlanContext {
+            frame: &self.frame.0,
+            pose: self.pose,
+            maps: PlanMaps::of(
+                self.obstacle,
+                self.collision,
+                self.pessimistic,
+                self.visited,
+            ),
+            changes: self.changes,
+            config: self.config,
+        }
+    }
+}
+
 /// One planner decision (also used directly by strategies that plan to several goals).
-#[allow(clippy::too_many_arguments)]
 pub fn plan_step(
-    frame: &GridFrame,
-    pose: &AgentPose,
-    maps: &PlanMaps,
-    changes: &MapChanges,
-    config: &PlannerConfig,
+    ctx: &PlanContext,
     goal: &NavGoal,
     odometry: &Odometry,
     state: &mut PlannerState,
 ) -> Action {
+    let PlanContext {
+        frame,
+        pose,
+        changes,
+        config,
+        ..
+    } = *ctx;
+    let maps = &ctx.maps;
     // Brute-force untrap (§1.7): alternate forward and turns while stuck.
     if state.stuck_forwards >= config.untrap_after {
         return untrap_action(config, odometry, state);
@@ -872,16 +906,14 @@ mod tests {
         let mut config_w = config;
         config_w.window_cells = 60;
         state.window_origin = (window.r0, window.c0);
-        let action = plan_step(
-            &frame,
-            &pose,
-            &maps,
-            &MapChanges::default(),
-            &config_w,
-            &goal,
-            &odometry,
-            &mut state,
-        );
+        let ctx = PlanContext {
+            frame: &frame,
+            pose: &pose,
+            maps,
+            changes: &MapChanges::default(),
+            config: &config_w,
+        };
+        let action = plan_step(&ctx, &goal, &odometry, &mut state);
         assert!(
             state.pessimistic_failed,
             "the pessimistic layer closes the corridor"
@@ -937,16 +969,14 @@ mod tests {
                 visited: &visited,
                 trajectory: &visited,
             };
-            plan_step(
-                &frame,
-                &pose,
-                &maps,
-                &changes,
-                &config,
-                goal,
-                &Odometry::default(),
-                state,
-            )
+            let ctx = PlanContext {
+                frame: &frame,
+                pose: &pose,
+                maps,
+                changes: &changes,
+                config: &config,
+            };
+            plan_step(&ctx, goal, &Odometry::default(), state)
         };
         assert_eq!(
             step(&obstacle, None, &goal, &mut state),

@@ -251,7 +251,10 @@ impl DetectedViewItem<'_, '_> {
     fn target_points(&self, episode: &Episode, rejected: &[Vec2]) -> (Vec<Vec2>, Option<PixelBox>) {
         let (detections, scratch) = (self.detections, self.scratch);
         let points = detected_target_points(episode, detections, scratch, &self.frame.0, rejected);
-        (points, target_box(detections, episode.spec.category, COCO_CONFIDENCE))
+        (
+            points,
+            target_box(detections, episode.spec.category, COCO_CONFIDENCE),
+        )
     }
 }
 
@@ -260,15 +263,19 @@ impl DetectedViewItem<'_, '_> {
 pub fn read_cos_verdict(
     mut agents: Query<
         (
-            (&mut CosState, &mut TargetCheck, &mut Asking<VerifyTarget>, &mut RejectedTargets),
+            (
+                &mut CosState,
+                &mut TargetCheck,
+                &mut Asking<VerifyTarget>,
+                &mut RejectedTargets,
+            ),
             (&Episode, &Odometry),
             DetectedView,
         ),
         Stepping,
     >,
 ) {
-    for ((mut state, mut check, mut slot, mut rejected), (episode, odometry), view) in &mut agents
-    {
+    for ((mut state, mut check, mut slot, mut rejected), (episode, odometry), view) in &mut agents {
         let (points, _) = view.target_points(episode, &rejected.0);
         let centre = nearest_quarter_centroid(&points, view.at());
         match check.read(&mut slot, &mut rejected, odometry.steps, || centre) {
@@ -286,7 +293,12 @@ pub fn verify_cos_candidate(
     mut agents: Query<
         (
             Entity,
-            (&ChainOfSearch, &mut CosState, &mut TargetCheck, &mut Asking<VerifyTarget>),
+            (
+                &ChainOfSearch,
+                &mut CosState,
+                &mut TargetCheck,
+                &mut Asking<VerifyTarget>,
+            ),
             (&Episode, &Odometry, &RejectedTargets),
             (&CameraRig, &CameraPitch),
             DetectedView,
@@ -294,15 +306,22 @@ pub fn verify_cos_candidate(
         Stepping,
     >,
 ) {
-    for (entity, (cos, mut state, mut check, mut slot), (episode, odometry, rejected), (rig, pitch), view) in
-        &mut agents
+    for (
+        entity,
+        (cos, mut state, mut check, mut slot),
+        (episode, odometry, rejected),
+        (rig, pitch),
+        view,
+    ) in &mut agents
     {
         let steps = odometry.steps;
         if !cos.rdv || steps < cos.initial_turns || slot.is_waiting() || check.answered_at(steps) {
             continue;
         }
         let (points, bbox) = view.target_points(episode, &rejected.0);
-        let due = state.verified_at.is_none_or(|s| steps >= s + cos.verify_every);
+        let due = state
+            .verified_at
+            .is_none_or(|s| steps >= s + cos.verify_every);
         if points.is_empty() || state.goal_point.is_some() || !due {
             continue;
         }
@@ -318,7 +337,12 @@ pub fn verify_cos_candidate(
 pub fn decide_cos(
     mut agents: Query<
         (
-            (&ChainOfSearch, &mut CosState, &Asking<VerifyTarget>, &RejectedTargets),
+            (
+                &ChainOfSearch,
+                &mut CosState,
+                &Asking<VerifyTarget>,
+                &RejectedTargets,
+            ),
             (&Episode, &Odometry, &Frontiers, &ValueLayers),
             (&mut NavGoal, &mut NextAction),
             DetectedView,
@@ -327,7 +351,12 @@ pub fn decide_cos(
     >,
 ) {
     agents.par_iter_mut().for_each(
-        |((cos, mut state, slot, rejected), (episode, odometry, frontiers, layers), (mut goal, mut next), view)| {
+        |(
+            (cos, mut state, slot, rejected),
+            (episode, odometry, frontiers, layers),
+            (mut goal, mut next),
+            view,
+        )| {
             if odometry.steps < cos.initial_turns {
                 next.0 = Some(Action::TurnLeft);
                 return;
@@ -358,7 +387,12 @@ pub fn decide_cos(
             let scored: Vec<(Cell, f32)> = frontiers
                 .clusters
                 .iter()
-                .map(|f| (f.waypoint, frontier_score(cos, layers, frame, f.waypoint, at)))
+                .map(|f| {
+                    (
+                        f.waypoint,
+                        frontier_score(cos, layers, frame, f.waypoint, at),
+                    )
+                })
                 .collect();
             match choose_destination(&scored, state.destination) {
                 Some(d) => {

@@ -179,15 +179,24 @@ pub fn verify_fbe_target(
     mut agents: Query<
         (
             Entity,
-            (&Fbe, &mut FbeState, &mut TargetCheck, &mut Asking<VerifyTarget>),
+            (
+                &Fbe,
+                &mut FbeState,
+                &mut TargetCheck,
+                &mut Asking<VerifyTarget>,
+            ),
             (&Episode, &Odometry, &Detections, &PlannerState),
             (&CameraRig, &AgentPose, &CameraPitch),
         ),
         Stepping,
     >,
 ) {
-    for (entity, (fbe, mut state, mut check, mut slot), (episode, odometry, detections, planner), camera) in
-        &mut agents
+    for (
+        entity,
+        (fbe, mut state, mut check, mut slot),
+        (episode, odometry, detections, planner),
+        camera,
+    ) in &mut agents
     {
         if !fbe.verify || slot.is_waiting() || check.answered_at(odometry.steps) {
             continue;

@@ -337,8 +337,16 @@ pub fn read_hule_replies(
     mut agents: Query<
         (
             (&mut HuleState, &mut FrontierChoice, &mut ValueLayers),
-            (&mut Asking<ObjectRelevance>, &mut Asking<DirectionScores>, &mut Asking<EscapePlan>),
-            (&mut TargetCheck, &mut Asking<VerifyTarget>, &mut RejectedTargets),
+            (
+                &mut Asking<ObjectRelevance>,
+                &mut Asking<DirectionScores>,
+                &mut Asking<EscapePlan>,
+            ),
+            (
+                &mut TargetCheck,
+                &mut Asking<VerifyTarget>,
+                &mut RejectedTargets,
+            ),
             &Odometry,
         ),
         Without<EpisodeEnded>,
@@ -391,12 +399,26 @@ pub struct HuleLoop {
         &'static mut Asking<DirectionScores>,
         &'static mut Asking<EscapePlan>,
     ),
-    check: (&'static mut TargetCheck, &'static mut Asking<VerifyTarget>, &'static RejectedTargets),
+    check: (
+        &'static mut TargetCheck,
+        &'static mut Asking<VerifyTarget>,
+        &'static RejectedTargets,
+    ),
     episode: &'static Episode,
-    camera: (&'static CameraRig, &'static AgentPose, &'static CameraPitch, &'static DepthFrame),
+    camera: (
+        &'static CameraRig,
+        &'static AgentPose,
+        &'static CameraPitch,
+        &'static DepthFrame,
+    ),
     odometry: &'static Odometry,
     trajectory: &'static Trajectory,
-    maps: (&'static MappingConfig, &'static SemanticMaps, &'static Frontiers, &'static Detections),
+    maps: (
+        &'static MappingConfig,
+        &'static SemanticMaps,
+        &'static Frontiers,
+        &'static Detections,
+    ),
     plan: PlanView,
     next: &'static mut NextAction,
 }
@@ -435,7 +457,8 @@ pub fn ask_hule_queries(library: Res<SceneLibrary>, mut agents: Query<HuleLoop, 
             check.confirmed = false;
         } else if a.hule.verify && !check.confirmed && !verify.is_waiting() {
             let seen = target_box(detections, target, f32::MIN);
-            let request = verify_request(a.entity, a.episode, steps, scene, (rig, pose, pitch), seen);
+            let request =
+                verify_request(a.entity, a.episode, steps, scene, (rig, pose, pitch), seen);
             check.ask(verify, request, centre_of(&candidate, frame));
             return;
         }
@@ -467,7 +490,9 @@ pub fn ask_hule_queries(library: Res<SceneLibrary>, mut agents: Query<HuleLoop, 
             let direction_map = a.hule.direction_map;
             if scan.turns % 2 == 0 {
                 let obstacle = &a.plan.obstacle.0;
-                scan.cells.push(view_cone_cells(rig, &depth.0, pose, mapping, frame, obstacle));
+                scan.cells.push(view_cone_cells(
+                    rig, &depth.0, pose, mapping, frame, obstacle,
+                ));
                 if direction_map {
                     scan.views.push(capture_view(scene, rig, pose, pitch.0));
                 }
@@ -485,10 +510,15 @@ pub fn ask_hule_queries(library: Res<SceneLibrary>, mut agents: Query<HuleLoop, 
             }
             return;
         }
-        if a.hule.escape && !escape.is_waiting() && stuck(a.hule, s, &a.choice, a.trajectory, steps) {
+        if a.hule.escape && !escape.is_waiting() && stuck(a.hule, s, &a.choice, a.trajectory, steps)
+        {
             let view = capture_view(scene, rig, pose, pitch.0);
             let recent = s.recent.iter().copied().collect();
-            escape.ask(ask(VlmQuery::EscapePlan { target, view, recent }));
+            escape.ask(ask(VlmQuery::EscapePlan {
+                target,
+                view,
+                recent,
+            }));
             s.escape_ready_at = steps + ESCAPE_COOLDOWN_STEPS;
         }
     });
@@ -512,7 +542,10 @@ fn stuck(
 ) -> bool {
     let path = &trajectory.0;
     let moved = if path.len() > STUCK_WINDOW_STEPS {
-        let (a, b) = (path[path.len() - 1 - STUCK_WINDOW_STEPS], path[path.len() - 1]);
+        let (a, b) = (
+            path[path.len() - 1 - STUCK_WINDOW_STEPS],
+            path[path.len() - 1],
+        );
         Vec2::new(a.x, a.z).distance(Vec2::new(b.x, b.z))
     } else {
         f32::INFINITY
@@ -529,7 +562,13 @@ fn stuck(
 pub fn decide_hule_nav(
     mut agents: Query<
         (
-            (&HuleNav, &HuleState, &TargetCheck, &RejectedTargets, &Asking<DirectionScores>),
+            (
+                &HuleNav,
+                &HuleState,
+                &TargetCheck,
+                &RejectedTargets,
+                &Asking<DirectionScores>,
+            ),
             (&Episode, &Odometry, &Trajectory),
             (&SemanticMaps, &mut Frontiers, &ValueLayers),
             (&mut FrontierChoice, &mut NavGoal, &mut NextAction),
@@ -565,7 +604,12 @@ pub fn decide_hule_nav(
                 return;
             }
             let reachable = choice.candidates(&mut frontiers, &goal, &plan, Reach::All);
-            let terms = value_terms((hule, s, target), (semantic, layers, trajectory), &plan, &reachable);
+            let terms = value_terms(
+                (hule, s, target),
+                (semantic, layers, trajectory),
+                &plan,
+                &reachable,
+            );
             let chosen = choose_long_term_goal(hule, &terms);
             // Nothing left to explore in reach: spin in place while the map grows.
             let spin = spin_goal(plan.agent(), plan.config);
@@ -600,7 +644,11 @@ fn value_terms(
     } else {
         Vec::new()
     };
-    let path: Vec<Cell> = trajectory.0.iter().map(|p| plan.frame.0.cell_of(*p)).collect();
+    let path: Vec<Cell> = trajectory
+        .0
+        .iter()
+        .map(|p| plan.frame.0.cell_of(*p))
+        .collect();
     reachable
         .iter()
         .map(|&(w, d)| {
@@ -614,4 +662,3 @@ fn value_terms(
         })
         .collect()
 }
-

@@ -97,7 +97,10 @@ pub fn read_relevance_l3mvn(
     for (mut state, mut slot) in &mut agents {
         let mut landed = false;
         while let Some(a) = slot.take() {
-            let scores = a.answer.map(|r| r.into_iter().collect()).unwrap_or_default();
+            let scores = a
+                .answer
+                .map(|r| r.into_iter().collect())
+                .unwrap_or_default();
             state.relevance.push((a.target, scores));
             landed = true;
         }
@@ -169,9 +172,19 @@ pub fn choose_l3mvn(scored: &[(Cell, f32)]) -> Option<Cell> {
 pub fn decide_l3mvn(
     mut agents: Query<
         (
-            (Entity, &L3mvn, &mut L3mvnState, &mut Asking<ObjectRelevance>),
+            (
+                Entity,
+                &L3mvn,
+                &mut L3mvnState,
+                &mut Asking<ObjectRelevance>,
+            ),
             (&Episode, &Odometry, &SemanticMaps, &mut Frontiers),
-            (&mut FrontierChoice, &mut EpisodeRng, &mut NavGoal, &mut NextAction),
+            (
+                &mut FrontierChoice,
+                &mut EpisodeRng,
+                &mut NavGoal,
+                &mut NextAction,
+            ),
             PlanView,
         ),
         Stepping,
@@ -229,7 +242,10 @@ pub fn decide_l3mvn(
             // No frontier: a random cell of the window (L3MVN).
             let half = plan.config.window_cells / 2;
             let random_cell = || {
-                let (dr, dc) = (rng.0.random_range(-half..half), rng.0.random_range(-half..half));
+                let (dr, dc) = (
+                    rng.0.random_range(-half..half),
+                    rng.0.random_range(-half..half),
+                );
                 Cell::new(agent.r + dr, agent.c + dc)
             };
             choice.commit(&mut goal, steps, choose_l3mvn(&scored), random_cell);

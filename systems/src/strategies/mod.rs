@@ -25,8 +25,8 @@ pub use hule::{
     read_hule_replies, trajectory_value,
 };
 pub use l3mvn::{
-    L3mvn, L3mvnPlugin, L3mvnState, choose_l3mvn, decide_l3mvn, frontier_text_score,
-    objects_near, read_relevance_l3mvn,
+    L3mvn, L3mvnPlugin, L3mvnState, choose_l3mvn, decide_l3mvn, frontier_text_score, objects_near,
+    read_relevance_l3mvn,
 };
 pub use oracle::{Oracle, OraclePlugin, decide_oracle};
 pub use random::{RandomPlugin, RandomWalker, decide_random};
@@ -40,4 +40,6 @@ pub use topv::{
     choose_topv_marker, decide_topv_nav, key_area_markers, marker_scores, object_shown,
     position_score, read_topv_replies,
 };
-pub use vlfm::{Fusion as VlfmFusion, Vlfm, VlfmPlugin, VlfmState, choose_frontier, decide_vlfm, frontier_value};
+pub use vlfm::{
+    Fusion as VlfmFusion, Vlfm, VlfmPlugin, VlfmState, choose_frontier, decide_vlfm, frontier_value,
+};

@@ -8,17 +8,13 @@ use std::sync::Arc;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use bevy_ecs::query::QueryData;
 use ferret_components::agent::{Action, AgentPose, NextAction, Odometry, Stepping};
 use ferret_components::episode::{Episode, TaskConfig};
 use ferret_components::grid::{Cell, GridWindow};
-use ferret_components::maps::{
-    FrontierConfig, Frontiers, MapChanges, MapFrame, MappingConfig, ObstacleMap, SemanticMaps,
-};
+use ferret_components::maps::{FrontierConfig, Frontiers, MappingConfig, SemanticMaps};
 use ferret_components::perception::{Detections, Detector, DetectorModel};
 use ferret_components::planning::{
-    CollisionMap, CollisionRule, NavGoal, PessimisticCollisionMap, PlannerConfig, PlannerState,
-    VisitedMap, VisitedRule,
+    CollisionRule, NavGoal, PessimisticCollisionMap, PlannerConfig, PlannerState, VisitedRule,
 };
 use ferret_components::sensors::{DepthFrame, SemanticFrame, SuiteCamera};
 use ferret_components::strategy::{StrategyRegistry, by_name};
@@ -27,7 +23,9 @@ use ferret_scenes::geodesic::Until;
 use serde::{Deserialize, Serialize};
 
 use crate::mapping::map_components;
-use crate::planning::{PlanMaps, disk, goal_field, plan_step, planner_components, traversable};
+use crate::planning::{
+    PlanMaps, PlannerInputs, disk, goal_field, plan_step, planner_components, traversable,
+};
 use crate::schedule::{MapSet, Step, StepSet};
 
 mod classifier;
@@ -219,32 +217,20 @@ fn corner_cell(centre: Cell, k: usize) -> Cell {
     Cell::new(centre.r + offset(fz), centre.c + offset(fx))
 }
 
-/// The layers Stubborn plans on (its pessimistic collision layer when it keeps one).
-#[derive(QueryData)]
-pub struct StubbornPlanView {
-    /// Depth obstacles.
-    pub obstacle: &'static ObstacleMap,
-    /// The (optimistic) collision layer.
-    pub collision: &'static CollisionMap,
-    /// The pessimistic collision layer (ObsSize).
-    pub pessimistic: Option<&'static PessimisticCollisionMap>,
-    /// Visited area and trajectory line.
-    pub visited: &'static VisitedMap,
-    /// What the map changed this step.
-    pub changes: &'static MapChanges,
-    /// Planner settings.
-    pub config: &'static PlannerConfig,
-}
-
 /// Chooses the goal (a candidate or a corner), judges candidates at the planner's STOP.
 pub fn decide_stubborn(
     task: Res<TaskConfig>,
     mut agents: Query<
         (
-            (&Stubborn, &mut StubbornState, Option<&StubbornIdentifier>, &Episode),
-            (&MapFrame, &AgentPose, &Odometry),
+            (
+                &Stubborn,
+                &mut StubbornState,
+                Option<&StubbornIdentifier>,
+                &Episode,
+            ),
+            &Odometry,
             &mut StubbornEvidence,
-            StubbornPlanView,
+            PlannerInputs,
             (&mut PlannerState, &mut NavGoal, &mut NextAction),
         ),
         Stepping,
@@ -254,7 +240,7 @@ pub fn decide_stubborn(
     agents.par_iter_mut().for_each(
         |(
             (params, mut stubborn, identifier, episode),
-            (frame, pose, odometry),
+            odometry,
             mut evidence,
             view,
             (mut state, mut goal, mut next),
@@ -269,9 +255,9 @@ pub fn decide_stubborn(
             let target = episode.spec.category;
             let tau = goal_threshold(target);
             let step = odometry.steps;
-            let (config, changes, pessimistic) = (view.config, view.changes, view.pessimistic);
-            let maps = PlanMaps::of(view.obstacle, view.collision, pessimistic, view.visited);
-            let agent = frame.0.cell_of(pose.position);
+            let ctx = view.context();
+            let (config, pessimistic, maps) = (view.config, view.pessimistic, &ctx.maps);
+            let agent = view.frame.0.cell_of(view.pose.position);
             if let Some((_, blocks)) = evidence.best_blocks(tau) {
                 // Stubborn stops at its last steps when it holds a candidate.
                 if step + 4 >= step_limit {
@@ -281,7 +267,7 @@ pub fn decide_stubborn(
                 if blocks != stubborn.candidate {
                     let cells = evidence.goal_cells(&blocks, tau);
                     let cells = magnify(
-                        &maps,
+                        maps,
                         config,
                         &state,
                         agent,
@@ -291,9 +277,7 @@ pub fn decide_stubborn(
                     goal.set(cells, true);
                     stubborn.candidate = blocks;
                 }
-                let action = plan_step(
-                    &frame.0, pose, &maps, changes, config, &goal, odometry, &mut state,
-                );
+                let action = plan_step(&ctx, &goal, odometry, &mut state);
                 if action != Action::Stop {
                     next.0 = Some(action);
                     return;
@@ -395,4 +379,3 @@ fn magnify(
     }
     cells
 }
-

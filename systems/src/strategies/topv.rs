@@ -164,7 +164,10 @@ impl Plugin for TopvNavPlugin {
                 };
                 insert_perception(agent, topv.detector, Some(&MAP_CATEGORIES), mapping, false)?;
                 agent.insert((topv, TopvState::default(), TopvSlots::default()));
-                agent.insert((ValueLayers::default(), planner_components(PlannerConfig::default())));
+                agent.insert((
+                    ValueLayers::default(),
+                    planner_components(PlannerConfig::default()),
+                ));
                 Ok(())
             });
         app.add_systems(
@@ -280,10 +283,20 @@ pub fn ask_topv_queries(
     mut agents: Query<
         (
             (Entity, &TopvNav, &mut TopvState),
-            (&mut Asking<ObjectRelevance>, &mut Asking<TopViewZoom>, &mut Asking<TopViewLayout>),
+            (
+                &mut Asking<ObjectRelevance>,
+                &mut Asking<TopViewZoom>,
+                &mut Asking<TopViewLayout>,
+            ),
             (&Episode, &Odometry, &AgentPose, &Trajectory),
             (&ExploredMap, &ObstacleMap, &MapFrame, &Frontiers),
-            (&SemanticMaps, &KnownObjects, &PlannerState, &NavGoal, &PlannerConfig),
+            (
+                &SemanticMaps,
+                &KnownObjects,
+                &PlannerState,
+                &NavGoal,
+                &PlannerConfig,
+            ),
         ),
         Stepping,
     >,
@@ -337,7 +350,8 @@ pub fn ask_topv_queries(
             points.extend(objects.iter().flat_map(|o| o.1.iter().copied()));
         }
         let navigable = |c: Cell| explored.0.get(c) && !obstacle.0.get(c);
-        state.markers = key_area_markers(topv, &points, &frontier, agent, &state.dropped, navigable);
+        state.markers =
+            key_area_markers(topv, &points, &frontier, agent, &state.dropped, navigable);
         state.objects = objects;
         // DMS asks for the zoom on the whole map first; without it the whole map is the view.
         let whole = DrawnMap::around(topv.full_map(frame, trajectory), agent, 1.0);
@@ -345,7 +359,11 @@ pub fn ask_topv_queries(
         let map = draw_map((topv, &state), maps, &frontier, &path, agent, whole);
         if topv.dms {
             let ratios = ZOOM_RATIOS.to_vec();
-            zoom.ask(ask(VlmQuery::TopViewZoom { target, map, ratios }));
+            zoom.ask(ask(VlmQuery::TopViewZoom {
+                target,
+                map,
+                ratios,
+            }));
         } else {
             layout.ask(ask(VlmQuery::TopViewLayout { target, map }));
             state.layout_map = Some(whole);

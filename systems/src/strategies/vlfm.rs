@@ -218,7 +218,8 @@ pub fn decide_vlfm(
                 .collect();
             valued.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
             let (last, agent) = (state.last, plan.agent());
-            let nearest = |valued: &[(Cell, f32)]| plan.nearest_reachable(valued.iter().map(|v| v.0));
+            let nearest =
+                |valued: &[(Cell, f32)]| plan.nearest_reachable(valued.iter().map(|v| v.0));
             match choose_frontier(&valued, last, &mut state.guard, agent, nearest) {
                 Some((w, v)) => {
                     state.last = Some((w, v));

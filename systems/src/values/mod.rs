@@ -16,9 +16,9 @@ use ferret_components::sensors::{CameraRig, DepthFrame, RgbFrame, SemanticFrame}
 use ferret_components::vlm::{VlmQuery, VlmRequest};
 use glam::Vec2;
 
+use crate::kit::requests::{Asking, ViewScore};
 use crate::mapping::view_cone_cells;
 use crate::planning::signed_angle;
-use crate::kit::requests::{Asking, ViewScore};
 use crate::schedule::{ReasonSet, Step};
 use crate::vlm::views::view_from_frames;
 
@@ -183,7 +183,14 @@ pub fn fuse_view_scores(mut agents: Query<ValueFusionInputs, Without<EpisodeEnde
         let Some(v) = answered.answer else {
             continue;
         };
-        let cells = view_cone_cells(a.rig, &a.depth.0, &pose, a.mapping, &a.frame.0, &a.obstacle.0);
+        let cells = view_cone_cells(
+            a.rig,
+            &a.depth.0,
+            &pose,
+            a.mapping,
+            &a.frame.0,
+            &a.obstacle.0,
+        );
         let at = Vec2::new(pose.position.x, pose.position.z);
         let hfov = a.rig.hfov_deg.to_radians();
         let (confidence, fusion) = (a.scoring.confidence, a.scoring.fusion);

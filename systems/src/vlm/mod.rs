@@ -228,13 +228,15 @@ fn check(request: &VlmRequest, raw: &Result<RawReply, String>) -> VlmReply {
     }
 }
 
+/// Requests not dispatched yet.
+type Undispatched = (Without<VlmReply>, Without<VlmInFlight>);
+
 /// Marks the asking agents as waiting and answers new requests from the cache or an inline
 /// backend, or queues them for the workers.
-#[allow(clippy::type_complexity)]
 pub fn dispatch_vlm_requests(
     mut commands: Commands,
     mut service: ResMut<VlmService>,
-    new: Query<(Entity, &VlmRequest), (Without<VlmReply>, Without<VlmInFlight>)>,
+    new: Query<(Entity, &VlmRequest), Undispatched>,
 ) {
     let mut new: Vec<(Entity, &VlmRequest)> = new.iter().collect();
     new.sort_by_key(|(e, _)| *e);
@@ -286,15 +288,17 @@ fn send_done(service: &VlmService, done: Done) {
     }
 }
 
+/// Live agents that are not waiting for a reply.
+type FreeAgents = (With<Measures>, Without<AwaitingVlm>, Without<EpisodeEnded>);
+
 /// Inserts the replies that are back, releases their agents and books the calls. When every
 /// live agent is waiting, blocks until a reply arrives instead of spinning the schedule.
-#[allow(clippy::type_complexity)]
 pub fn collect_vlm_replies(
     mut commands: Commands,
     mut service: ResMut<VlmService>,
     requests: Query<&VlmRequest, With<VlmInFlight>>,
     mut agents: Query<&mut Measures>,
-    free: Query<(), (With<Measures>, Without<AwaitingVlm>, Without<EpisodeEnded>)>,
+    free: Query<(), FreeAgents>,
 ) {
     let mut done = Vec::new();
     if let Ok(rx) = service.done.lock() {

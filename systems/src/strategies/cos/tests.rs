@@ -23,37 +23,25 @@ fn frontier_scores_follow_the_multi_map_and_its_ablations() {
     }
     let agent = frame.centre_xz(Cell::new(0, 0));
     let score = |w, fusion, (semantic_map, cost_map)| {
-    let cos = ChainOfSearch {
-        fusion,
-        semantic_map,
-        cost_map,
-        ..ChainOfSearch::default()
+        let cos = ChainOfSearch {
+            fusion,
+            semantic_map,
+            cost_map,
+            ..ChainOfSearch::default()
+        };
+        frontier_score(&cos, &layers, &frame, w, agent)
     };
-    frontier_score(&cos, &layers, &frame, w, agent)
-};
     let full = (true, true);
     // S = s̄ × cs̄: value 3× higher but 4× farther (5 m vs 1 m): the near one wins.
-    assert!(
-        score(near, Fusion::SemTimesCost, full)
-            > score(far, Fusion::SemTimesCost, full)
-    );
+    assert!(score(near, Fusion::SemTimesCost, full) > score(far, Fusion::SemTimesCost, full));
     // Without the cost map the value decides.
     let no_cost = (true, false);
-    assert!(
-        score(far, Fusion::SemTimesCost, no_cost)
-            > score(near, Fusion::SemTimesCost, no_cost)
-    );
+    assert!(score(far, Fusion::SemTimesCost, no_cost) > score(near, Fusion::SemTimesCost, no_cost));
     // Without the semantic map only the cost counts, whatever the values.
     let no_sem = (false, true);
-    assert!(
-        score(near, Fusion::SemTimesCost, no_sem)
-            > score(far, Fusion::SemTimesCost, no_sem)
-    );
+    assert!(score(near, Fusion::SemTimesCost, no_sem) > score(far, Fusion::SemTimesCost, no_sem));
     // s̄ × c̄: the near frontier's confidence (1.0 vs 0.5) does not make up for its value.
-    assert!(
-        score(far, Fusion::SemTimesConf, full)
-            > score(near, Fusion::SemTimesConf, full)
-    );
+    assert!(score(far, Fusion::SemTimesConf, full) > score(near, Fusion::SemTimesConf, full));
     // Exact value at the near waypoint: 21 of the 317 disk cells hold 0.3.
     let s = score(near, Fusion::SemTimesConf, full);
     let n = 317.0;

@@ -3,6 +3,7 @@
 use super::*;
 use ferret_components::episode::{EpisodeKey, EpisodeSpec};
 use ferret_components::grid::GridFrame;
+use ferret_components::maps::{MapChanges, MapFrame, ObstacleMap};
 use ferret_components::scene_library::SceneHandle;
 use ferret_components::stubborn::{
     BlockEvidence, CandidateFeatures, StubbornModelFile, StubbornSample, block_of, block_window,
@@ -32,13 +33,7 @@ fn classifier() -> Arc<StubbornClassifier> {
 }
 
 /// Plants a candidate: goal cells around `at` with this evidence (and conflict).
-fn plant(
-    evidence: &mut StubbornEvidence,
-    at: Cell,
-    views: u32,
-    cumulative: f32,
-    conflict: f32,
-) {
+fn plant(evidence: &mut StubbornEvidence, at: Cell, views: u32, cumulative: f32, conflict: f32) {
     for dr in -1..=1 {
         for dc in -1..=1 {
             let c = Cell::new(at.r + dr, at.c + dc);
@@ -146,7 +141,10 @@ fn a_planted_false_candidate_is_rejected_and_a_true_one_accepted() {
     );
     world.get_mut::<NextAction>(agent).unwrap().0 = None;
     schedule.run(&mut world);
-    assert!(world.get::<StubbornState>(agent).unwrap().stopping, "accepted");
+    assert!(
+        world.get::<StubbornState>(agent).unwrap().stopping,
+        "accepted"
+    );
     assert_eq!(
         world.get::<NextAction>(agent).unwrap().0,
         Some(Action::MoveForward)

@@ -67,12 +67,32 @@ fn objects_are_shown_by_confidence_and_similarity() {
     let topv = TopvNav::default();
     let r = BTreeMap::from([(Category::Sink, 0.6), (Category::Sofa, -0.4)]);
     // Target always at conf ≥ 0: 0.6·1 ≥ 0.6.
-    assert!(object_shown(&topv, &r, (Category::Toilet, Category::Toilet), 0.0));
+    assert!(object_shown(
+        &topv,
+        &r,
+        (Category::Toilet, Category::Toilet),
+        0.0
+    ));
     // Sink: s = 0.8, 0.48 + 0.4·conf ≥ 0.6 from conf 0.3.
-    assert!(object_shown(&topv, &r, (Category::Sink, Category::Toilet), 0.31));
-    assert!(!object_shown(&topv, &r, (Category::Sink, Category::Toilet), 0.29));
+    assert!(object_shown(
+        &topv,
+        &r,
+        (Category::Sink, Category::Toilet),
+        0.31
+    ));
+    assert!(!object_shown(
+        &topv,
+        &r,
+        (Category::Sink, Category::Toilet),
+        0.29
+    ));
     // Sofa: s = 0.3, 0.18 + 0.4 = 0.58 < 0.6 even at conf 1.
-    assert!(!object_shown(&topv, &r, (Category::Sofa, Category::Toilet), 1.0));
+    assert!(!object_shown(
+        &topv,
+        &r,
+        (Category::Sofa, Category::Toilet),
+        1.0
+    ));
 }
 
 #[test]
