@@ -1,5 +1,5 @@
 //! From a suite to episodes: load or generate its scenes, compile them, sample episodes
-//! (TASK.md §2.4), and write them in Habitat's ObjectNav-v1 layout (TASK.md §4).
+//! (docs/TASK.md §2.4), and write them in Habitat's ObjectNav-v1 layout (docs/TASK.md §4).
 
 use std::io::Write;
 use std::path::Path;

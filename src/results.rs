@@ -1,5 +1,5 @@
 //! Results: `episodes.jsonl` (append-only, flushed per finished episode, resumable),
-//! `summary.json`, and the printed table with 95 % intervals (TASK.md §5).
+//! `summary.json`, and the printed table with 95 % intervals (docs/TASK.md §5).
 
 use std::collections::{BTreeMap, HashSet};
 use std::fs::{File, OpenOptions};
@@ -192,7 +192,7 @@ pub struct StrategySummary {
     pub vlm_tokens: (u64, u64),
 }
 
-/// Bootstrap resamples (TASK.md §5).
+/// Bootstrap resamples (docs/TASK.md §5).
 pub const BOOTSTRAP_RESAMPLES: usize = 10_000;
 
 /// Summarises results per strategy label, in label order.
@@ -299,7 +299,7 @@ pub fn format_table(summaries: &BTreeMap<String, StrategySummary>) -> String {
             ));
         }
     }
-    // Why episodes failed, per strategy (TASK.md §3.1 labels).
+    // Why episodes failed, per strategy (docs/TASK.md §3.1 labels).
     s.push_str("\nfailures");
     for (label, m) in summaries {
         let modes: Vec<String> = m
@@ -344,7 +344,7 @@ mod tests {
 
     #[test]
     fn wilson_matches_the_spec_half_widths() {
-        // TASK.md §5: n = 200, p = 0.5 → half-width 6.9 points; n = 2000, p = 0.2 → 1.8.
+        // docs/TASK.md §5: n = 200, p = 0.5 → half-width 6.9 points; n = 2000, p = 0.2 → 1.8.
         let e = wilson(100.0, 200);
         assert!(((e.hi - e.lo) / 2.0 * 100.0 - 6.9).abs() < 0.05, "{e:?}");
         let e = wilson(400.0, 2000);

@@ -1,10 +1,10 @@
-//! The agent's body and motion state (TASK.md §1).
+//! The agent's body and motion state (docs/TASK.md §1).
 
 use bevy_ecs::prelude::*;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-/// The discrete actions of Habitat's ObjectNav (ids as TASK.md §1).
+/// The discrete actions of Habitat's ObjectNav (ids as docs/TASK.md §1).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Action {
     /// End the episode here.
@@ -21,7 +21,7 @@ pub enum Action {
     LookDown,
 }
 
-/// The body the physics moves (TASK.md §1: cylinder r 0.18 m, h 0.88 m).
+/// The body the physics moves (docs/TASK.md §1: cylinder r 0.18 m, h 0.88 m).
 #[derive(Component, Clone, Copy, Debug, PartialEq)]
 pub struct Body {
     /// Cylinder radius (m).

@@ -1,4 +1,4 @@
-//! Episodes: what is asked, under which rules, and what came of it (TASK.md §1–3).
+//! Episodes: what is asked, under which rules, and what came of it (docs/TASK.md §1–3).
 
 use bevy_ecs::prelude::*;
 use ferret_scenes::Category;
@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::scene_library::SceneHandle;
 
-/// How success is judged at STOP (TASK.md §1.3).
+/// How success is judged at STOP (docs/TASK.md §1.3).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
 pub enum SuccessRule {
     /// Geodesic distance to the nearest view point < radius (m): Habitat's default.
@@ -144,7 +144,7 @@ pub struct Measures {
 #[derive(Component, Clone, Copy, Debug, Default)]
 pub struct EpisodeEnded;
 
-/// Automatic label of a failed episode (TASK.md §3.1).
+/// Automatic label of a failed episode (docs/TASK.md §3.1).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum FailureMode {
@@ -164,7 +164,7 @@ pub enum FailureMode {
     Explore,
 }
 
-/// One finished episode: a line of `episodes.jsonl` (TASK.md §3, §5).
+/// One finished episode: a line of `episodes.jsonl` (docs/TASK.md §3, §5).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct EpisodeResult {
     /// `scene_id:index`.

@@ -2,7 +2,7 @@
 //! first written, so memory grows with the area seen, not with the house bounds.
 //!
 //! Cell `(r, c)`: r = ⌊(z − z₀)/cell⌋, c = ⌊(x − x₀)/cell⌋ on the world floor plane
-//! (METHODS.md §0); `GridFrame` is the one place metres become cells.
+//! (docs/METHODS.md §0); `GridFrame` is the one place metres become cells.
 
 use std::collections::HashMap;
 
@@ -12,7 +12,7 @@ use glam::{Vec2, Vec3};
 /// showed in every layer's lookups.
 type TileMap<V> = HashMap<(i32, i32), V, std::hash::BuildHasherDefault<rustc_hash::FxHasher>>;
 
-/// Map cell side (m), METHODS.md §0.
+/// Map cell side (m), docs/METHODS.md §0.
 pub const MAP_CELL_M: f32 = 0.05;
 /// Cells per tile side.
 pub const TILE: i32 = 64;

@@ -1,11 +1,11 @@
-//! An agent's own maps, built from its depth, pose and detections (METHODS.md §1.1–1.3).
+//! An agent's own maps, built from its depth, pose and detections (docs/METHODS.md §1.1–1.3).
 
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::grid::{Cell, CellBounds, GridFrame, TILE, TiledGrid};
 
-/// How the explored layer is grown (METHODS.md §1.3).
+/// How the explored layer is grown (docs/METHODS.md §1.3).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum ExploredMode {
     /// Projected points in the explored band, plus a disk around the agent (SemExp/PEANUT).
@@ -15,7 +15,7 @@ pub enum ExploredMode {
     FogOfWar,
 }
 
-/// Mapping constants (METHODS.md §1.1, ferret defaults).
+/// Mapping constants (docs/METHODS.md §1.1, ferret defaults).
 #[derive(Component, Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct MappingConfig {
@@ -261,7 +261,7 @@ pub struct ValueLayers {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ConeConfidence {
-    /// 0.25 + 0.75·cos²((θ / (hfov/2))·π/2) (VLFM, METHODS.md §2.4).
+    /// 0.25 + 0.75·cos²((θ / (hfov/2))·π/2) (VLFM, docs/METHODS.md §2.4).
     #[default]
     VlfmCos2,
     /// cos²((π/2)·θ / (hfov/2)): 1 on the heading, 0 at the edge (CoS eq. 3).
@@ -275,7 +275,7 @@ pub enum ConeConfidence {
 #[serde(rename_all = "snake_case")]
 pub enum ValueFusion {
     /// Confidence-weighted, but a reading under 0.35 confidence never lowers a better-seen
-    /// cell (VLFM, METHODS.md §2.4 step 4).
+    /// cell (VLFM, docs/METHODS.md §2.4 step 4).
     #[default]
     Vlfm,
     /// Confidence-weighted, every reading (CoS eqs. 2 and 4).
@@ -284,7 +284,7 @@ pub enum ValueFusion {
     MaxConfidence,
 }
 
-/// The map categories of L3MVN and HuLE-Nav that ferret has (METHODS.md §2.6 table).
+/// The map categories of L3MVN and HuLE-Nav that ferret has (docs/METHODS.md §2.6 table).
 pub const MAP_CATEGORIES: [ferret_scenes::Category; 17] = [
     ferret_scenes::Category::Chair,
     ferret_scenes::Category::Sofa,
@@ -318,7 +318,7 @@ pub struct ViewScoring {
     pub asked_from: Option<crate::agent::AgentPose>,
 }
 
-/// One frontier cluster (METHODS.md §1.4).
+/// One frontier cluster (docs/METHODS.md §1.4).
 #[derive(Clone, Debug, PartialEq)]
 pub struct FrontierCluster {
     /// Frontier cells in the cluster.
@@ -348,7 +348,7 @@ pub struct Frontiers {
     pub reached: Vec<Cell>,
 }
 
-/// Frontier extraction settings (METHODS.md §1.4, ferret default).
+/// Frontier extraction settings (docs/METHODS.md §1.4, ferret default).
 #[derive(Component, Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct FrontierConfig {

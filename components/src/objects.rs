@@ -1,5 +1,5 @@
 //! What an agent believes are objects: connected map cells of one category, with Stubborn's
-//! evidence (METHODS.md §2.3). Each belief is an entity, a child of its agent.
+//! evidence (docs/METHODS.md §2.3). Each belief is an entity, a child of its agent.
 
 use bevy_ecs::prelude::*;
 use ferret_scenes::Category;
@@ -27,7 +27,7 @@ pub struct ObjectBelief {
 
 /// Targets a verifier rejected: their centres (world `(x, z)`, m). Target cells within 1 m of
 /// one are no longer the target; a re-detection farther away may be verified again
-/// (METHODS.md §2.6, our choice; fbe_verify, Chain-of-Search and HuLE-Nav).
+/// (docs/METHODS.md §2.6, our choice; fbe_verify, Chain-of-Search and HuLE-Nav).
 #[derive(Component, Clone, Debug, Default)]
 pub struct RejectedTargets(pub Vec<glam::Vec2>);
 

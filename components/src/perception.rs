@@ -26,7 +26,7 @@ pub struct Confusion {
     pub p: f32,
 }
 
-/// A simulated detector (METHODS.md §1.8; issue: ground_truth and noisy profiles).
+/// A simulated detector (docs/METHODS.md §1.8; issue: ground_truth and noisy profiles).
 #[derive(Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct DetectorProfile {

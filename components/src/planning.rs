@@ -1,4 +1,4 @@
-//! Local planning data (METHODS.md §1.5–1.7): the goal a strategy hands the planner, collision
+//! Local planning data (docs/METHODS.md §1.5–1.7): the goal a strategy hands the planner, collision
 //! and visited layers, planner settings and state.
 
 use bevy_ecs::prelude::*;
@@ -12,11 +12,11 @@ use crate::grid::{Cell, TiledGrid};
 pub struct CollisionMap(pub TiledGrid<bool>);
 
 /// Stubborn's pessimistic collision layer: a wide block marked ahead on every collision
-/// (METHODS.md §1.6); present only under `CollisionRule::TwoMaps`.
+/// (docs/METHODS.md §1.6); present only under `CollisionRule::TwoMaps`.
 #[derive(Component, Clone, Default)]
 pub struct PessimisticCollisionMap(pub TiledGrid<bool>);
 
-/// How collisions are marked (METHODS.md §1.6).
+/// How collisions are marked (docs/METHODS.md §1.6).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum CollisionRule {
     /// One layer: width 1, +2 per stuck forward up to 5; from the 3rd stuck forward 5 × 4.
@@ -28,7 +28,7 @@ pub enum CollisionRule {
     TwoMaps,
 }
 
-/// When the visited path counts as traversable (METHODS.md §1.7).
+/// When the visited path counts as traversable (docs/METHODS.md §1.7).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum VisitedRule {
     /// Always (SemExp, PEANUT).
@@ -41,7 +41,7 @@ pub enum VisitedRule {
     Never,
 }
 
-/// Where the agent has been (METHODS.md §1.2): the 5 × 5 cells around it each step, and the
+/// Where the agent has been (docs/METHODS.md §1.2): the 5 × 5 cells around it each step, and the
 /// trajectory line (Bresenham cells from each step's cell to the next).
 #[derive(Component, Clone, Default)]
 pub struct VisitedMap {
@@ -75,7 +75,7 @@ impl NavGoal {
     }
 }
 
-/// Planner settings (METHODS.md §1.5–1.7, SemExp defaults).
+/// Planner settings (docs/METHODS.md §1.5–1.7, SemExp defaults).
 #[derive(Component, Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlannerConfig {

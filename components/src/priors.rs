@@ -1,5 +1,5 @@
 //! Commonsense prior tables (`config/priors/`): the HuLE-Nav object co-occurrence table and
-//! the room–object presence probabilities of SCENES.md §2.2.
+//! the room–object presence probabilities of docs/SCENES.md §2.2.
 
 use std::collections::BTreeMap;
 
@@ -98,7 +98,7 @@ impl Priors {
         self.relevance.get(&(target, other)).copied().unwrap_or(0.0)
     }
 
-    /// P(a room of type `room` holds `category`) (SCENES.md §2.2); 0 where not listed.
+    /// P(a room of type `room` holds `category`) (docs/SCENES.md §2.2); 0 where not listed.
     pub fn room_prior(&self, room: RoomType, category: Category) -> f32 {
         self.room.get(&(room, category)).copied().unwrap_or(0.0)
     }

@@ -1,4 +1,4 @@
-//! Camera rigs and frame buffers (TASK.md §1, §1.1).
+//! Camera rigs and frame buffers (docs/TASK.md §1, §1.1).
 
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};

@@ -1,4 +1,4 @@
-//! Stubborn's goal evidence and object-identification classifier (METHODS.md §2.3, Stubborn
+//! Stubborn's goal evidence and object-identification classifier (docs/METHODS.md §2.3, Stubborn
 //! §5.6): per-cell goal and conflict confidences, per-block accumulated evidence over 24 × 24
 //! cell blocks, and a multinomial Naive Bayes per target category on five candidate features.
 
@@ -41,7 +41,7 @@ pub fn goal_threshold(target: Category) -> f32 {
 }
 
 /// Whether detections of `other` on a candidate of `target` are not evidence against it
-/// (Stubborn's compatible pairs, as read in METHODS.md §2.3, restricted to ferret's categories).
+/// (Stubborn's compatible pairs, as read in docs/METHODS.md §2.3, restricted to ferret's categories).
 pub fn compatible(target: Category, other: Category) -> bool {
     use Category::*;
     let with: &[Category] = match target {
@@ -121,7 +121,7 @@ impl StubbornEvidence {
         cells
     }
 
-    /// The five classifier features of a candidate (METHODS.md §2.3): cumulative confidence,
+    /// The five classifier features of a candidate (docs/METHODS.md §2.3): cumulative confidence,
     /// total views, average confidence, maximum confidence and conflict.
     pub fn features(&self, blocks: &[(i32, i32)], cells: &[Cell]) -> CandidateFeatures {
         let mut best: Option<BlockEvidence> = None;

@@ -1,4 +1,4 @@
-//! VLM requests and replies (ARCHITECTURE "VLM requests", METHODS.md §3): the typed questions
+//! VLM requests and replies (ARCHITECTURE "VLM requests", docs/METHODS.md §3): the typed questions
 //! strategies ask, the pictures they attach, the typed answers with their JSON schemas and
 //! parsers, the backend profile and the per-episode accounting.
 
@@ -83,7 +83,7 @@ pub struct TopViewMap {
     pub unknown: Vec<bool>,
 }
 
-/// The questions the seed methods ask (METHODS.md §3).
+/// The questions the seed methods ask (docs/METHODS.md §3).
 #[derive(Clone, Debug, PartialEq)]
 pub enum VlmQuery {
     /// Relevance of each category to finding the target, in [−1, 1] (HuLE-Nav, TopV-Nav).
@@ -566,7 +566,7 @@ pub struct VlmProfile {
     pub backend: String,
     /// Model name (sent to the server; part of the cache key).
     pub model: String,
-    /// Simulated: probability a "yes" that should be is answered "no" (METHODS.md §3).
+    /// Simulated: probability a "yes" that should be is answered "no" (docs/METHODS.md §3).
     pub verify_fnr: f32,
     /// Simulated: probability a "no" that should be is answered "yes".
     pub verify_fpr: f32,

@@ -164,7 +164,7 @@ pub fn standard_parts(category: Category, h: Vec3) -> Vec<Part> {
             ));
         }
         Category::Shower => {
-            // A closed cabin on a tray: glass counts as solid to depth (SCENES.md §2.4).
+            // A closed cabin on a tray: glass counts as solid to depth (docs/SCENES.md §2.4).
             p.push(span(
                 Vec3::new(-h.x, -h.y, -h.z),
                 Vec3::new(h.x, y(0.05), h.z),

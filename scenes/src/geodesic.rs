@@ -1,5 +1,5 @@
 //! Geodesic distance fields on the navigability grid: multi-source fast marching with
-//! second-order upwind differences where two upwind cells are known (TASK.md §2.3).
+//! second-order upwind differences where two upwind cells are known (docs/TASK.md §2.3).
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -624,7 +624,7 @@ impl DistanceField {
     }
 
     /// Geodesic distance at a world point (m): bilinear over navigable cells; off the grid the
-    /// nearest navigable cell within 0.1 m; else +∞ (TASK.md §2.3).
+    /// nearest navigable cell within 0.1 m; else +∞ (docs/TASK.md §2.3).
     pub fn distance_at(&self, nav: &NavGrid, p: Vec3) -> f32 {
         let g = (Vec2::new(p.x, p.z) - nav.origin) / nav.cell_m - 0.5;
         let (i0, j0) = (g.x.floor() as i64, g.y.floor() as i64);

@@ -1,5 +1,5 @@
 //! Goals of one category in a scene: every instance's view points and the geodesic distance
-//! field to all of them (TASK.md §2.2–2.3), plus episode start sampling (§2.4).
+//! field to all of them (docs/TASK.md §2.2–2.3), plus episode start sampling (§2.4).
 
 use glam::Vec3;
 use rand::Rng;
@@ -113,7 +113,7 @@ pub struct EpisodeStart {
     pub closest_object: InstanceId,
 }
 
-/// Sampling limits of TASK.md §2.4.
+/// Sampling limits of docs/TASK.md §2.4.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StartRules {
     /// Minimum geodesic distance (m).
@@ -137,7 +137,7 @@ impl Default for StartRules {
     }
 }
 
-/// Samples a start on the largest navigable component (TASK.md §2.4): geodesic distance in
+/// Samples a start on the largest navigable component (docs/TASK.md §2.4): geodesic distance in
 /// range, path not too straight (ratio ≥ 1.05, thinned by u ≤ 20 (r − 0.98)²), random yaw.
 pub fn sample_start(
     geometry: &SceneGeometry,

@@ -159,7 +159,7 @@ pub struct Wall {
     pub openings: Vec<Opening>,
 }
 
-/// Default wall thickness: 0.10 m slabs (SCENES.md §1.4, our choice).
+/// Default wall thickness: 0.10 m slabs (docs/SCENES.md §1.4, our choice).
 pub fn default_wall_thickness() -> f32 {
     0.10
 }
@@ -233,7 +233,7 @@ pub enum Category {
 }
 
 impl Category {
-    /// The six ObjectNav goal categories in Habitat task-id order (TASK.md §1).
+    /// The six ObjectNav goal categories in Habitat task-id order (docs/TASK.md §1).
     pub const GOALS: [Category; 6] = [
         Category::Chair,
         Category::Bed,

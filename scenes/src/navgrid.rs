@@ -1,5 +1,5 @@
 //! The navigability grid: 5 cm floor cells an upright cylinder agent can stand on
-//! (TASK.md §2.1), split into 4-connected components.
+//! (docs/TASK.md §2.1), split into 4-connected components.
 
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
@@ -9,7 +9,7 @@ use crate::solid::{SolidBox, Surface};
 /// Navigability cell size: Habitat's navmesh cell (m).
 pub const NAV_CELL_M: f32 = 0.05;
 
-/// The agent's body as navigability sees it (TASK.md §1, habitat-challenge 2022 config).
+/// The agent's body as navigability sees it (docs/TASK.md §1, habitat-challenge 2022 config).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
 pub struct AgentBody {
     /// Cylinder radius (m).

@@ -166,7 +166,7 @@ pub enum ValidationFailure {
     },
 }
 
-/// Minimum reachable navigable area per room (m²), SCENES.md §1.1 step 4.
+/// Minimum reachable navigable area per room (m²), docs/SCENES.md §1.1 step 4.
 pub const MIN_ROOM_REACHABLE_M2: f32 = 1.0;
 
 /// Checks a house: rooms reachable, every goal object seen from a reachable view point.

@@ -1,4 +1,4 @@
-//! View points of an object instance (TASK.md §2.2): navigable lattice points within 1.0 m
+//! View points of an object instance (docs/TASK.md §2.2): navigable lattice points within 1.0 m
 //! of its box from which the agent's camera sees it at pitch −30°, 0° or +30°.
 
 use glam::{Vec2, Vec3};

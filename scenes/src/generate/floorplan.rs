@@ -1,4 +1,4 @@
-//! Floor plans on a cell grid: interior boundary with corner cuts (SCENES.md §1.3) and
+//! Floor plans on a cell grid: interior boundary with corner cuts (docs/SCENES.md §1.3) and
 //! recursive constrained growth after Lopes et al., best of many candidates (§1.4).
 
 use rand::Rng;

@@ -1,8 +1,9 @@
-//! Procedural houses, ProcTHOR-style (SCENES.md §1–2): room spec → floor plan → walls and
+//! Procedural houses, ProcTHOR-style (docs/SCENES.md §1–2): room spec → floor plan → walls and
 //! doors → furniture → validation, resampled with the same spec until valid.
 
 pub mod floorplan;
 pub mod objects;
+pub mod presence;
 pub mod specs;
 pub mod structure;
 
@@ -22,7 +23,7 @@ use specs::{RoomSpec, room_specs};
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct HouseConfig {
-    /// Probability an object stays in the room its type was drawn for (SCENES.md §2.5).
+    /// Probability an object stays in the room its type was drawn for (docs/SCENES.md §2.5).
     pub semantic_regularity: f32,
     /// Exempt toilet, sink, bathtub, shower, oven and fireplace from the regularity shuffle.
     pub pin_fixtures: bool,
@@ -81,7 +82,7 @@ pub enum GenerateError {
 }
 
 /// A value in `[lo, hi]` with median `median`: piecewise-uniform halves (our choice for the
-/// asset-DB size ranges of SCENES.md §2.3).
+/// asset-DB size ranges of docs/SCENES.md §2.3).
 pub fn sample_median(rng: &mut ChaCha8Rng, lo: f32, median: f32, hi: f32) -> f32 {
     let u: f32 = rng.random();
     if u < 0.5 {
@@ -173,7 +174,7 @@ pub fn generate_house(
     let id = house_id(seed, index);
     let mut rng = house_rng(seed, index);
     let specs = room_specs(config.include_single_room_specs);
-    // The spec is drawn once; failures resample with the same spec (SCENES.md §1.1 step 4).
+    // The spec is drawn once; failures resample with the same spec (docs/SCENES.md §1.1 step 4).
     let spec = pick_spec(&specs, &mut rng);
     let mut rejections = Vec::new();
     for attempt in 1..=config.max_attempts {

@@ -1,4 +1,4 @@
-//! Furniture: which categories each room gets (SCENES.md §2.2, `Presence`), the groups they
+//! Furniture: which categories each room gets (docs/SCENES.md §2.2, `Presence`), the groups they
 //! form, and their placement against walls, in corners or in the middle with clearances (§2.1).
 
 use std::f32::consts::{FRAC_PI_2, PI};
@@ -7,6 +7,8 @@ use glam::{Vec2, Vec3};
 use rand::Rng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
+
+use super::presence::{Item::*, draw_presence};
 use rand_distr::{Beta, Distribution};
 
 use super::sample_median;
@@ -20,10 +22,10 @@ use crate::model::{
 const CELL_M: f32 = 0.05;
 /// Half wall thickness plus the wall padding of §2.1 (m).
 const WALL_GAP_M: f32 = 0.10;
-/// Clearance in front of corner and edge objects (m). SCENES.md §2.1 says 0.5; ours is 0.6 so
+/// Clearance in front of corner and edge objects (m). docs/SCENES.md §2.1 says 0.5; ours is 0.6 so
 /// a 0.36 m agent fits in front even when a neighbour's clearance meets this one.
 const FRONT_MARGIN_M: f32 = 0.6;
-/// Clearance around middle objects (m). SCENES.md §2.1 says 0.35, narrower than the 0.36 m
+/// Clearance around middle objects (m). docs/SCENES.md §2.1 says 0.35, narrower than the 0.36 m
 /// agent, which walls off rooms; ours is 0.45.
 const MIDDLE_MARGIN_M: f32 = 0.45;
 /// Door keep-out depth on both sides of an opening (m), §1.5 (our choice).
@@ -102,7 +104,7 @@ const EDGE: &[Anchor] = &[Anchor::Edge, Anchor::Corner];
 const CORNER: &[Anchor] = &[Anchor::Corner, Anchor::Edge];
 const ANY: &[Anchor] = &[Anchor::Corner, Anchor::Edge, Anchor::Middle];
 
-/// A size drawn around SCENES.md §2.3's medians: (lo, median, hi) per axis (width, height, depth).
+/// A size drawn around docs/SCENES.md §2.3's medians: (lo, median, hi) per axis (width, height, depth).
 fn size(rng: &mut ChaCha8Rng, w: (f32, f32, f32), h: (f32, f32, f32), d: (f32, f32, f32)) -> Vec3 {
     Vec3::new(
         sample_median(rng, w.0, w.1, w.2),
@@ -327,55 +329,7 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
     let mut units = Vec::new();
     let mut walls = Vec::new();
     for (r, room) in rooms.iter().enumerate() {
-        let mut p = |prob: f64| rng.random_bool(prob);
-        let draws: Vec<bool> = match room.room_type {
-            RoomType::Kitchen => vec![
-                p(0.60),
-                p(0.40),
-                p(0.15),
-                p(0.50),
-                p(0.95),
-                p(0.95),
-                p(0.30),
-                p(0.50),
-            ],
-            RoomType::LivingRoom => vec![
-                p(0.75),
-                p(0.90),
-                p(0.70),
-                p(0.90),
-                p(0.95),
-                p(0.15),
-                p(0.30),
-                p(0.10),
-                p(0.15),
-            ],
-            RoomType::Bedroom => {
-                vec![
-                    p(0.50),
-                    p(0.05),
-                    p(0.40),
-                    p(0.97),
-                    p(0.40),
-                    p(0.70),
-                    p(0.85),
-                    p(0.03),
-                    p(0.50),
-                    p(0.15),
-                ]
-            }
-            RoomType::Bathroom => vec![
-                p(0.05),
-                p(0.05),
-                p(0.05),
-                p(0.10),
-                p(0.90),
-                p(0.60),
-                p(0.50),
-                p(0.90),
-            ],
-            RoomType::Corridor | RoomType::StairHall => Vec::new(),
-        };
+        let drawn = draw_presence(room.room_type, rng);
         let tv = |rng: &mut ChaCha8Rng, units: &mut Vec<Unit>, walls: &mut Vec<WallItem>| {
             // A TV comes with a stand with p 0.7, else it hangs on the wall (§2.2 rules).
             if rng.random_bool(0.7) {
@@ -405,21 +359,15 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
         };
         match room.room_type {
             RoomType::Kitchen => {
-                let [
-                    chair,
-                    plant,
-                    has_tv,
-                    table,
-                    fridge,
-                    oven,
-                    microwave,
-                    cabinet,
-                ] = draws[..]
-                else {
-                    unreachable!()
-                };
-                units.push(kitchen_run(rng, true, oven, microwave, cabinet, r));
-                if fridge {
+                units.push(kitchen_run(
+                    rng,
+                    true,
+                    drawn.has(Oven),
+                    drawn.has(Microwave),
+                    drawn.has(Cabinet),
+                    r,
+                ));
+                if drawn.has(Fridge) {
                     units.push(first(single(
                         Category::Refrigerator,
                         size(rng, (0.7, 1.0, 1.1), about(1.84), (0.65, 0.72, 0.8)),
@@ -427,37 +375,23 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     )));
                 }
-                if table {
-                    units.push(dining_group(rng, chair, r));
-                } else if chair {
+                if drawn.has(Table) {
+                    units.push(dining_group(rng, drawn.has(Chair), r));
+                } else if drawn.has(Chair) {
                     units.push(single(Category::Chair, chair_size(rng), ANY, r));
                 }
-                if plant {
+                if drawn.has(Plant) {
                     units.push(single(Category::Plant, plant_size(rng), CORNER, r));
                 }
-                if has_tv {
+                if drawn.has(Tv) {
                     tv(rng, &mut units, &mut walls);
                 }
             }
             RoomType::LivingRoom => {
-                let [
-                    chair,
-                    sofa,
-                    plant,
-                    has_tv,
-                    table,
-                    chest,
-                    fireplace,
-                    has_mirror,
-                    cabinet,
-                ] = draws[..]
-                else {
-                    unreachable!()
-                };
-                if has_tv {
+                if drawn.has(Tv) {
                     tv(rng, &mut units, &mut walls);
                 }
-                if sofa {
+                if drawn.has(Sofa) {
                     units.push(first(single(
                         Category::Sofa,
                         size(rng, (1.55, 2.4, 2.86), about(0.92), (0.85, 0.93, 1.0)),
@@ -465,18 +399,18 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     )));
                 }
-                if table {
-                    units.push(dining_group(rng, chair, r));
-                } else if chair {
+                if drawn.has(Table) {
+                    units.push(dining_group(rng, drawn.has(Chair), r));
+                } else if drawn.has(Chair) {
                     units.push(single(Category::Chair, armchair_size(rng), ANY, r));
                 }
-                if plant {
+                if drawn.has(Plant) {
                     units.push(single(Category::Plant, plant_size(rng), CORNER, r));
                 }
-                if chest {
+                if drawn.has(ChestOfDrawers) {
                     units.push(single(Category::ChestOfDrawers, chest_size(rng), EDGE, r));
                 }
-                if fireplace {
+                if drawn.has(Fireplace) {
                     units.push(first(single(
                         Category::Fireplace,
                         fireplace_size(rng),
@@ -484,30 +418,15 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     )));
                 }
-                if cabinet {
+                if drawn.has(Cabinet) {
                     units.push(single(Category::Cabinet, cabinet_size(rng), EDGE, r));
                 }
-                if has_mirror {
+                if drawn.has(Mirror) {
                     walls.push(mirror(rng, None));
                 }
             }
             RoomType::Bedroom => {
-                let [
-                    chair,
-                    sofa,
-                    plant,
-                    bed,
-                    has_tv,
-                    table,
-                    chest,
-                    fireplace,
-                    has_mirror,
-                    cabinet,
-                ] = draws[..]
-                else {
-                    unreachable!()
-                };
-                if bed {
+                if drawn.has(Bed) {
                     units.push(first(single(
                         Category::Bed,
                         size(rng, (0.9, 1.37, 2.07), about(0.91), (1.9, 2.1, 2.3)),
@@ -515,7 +434,7 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     )));
                 }
-                if chest {
+                if drawn.has(ChestOfDrawers) {
                     units.push(first(single(
                         Category::ChestOfDrawers,
                         chest_size(rng),
@@ -523,20 +442,20 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     )));
                 }
-                if table && rng.random_bool(0.6) {
+                if drawn.has(Table) && rng.random_bool(0.6) {
                     units.push(desk_group(rng, r));
-                    if chair && rng.random_bool(0.5) {
+                    if drawn.has(Chair) && rng.random_bool(0.5) {
                         units.push(single(Category::Chair, armchair_size(rng), ANY, r));
                     }
                 } else {
-                    if table {
+                    if drawn.has(Table) {
                         units.push(single(Category::Table, side_table_size(rng), CORNER, r));
                     }
-                    if chair {
+                    if drawn.has(Chair) {
                         units.push(single(Category::Chair, armchair_size(rng), ANY, r));
                     }
                 }
-                if sofa {
+                if drawn.has(Sofa) {
                     units.push(single(
                         Category::Sofa,
                         size(rng, (1.55, 2.0, 2.4), about(0.92), (0.85, 0.93, 1.0)),
@@ -544,13 +463,13 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     ));
                 }
-                if plant {
+                if drawn.has(Plant) {
                     units.push(single(Category::Plant, plant_size(rng), CORNER, r));
                 }
-                if has_tv {
+                if drawn.has(Tv) {
                     tv(rng, &mut units, &mut walls);
                 }
-                if fireplace {
+                if drawn.has(Fireplace) {
                     units.push(single(
                         Category::Fireplace,
                         fireplace_size(rng),
@@ -558,27 +477,14 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     ));
                 }
-                if cabinet {
+                if drawn.has(Cabinet) {
                     units.push(single(Category::Cabinet, cabinet_size(rng), EDGE, r));
                 }
-                if has_mirror {
+                if drawn.has(Mirror) {
                     walls.push(mirror(rng, Some(Category::ChestOfDrawers)));
                 }
             }
             RoomType::Bathroom => {
-                let [
-                    plant,
-                    table,
-                    chest,
-                    washer,
-                    towel,
-                    bathtub,
-                    shower,
-                    has_mirror,
-                ] = draws[..]
-                else {
-                    unreachable!()
-                };
                 units.push(first(single(
                     Category::Toilet,
                     size(rng, about(0.53), about(0.79), (0.65, 0.72, 0.92)),
@@ -592,8 +498,8 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                     r,
                 )));
                 // A bathroom with neither bathtub nor shower gets a shower with p 0.75 (§2.2).
-                let shower = shower || (!bathtub && rng.random_bool(0.75));
-                if bathtub {
+                let shower = drawn.has(Shower) || (!drawn.has(Bathtub) && rng.random_bool(0.75));
+                if drawn.has(Bathtub) {
                     let s = Vec3::new(
                         rng.random_range(1.5..1.8),
                         rng.random_range(0.55..0.6),
@@ -610,7 +516,7 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     )));
                 }
-                if washer {
+                if drawn.has(Washer) {
                     units.push(single(
                         Category::Washer,
                         Vec3::new(0.6, 0.85, rng.random_range(0.6..0.65)),
@@ -618,13 +524,13 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     ));
                 }
-                if plant {
+                if drawn.has(Plant) {
                     units.push(single(Category::Plant, plant_size(rng), CORNER, r));
                 }
-                if table {
+                if drawn.has(Table) {
                     units.push(single(Category::Table, side_table_size(rng), CORNER, r));
                 }
-                if chest {
+                if drawn.has(ChestOfDrawers) {
                     units.push(single(
                         Category::ChestOfDrawers,
                         size(rng, (0.6, 0.8, 1.0), about(0.9), about(0.45)),
@@ -632,7 +538,7 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     ));
                 }
-                if towel {
+                if drawn.has(Towel) {
                     walls.push(WallItem {
                         category: Category::Towel,
                         size: Vec3::new(0.41, 0.59, 0.04),
@@ -641,7 +547,7 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         above: None,
                     });
                 }
-                if has_mirror {
+                if drawn.has(Mirror) {
                     walls.push(mirror(rng, Some(Category::Sink)));
                 }
             }
@@ -1350,5 +1256,142 @@ fn place_small_plants(objects: &mut Vec<ObjectInstance>, rng: &mut ChaCha8Rng) {
             },
             parts: Vec::new(),
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn of(unit: &Unit, category: Category) -> Vec<Member> {
+        unit.members
+            .iter()
+            .copied()
+            .filter(|m| m.category == category)
+            .collect()
+    }
+
+    /// Every member's footprint lies inside the unit's footprint (the placer reserves only it),
+    /// across the unit up to `slack_x` (m).
+    fn inside_by(unit: &Unit, slack_x: f32) -> bool {
+        unit.members.iter().all(|m| {
+            let (hx, hz) = if (m.yaw / FRAC_PI_2).round() as i32 % 2 == 0 {
+                (m.half.x, m.half.z)
+            } else {
+                (m.half.z, m.half.x)
+            };
+            m.centre.x.abs() + hx <= unit.half.x + slack_x + 1e-4
+                && m.centre.z.abs() + hz <= unit.half.y + 1e-4
+        })
+    }
+
+    fn inside(unit: &Unit) -> bool {
+        inside_by(unit, 0.0)
+    }
+
+    #[test]
+    fn dining_chairs_sit_on_the_long_sides_facing_the_table_at_a_0_6_m_pitch() {
+        for seed in 0..200 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let unit = dining_group(&mut rng, true, 0);
+            let table = of(&unit, Category::Table)[0];
+            let chairs = of(&unit, Category::Chair);
+            let per_side = ((2.0 * table.half.x / 0.6).floor() as usize).max(1);
+            assert!(
+                (1..=(2 * per_side).min(6)).contains(&chairs.len()),
+                "{seed}"
+            );
+            for c in &chairs {
+                // 0.1 m between the table's long side and the chair; the chair faces the table.
+                let gap = c.centre.z.abs() - table.half.z - c.half.z;
+                assert!((gap - 0.1).abs() < 1e-4, "{seed}: gap {gap}");
+                let facing = if c.centre.z > 0.0 { PI } else { 0.0 };
+                assert_eq!(c.yaw, facing);
+            }
+            for side in [1.0f32, -1.0] {
+                let mut xs: Vec<f32> = chairs
+                    .iter()
+                    .filter(|c| c.centre.z * side > 0.0)
+                    .map(|c| c.centre.x)
+                    .collect();
+                xs.sort_by(f32::total_cmp);
+                assert!(
+                    xs.windows(2).all(|w| (w[1] - w[0] - 0.6).abs() < 1e-4),
+                    "{xs:?}"
+                );
+                // A side's chairs are centred on the table.
+                let mean = xs.iter().sum::<f32>() / xs.len().max(1) as f32;
+                assert!(mean.abs() < 1e-4);
+            }
+            // The outer chairs may overhang the table's ends by up to 1 cm (a 0.62 m chair at
+            // 0.6 m pitch): the footprint is the table's width. Widening it would move every
+            // generated house, so it is left as it is and bounded here.
+            assert!(inside_by(&unit, 0.011), "{seed}");
+            assert!(unit.anchors == [Anchor::Middle] && unit.priority);
+            let alone = dining_group(&mut ChaCha8Rng::seed_from_u64(seed), false, 0);
+            assert_eq!(alone.members.len(), 1);
+        }
+    }
+
+    #[test]
+    fn the_desk_chair_stands_0_15_m_in_front_facing_the_desk() {
+        for seed in 0..50 {
+            let unit = desk_group(&mut ChaCha8Rng::seed_from_u64(seed), 0);
+            let (desk, chair) = (of(&unit, Category::Table)[0], of(&unit, Category::Chair)[0]);
+            let gap = (chair.centre.z - chair.half.z) - (desk.centre.z + desk.half.z);
+            assert!((gap - 0.15).abs() < 1e-4, "{gap}");
+            assert_eq!(chair.yaw, PI);
+            // The desk's back is the unit's back (it stands against the wall).
+            assert!((desk.centre.z - desk.half.z + unit.half.y).abs() < 1e-4);
+            assert!(inside(&unit) && unit.anchors == EDGE);
+        }
+    }
+
+    #[test]
+    fn the_tv_stands_on_its_stand_and_within_it() {
+        for seed in 0..50 {
+            let unit = tv_stand_group(&mut ChaCha8Rng::seed_from_u64(seed), 0);
+            let (stand, tv) = (
+                of(&unit, Category::TvStand)[0],
+                of(&unit, Category::TvMonitor)[0],
+            );
+            let tv_bottom = tv.centre.y - tv.half.y;
+            assert!((tv_bottom - 2.0 * stand.half.y).abs() < 1e-4);
+            assert!(tv.half.x <= stand.half.x && tv.half.z <= stand.half.z);
+            assert!(unit.tv_stand && inside(&unit));
+        }
+    }
+
+    #[test]
+    fn the_kitchen_run_is_flush_with_the_sink_and_oven_in_it() {
+        for seed in 0..100 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let unit = kitchen_run(&mut rng, true, seed % 2 == 0, true, true, 0);
+            let mut floor: Vec<Member> = unit
+                .members
+                .iter()
+                .copied()
+                .filter(|m| m.centre.y - m.half.y < 1e-4)
+                .collect();
+            floor.sort_by(|a, b| a.centre.x.total_cmp(&b.centre.x));
+            // Pieces abut one another and span the unit's width exactly.
+            assert!(floor.windows(2).all(|w| {
+                ((w[0].centre.x + w[0].half.x) - (w[1].centre.x - w[1].half.x)).abs() < 1e-4
+            }));
+            let span = floor.last().unwrap().centre.x + floor.last().unwrap().half.x
+                - (floor[0].centre.x - floor[0].half.x);
+            assert!((span - 2.0 * unit.half.x).abs() < 1e-4);
+            let sink = of(&unit, Category::Sink);
+            assert!(sink.len() == 1 && (sink[0].half.x - 0.4).abs() < 1e-6);
+            let ovens = of(&unit, Category::Oven);
+            assert_eq!(ovens.len(), usize::from(seed % 2 == 0));
+            assert!(ovens.iter().all(|o| (o.half.x - 0.3).abs() < 1e-6));
+            // The microwave sits on the counter top, the cabinet above it on the wall.
+            let m = of(&unit, Category::Microwave)[0];
+            assert!((m.centre.y - m.half.y - 0.92).abs() < 1e-4);
+            assert!(of(&unit, Category::Cabinet)[0].centre.y > 1.45);
+            assert!(unit.fixture && unit.priority && unit.anchors == EDGE);
+        }
     }
 }

@@ -1,4 +1,4 @@
-//! ProcTHOR-10K room specs (SCENES.md §1.2): trees of Meta and Leaf nodes with area ratios.
+//! ProcTHOR-10K room specs (docs/SCENES.md §1.2): trees of Meta and Leaf nodes with area ratios.
 
 use crate::model::RoomType;
 

@@ -1,4 +1,4 @@
-//! From a cell plan to rooms, walls, doors and windows in metres (SCENES.md §1.4–1.7).
+//! From a cell plan to rooms, walls, doors and windows in metres (docs/SCENES.md §1.4–1.7).
 
 use std::collections::HashMap;
 
@@ -14,11 +14,11 @@ use crate::model::{
     InstanceId, Opening, OpeningKind, Room, RoomType, Wall, default_wall_thickness,
 };
 
-/// Door height (m), SCENES.md §1.5.
+/// Door height (m), docs/SCENES.md §1.5.
 pub const DOOR_HEIGHT_M: f32 = 2.10;
 /// Doorway widths to draw from (m); ProcTHOR's doorway assets span 1.00–2.00 m, median 1.50.
 const DOOR_WIDTHS_M: [f32; 11] = [1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.5, 1.6, 1.7, 1.8, 2.0];
-/// Wall kept free beside an opening (m), SCENES.md §1.5.
+/// Wall kept free beside an opening (m), docs/SCENES.md §1.5.
 const OPENING_CLEARANCE_M: f32 = 0.1;
 
 /// A maximal straight run of grid edges between the same two labels.
@@ -408,7 +408,7 @@ pub fn build_structure(plan: &Plan, cell_m: f32, rng: &mut ChaCha8Rng) -> Option
     {
         return None;
     }
-    // Ceiling: h = 2.5 + 4.5 · Beta(1.25, 5.5) (SCENES.md §1.6).
+    // Ceiling: h = 2.5 + 4.5 · Beta(1.25, 5.5) (docs/SCENES.md §1.6).
     let ceiling_m: f32 = 2.5 + 4.5 * Beta::new(1.25, 5.5).expect("valid Beta").sample(rng);
     // Windows: bedrooms, kitchens, living rooms, exterior walls (§1.7).
     for (k, room) in rooms.iter().enumerate() {

@@ -1,4 +1,4 @@
-//! Map: frontier clusters between explored free space and unexplored space (METHODS.md §1.4,
+//! Map: frontier clusters between explored free space and unexplored space (docs/METHODS.md §1.4,
 //! ferret default). The frontier cells are kept as a layer; a map change re-derives the cells
 //! within the filters' reach of it and re-clusters only the clusters that touch them.
 

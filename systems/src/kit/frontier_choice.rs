@@ -14,7 +14,7 @@ use ferret_scenes::geodesic::Until;
 
 use crate::planning::{PlanMaps, goal_field, traversable};
 
-/// Frontiers nearer than this by FMM are skipped (cells; METHODS.md §1.4: 0.5 m).
+/// Frontiers nearer than this by FMM are skipped (cells; docs/METHODS.md §1.4: 0.5 m).
 pub const MIN_FRONTIER_CELLS: f32 = 10.0;
 /// A chosen frontier is still there while a frontier waypoint lies within this many cells of
 /// it (0.5 m): waypoints shift by a few cells whenever the map grows.

@@ -9,10 +9,13 @@
 //! | [`target_check`] | `TargetCheck` | the target's cells away from rejected candidates, VerifyTarget before STOP, rejected centres, the found-goal routine |
 //! | [`perception`] | — | the camera, detector, beliefs and map layers of a map strategy in one call; the point-goal planner |
 //! | [`cells`] | — | 8-connected components, DBSCAN |
+//!
+//! [`prelude`] re-exports the blocks with the components and sets a strategy usually needs.
 
 pub mod cells;
 pub mod frontier_choice;
 pub mod perception;
+pub mod prelude;
 pub mod requests;
 pub mod target_check;
 

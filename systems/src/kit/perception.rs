@@ -16,7 +16,7 @@ use ferret_scenes::Category;
 
 use crate::mapping::map_components;
 
-/// Point goal: STOP closer than this (m, VLFM `pointnav_stop_radius`, METHODS.md §1.8).
+/// Point goal: STOP closer than this (m, VLFM `pointnav_stop_radius`, docs/METHODS.md §1.8).
 pub const POINT_GOAL_STOP_M: f32 = 0.9;
 
 /// Inserts what the detector-driven map strategies stand on: the suite camera with depth and
@@ -56,7 +56,7 @@ pub fn insert_perception(
     Ok(())
 }
 
-/// The planner of the point-goal routine (VLFM, CoS). METHODS.md §1.8 plans to a disk(2) goal,
+/// The planner of the point-goal routine (VLFM, CoS). docs/METHODS.md §1.8 plans to a disk(2) goal,
 /// but a detected point lies on the object, inside the obstacles dilated by disk(3): disk(2)
 /// would never reach free space, disk(3 + 2) does (our correction).
 pub fn point_goal_planner() -> PlannerConfig {

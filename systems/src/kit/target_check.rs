@@ -5,6 +5,7 @@
 //! books the verdict and keeps the rejected centres.
 
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::{AgentPose, CameraPitch};
 use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, GridFrame, GridWindow};
@@ -21,10 +22,10 @@ use super::cells::{components_of, largest};
 use super::requests::{Asking, VerifyTarget};
 use crate::vlm::views::capture_view;
 
-/// Detections of COCO classes count from this confidence (METHODS.md §1.8, YOLOv7).
+/// Detections of COCO classes count from this confidence (docs/METHODS.md §1.8, YOLOv7).
 pub const COCO_CONFIDENCE: f32 = 0.8;
 /// Cells within this of a rejected candidate's centre are no longer the target (m; our
-/// choice: a re-detection farther away may be verified again, METHODS.md §2.6).
+/// choice: a re-detection farther away may be verified again, docs/METHODS.md §2.6).
 const REJECTED_RADIUS_M: f32 = 1.0;
 
 /// The verification state of an agent's target candidate (a component, beside an
@@ -37,6 +38,36 @@ pub struct TargetCheck {
     asked_centre: Option<Vec2>,
     /// The step the last verdict was booked at.
     answered_at: Option<u32>,
+}
+
+/// An agent's verification parts in one query: the check, its slot and the rejected centres.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct Verification {
+    /// The verification state.
+    pub check: &'static mut TargetCheck,
+    /// The VerifyTarget slot.
+    pub slot: &'static mut Asking<VerifyTarget>,
+    /// The rejected candidates' centres.
+    pub rejected: &'static mut RejectedTargets,
+}
+
+impl VerificationItem<'_, '_> {
+    /// Whether to ask at step `steps`: not confirmed, nothing in flight, no verdict this step.
+    pub fn may_ask(&self, steps: u32) -> bool {
+        !self.check.confirmed && !self.slot.is_waiting() && !self.check.answered_at(steps)
+    }
+
+    /// [`TargetCheck::ask`] through this agent's slot.
+    pub fn ask(&mut self, request: VlmRequest, centre: Option<Vec2>) {
+        self.check.ask(&mut self.slot, request, centre);
+    }
+
+    /// [`TargetCheck::read`] through this agent's slot and rejected list.
+    pub fn read(&mut self, steps: u32, centre_now: impl FnOnce() -> Option<Vec2>) -> Option<bool> {
+        self.check
+            .read(&mut self.slot, &mut self.rejected, steps, centre_now)
+    }
 }
 
 /// What an agent that verifies its target carries.

@@ -1,4 +1,4 @@
-//! Map: project each depth frame into the agent's obstacle and explored layers (METHODS.md
+//! Map: project each depth frame into the agent's obstacle and explored layers (docs/METHODS.md
 //! §1.1, §1.3): exact rays of the sampled pixels straight into the allocentric map, per-frame
 //! thresholds, max-fusion (cells are never cleared).
 
@@ -277,7 +277,7 @@ pub fn project_frame(
     }
 }
 
-/// VLFM's explored area (METHODS.md §1.3 `FogOfWar`): one 2-D ray per depth column across the
+/// VLFM's explored area (docs/METHODS.md §1.3 `FogOfWar`): one 2-D ray per depth column across the
 /// field of view from the agent's cell, out to the column's nearest reading (or the vision
 /// range when it reads nothing) and never past the first obstacle cell; crossed cells and
 /// their 3 × 3 neighbours become explored. (VLFM's pruning of non-navigable cells and of

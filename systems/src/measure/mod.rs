@@ -1,5 +1,5 @@
 //! Measure: episode end (STOP or the step limit), Habitat's metrics, Stubborn's GT exploration
-//! and plateau, and the failure taxonomy of TASK.md §3.1.
+//! and plateau, and the failure taxonomy of docs/TASK.md §3.1.
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
@@ -66,7 +66,7 @@ pub fn distance_to_object(scene: &LoadedScene, episode: &Episode, p: Vec3) -> f3
         .fold(f32::INFINITY, f32::min)
 }
 
-/// The metrics of a finished episode (TASK.md §3).
+/// The metrics of a finished episode (docs/TASK.md §3).
 pub fn episode_result(
     scene: &LoadedScene,
     task: &TaskConfig,

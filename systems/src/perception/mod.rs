@@ -1,5 +1,5 @@
 //! Perceive: the simulated detector turns ground-truth semantics into scored detections
-//! (METHODS.md §1.8): per-instance detection by distance and area, confusions, confidences,
+//! (docs/METHODS.md §1.8): per-instance detection by distance and area, confusions, confidences,
 //! background false positives — every draw from the episode RNG.
 
 use bevy_app::{App, Plugin};

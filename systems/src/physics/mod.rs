@@ -1,4 +1,4 @@
-//! Act: physics applies each agent's action (TASK.md §1.2): forward 0.25 m without sliding,
+//! Act: physics applies each agent's action (docs/TASK.md §1.2): forward 0.25 m without sliding,
 //! turns and tilts, the collision flag, step and path accounting.
 
 use bevy_app::{App, Plugin};
@@ -26,7 +26,7 @@ impl Plugin for PhysicsPlugin {
 
 /// Sampling step of the grid walk along a forward move before bisection (m).
 const WALK_STEP_M: f32 = 0.01;
-/// Back-off from the first non-navigable point (m), TASK.md §1.2.
+/// Back-off from the first non-navigable point (m), docs/TASK.md §1.2.
 const BACK_OFF_M: f32 = 1e-3;
 
 /// Where a forward move of `distance_m` along the unit floor-plane `dir` ends: at the first

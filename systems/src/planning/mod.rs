@@ -1,4 +1,4 @@
-//! Plan: the local planner (METHODS.md §1.5–1.7). A fast-marching field from the strategy's
+//! Plan: the local planner (docs/METHODS.md §1.5–1.7). A fast-marching field from the strategy's
 //! goal over the traversable part of a window of the agent's map, SemExp's ring look-ahead with
 //! the 1.5× rule and the 15° turn rule, collision marking, the visited path and the untrap mode.
 //! Fields are recomputed only when the goal, the window or the maps inside it changed.
@@ -82,7 +82,7 @@ impl<'a> PlanMaps<'a> {
     }
 }
 
-/// Offsets of disk(k): Δr² + Δc² ≤ k² (METHODS.md §0).
+/// Offsets of disk(k): Δr² + Δc² ≤ k² (docs/METHODS.md §0).
 pub fn disk(k: i32) -> Vec<(i32, i32)> {
     (-k..=k)
         .flat_map(|dr| (-k..=k).map(move |dc| (dr, dc)))
@@ -339,7 +339,7 @@ fn path_blocked(path: &[Cell], agent: Cell, obstacle: &TiledGrid<bool>, k: i32) 
 }
 
 /// Marks `width` × `length` cells starting `buffer` cells ahead of the agent, centred
-/// across its heading (METHODS.md §1.6).
+/// across its heading (docs/METHODS.md §1.6).
 fn mark_ahead(
     grid: &mut TiledGrid<bool>,
     frame: &GridFrame,
@@ -357,7 +357,7 @@ fn mark_ahead(
     }
 }
 
-/// Brute-force untrap (METHODS.md §1.7): a turn after every forward, else a forward. The
+/// Brute-force untrap (docs/METHODS.md §1.7): a turn after every forward, else a forward. The
 /// first turn of an untrap episode alternates left/right across episodes; the later ones all
 /// turn the other way, so the agent sweeps round until a forward gets through.
 fn untrap_action(config: &PlannerConfig, odometry: &Odometry, state: &PlannerState) -> Action {
@@ -373,14 +373,14 @@ fn untrap_action(config: &PlannerConfig, odometry: &Odometry, state: &PlannerSta
     }
 }
 
-/// Signed angle from heading `yaw` to the floor-plane vector `d`, left positive (METHODS.md §0).
+/// Signed angle from heading `yaw` to the floor-plane vector `d`, left positive (docs/METHODS.md §0).
 pub fn signed_angle(yaw: f32, d: Vec2) -> f32 {
     let f = Vec2::new(-yaw.sin(), -yaw.cos());
     (f.y * d.x - f.x * d.y).atan2(f.dot(d))
 }
 
 /// Marks the visited 5 × 5 and, after a forward that moved less than the threshold, the
-/// collision cells ahead of the agent by the config's rule (METHODS.md §1.6).
+/// collision cells ahead of the agent by the config's rule (docs/METHODS.md §1.6).
 pub fn mark_visited_and_collisions(
     mut agents: Query<
         (

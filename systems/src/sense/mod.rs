@@ -151,7 +151,7 @@ pub fn wrap_angle(a: f32) -> f32 {
     if w <= -std::f32::consts::PI { w + t } else { w }
 }
 
-/// Habitat's GPS+compass relative to the episode start (TASK.md §1).
+/// Habitat's GPS+compass relative to the episode start (docs/TASK.md §1).
 pub fn update_gps_compass(mut agents: Query<(&Episode, &AgentPose, &mut GpsCompass), Stepping>) {
     agents.par_iter_mut().for_each(|(episode, pose, mut gps)| {
         let d = pose.position - episode.spec.start_position;

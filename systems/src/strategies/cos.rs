@@ -1,4 +1,4 @@
-//! `chain_of_search`: Chain-of-Search (METHODS.md §2.7). The optimal-benefit multi-map — a
+//! `chain_of_search`: Chain-of-Search (docs/METHODS.md §2.7). The optimal-benefit multi-map — a
 //! semantic map from the view score (eqs. 1–2), its cos² confidence map (eqs. 3–4), a cost map
 //! 1/(dist^k + C) (eq. 5) — scores each frontier by S = s̄ × cs̄ over the cells within r (eq. 6),
 //! after a first full turn; the reflection-guided destination verifier (RDV) asks VerifyTarget

@@ -1,4 +1,4 @@
-//! `fbe`: frontier-based exploration (METHODS.md §2.2). SemExp mapping, default frontiers, goal
+//! `fbe`: frontier-based exploration (docs/METHODS.md §2.2). SemExp mapping, default frontiers, goal
 //! = the frontier waypoint nearest by FMM on the agent's own map, re-chosen every 25 steps, on
 //! arrival or when it disappears; once the detector has put the target on the map, go there
 //! and STOP. `fbe_verify` (PEANUT-LLM's validation idea) is FBE with `verify: true`: at the
@@ -36,7 +36,7 @@ pub struct Fbe {
     pub detector: Detector,
     /// Steps between frontier choices (SemExp's global step).
     pub reselect_every: u32,
-    /// Frontiers closer than this (cells) are skipped (METHODS.md §1.4: 0.5 m).
+    /// Frontiers closer than this (cells) are skipped (docs/METHODS.md §1.4: 0.5 m).
     pub min_distance_cells: f32,
     /// Ask the VLM to verify the target before STOP (`fbe_verify`).
     pub verify: bool,

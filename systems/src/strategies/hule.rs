@@ -1,4 +1,4 @@
-//! `hule_nav`: HuLE-Nav (METHODS.md §2.6) on the L3MVN base. A multi-dimensional semantic
+//! `hule_nav`: HuLE-Nav (docs/METHODS.md §2.6) on the L3MVN base. A multi-dimensional semantic
 //! value map scores every frontier waypoint p: the object value S_o (eqs. 1–2, relevance of the
 //! mapped object instances radiated over r = 30 cells), the direction value S_d (eq. 3, the
 //! VLM's scores of six-view circular scans projected over what each view saw, averaged where

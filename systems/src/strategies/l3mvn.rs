@@ -1,4 +1,4 @@
-//! `l3mvn`: L3MVN-like, zero-shot (METHODS.md §2.5). SemExp mapping with a semantic layer per
+//! `l3mvn`: L3MVN-like, zero-shot (docs/METHODS.md §2.5). SemExp mapping with a semantic layer per
 //! map category; up to 4 frontiers in cost order, each scored by the objects mapped within 4 m
 //! of it through the VLM's object-relevance answers (standing in for its language model:
 //! softmax over the goal labels of Σ R(label, object), the target's entry), with L3MVN's

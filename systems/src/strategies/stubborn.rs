@@ -1,4 +1,4 @@
-//! `stubborn`: the Stubborn agent (METHODS.md §2.3; Luo et al. 2022, §5). Semantics-agnostic
+//! `stubborn`: the Stubborn agent (docs/METHODS.md §2.3; Luo et al. 2022, §5). Semantics-agnostic
 //! corner-goal exploration that switches corners only when the goal can no longer be planned
 //! to; goal evidence accumulated over frames in 24 × 24-cell blocks; a per-category Naive
 //! Bayes on five candidate features decides at the planner's STOP; the collision-avoidance

@@ -1,4 +1,4 @@
-//! `topv_nav`: TopV-Nav (METHODS.md §2.8). The agent's map is drawn as a top-view picture with
+//! `topv_nav`: TopV-Nav (docs/METHODS.md §2.8). The agent's map is drawn as a top-view picture with
 //! adaptive visual prompts (explored floor, obstacles, trajectory, frontier cells, the objects
 //! worth showing, numbered key-area markers found by DBSCAN, the previous predicted target);
 //! dynamic map scaling lets the VLM zoom in around the agent and the map is redrawn at that
@@ -55,7 +55,7 @@ pub struct TopvNav {
     /// TURN_LEFTs at the start (12 = a full turn).
     pub initial_turns: u32,
     /// Detections reach the semantic layers (and so become the target) from this confidence
-    /// (METHODS.md §1.8: 0.4, GroundingDINO's default).
+    /// (docs/METHODS.md §1.8: 0.4, GroundingDINO's default).
     pub detection_confidence: f32,
     /// Steps after which a decision is taken again at the latest (our choice: 40).
     pub decide_every: u32,

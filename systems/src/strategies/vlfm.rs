@@ -1,4 +1,4 @@
-//! `vlfm`: VLFM-like (METHODS.md §2.4). A value map fed every step by the VLM's view score
+//! `vlfm`: VLFM-like (docs/METHODS.md §2.4). A value map fed every step by the VLM's view score
 //! ("Seems like there is a <target> ahead.") over the visible cone, each cell weighted by the
 //! cos² confidence of its angle off the heading and fused with the confidence rule; frontiers
 //! valued by the median value near their waypoint; keep-last-frontier hysteresis and the cycle

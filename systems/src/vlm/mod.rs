@@ -1,5 +1,5 @@
 //! Reason: VLM request entities, answered by a backend while the world keeps stepping
-//! (ARCHITECTURE "VLM requests", METHODS.md §3).
+//! (ARCHITECTURE "VLM requests", docs/METHODS.md §3).
 //!
 //! A strategy spawns a [`VlmRequest`] entity; `dispatch_vlm_requests` marks its agent
 //! [`AwaitingVlm`], answers it from the cache or an inline backend at once, or hands it to the

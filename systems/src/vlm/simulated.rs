@@ -1,4 +1,4 @@
-//! The simulated VLM (METHODS.md §3, "simulated answer"): answers from what a request carries —
+//! The simulated VLM (docs/METHODS.md §3, "simulated answer"): answers from what a request carries —
 //! the ground truth of its pictures' pixels, what is drawn on a top-view map — and the prior
 //! tables, with the profile's error rates. It holds no scene, so it cannot know where unseen
 //! objects are. Its noise comes from a hash of the request and the episode seed.
@@ -17,11 +17,11 @@ use sha2::{Digest, Sha256};
 use super::prompts::Prompt;
 use super::{RawReply, VlmBackend};
 
-/// Target pixel share at which the view score's target term saturates (METHODS.md §3: 5 %).
+/// Target pixel share at which the view score's target term saturates (docs/METHODS.md §3: 5 %).
 const TARGET_SATURATION: f32 = 0.05;
 /// Object pixel share at which visible context counts fully (ours).
 const CONTEXT_SATURATION: f32 = 0.2;
-/// Softmax temperature of the direction scores (METHODS.md §3).
+/// Softmax temperature of the direction scores (docs/METHODS.md §3).
 const DIRECTION_TEMPERATURE: f32 = 0.1;
 /// Verification thresholds: target share of the box, or of the frame without one (§3).
 const VERIFY_BOX_SHARE: f32 = 0.01;
@@ -368,7 +368,7 @@ fn share_in(view: &VlmView, target: Category, [u0, v0, u1, v1]: [u32; 4]) -> f32
 }
 
 /// Turns toward the freer side until the centre third would be clear past 0.6 m, then
-/// forwards, 10 actions in all (METHODS.md §3). The view's columns stand in for the turns: a
+/// forwards, 10 actions in all (docs/METHODS.md §3). The view's columns stand in for the turns: a
 /// 30° turn shifts the picture by `width · 30° / hfov`, estimated from the depth's width at
 /// 90° hfov (the sensors' presets).
 fn escape_plan(view: &VlmView) -> Vec<Action> {

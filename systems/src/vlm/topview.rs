@@ -9,7 +9,7 @@ use ferret_scenes::Category;
 use ferret_scenes::render::draw_label;
 use image::{Rgb, RgbImage};
 
-/// Colour of unexplored space (METHODS.md §2.8 palette: white).
+/// Colour of unexplored space (docs/METHODS.md §2.8 palette: white).
 pub const UNKNOWN: [u8; 3] = [0xFF, 0xFF, 0xFF];
 /// Colour of explored navigable floor (pale green).
 pub const FREE: [u8; 3] = [0xCD, 0xE8, 0xC4];

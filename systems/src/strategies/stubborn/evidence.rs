@@ -17,7 +17,7 @@ use ferret_scenes::model::polygon_contains;
 use super::StubbornState;
 use super::classifier::StubbornClassifier;
 
-/// A candidate is a true target when this share of its goal cells lies on one (METHODS §2.3).
+/// A candidate is a true target when this share of its goal cells lies on one (docs/METHODS.md §2.3).
 const LABEL_OVERLAP: f32 = 0.6;
 /// Ground-truth footprints are grown by this much before the overlap test, for the 5 cm
 /// discretisation of projected points (m; our choice).
@@ -53,7 +53,7 @@ pub fn load_classifier(path: Option<&str>) -> Result<Arc<StubbornClassifier>, St
     }
 }
 
-/// Accumulates this frame's goal and conflict evidence (METHODS.md §2.3 channels and blocks).
+/// Accumulates this frame's goal and conflict evidence (docs/METHODS.md §2.3 channels and blocks).
 pub fn accumulate_stubborn_evidence(
     mut agents: Query<(&Episode, &Detections, &MapScratch, &mut StubbornEvidence), Stepping>,
 ) {
