@@ -45,6 +45,16 @@ pub struct MappingConfig {
     pub semantic_band_m: Option<(f32, f32)>,
 }
 
+impl MappingConfig {
+    /// The default mapping with VLFM's fog-of-war explored area (VLFM, Chain-of-Search).
+    pub fn fog_of_war() -> MappingConfig {
+        MappingConfig {
+            explored: ExploredMode::FogOfWar,
+            ..MappingConfig::default()
+        }
+    }
+}
+
 impl Default for MappingConfig {
     fn default() -> Self {
         MappingConfig {

@@ -126,10 +126,11 @@ pub fn dbscan(points: &[Cell], eps: f32, min_points: usize) -> Vec<Vec<Cell>> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn blob(at: Cell, k: i32) -> Vec<Cell> {
+    /// A k × k square of cells with its corner at `at`.
+    pub(crate) fn blob(at: Cell, k: i32) -> Vec<Cell> {
         (0..k)
             .flat_map(|dr| (0..k).map(move |dc| Cell::new(at.r + dr, at.c + dc)))
             .collect()

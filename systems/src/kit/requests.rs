@@ -10,6 +10,7 @@ use std::collections::{BTreeMap, VecDeque};
 use std::marker::PhantomData;
 
 use bevy_ecs::prelude::*;
+use bevy_ecs::system::SystemParam;
 use ferret_components::agent::Action;
 use ferret_components::vlm::{VlmAnswer, VlmReply, VlmRequest};
 use ferret_scenes::Category;
@@ -147,9 +148,47 @@ impl<Q: VlmAsk> Asking<Q> {
     }
 }
 
-/// Spawns the questions waiting in slots of type `Q` as request entities (Reason, Send).
-pub fn send_requests<Q: VlmAsk>(mut commands: Commands, mut slots: Query<&mut Asking<Q>>) {
-    for mut slot in &mut slots {
+/// The slots of every query type, as one system parameter (one system serves them all: a
+/// system per type would cost the executor more than the work).
+#[derive(SystemParam)]
+pub struct AllSlots<'w, 's> {
+    relevance: Query<'w, 's, &'static mut Asking<ObjectRelevance>>,
+    directions: Query<'w, 's, &'static mut Asking<DirectionScores>>,
+    verify: Query<'w, 's, &'static mut Asking<VerifyTarget>>,
+    escape: Query<'w, 's, &'static mut Asking<EscapePlan>>,
+    zoom: Query<'w, 's, &'static mut Asking<TopViewZoom>>,
+    layout: Query<'w, 's, &'static mut Asking<TopViewLayout>>,
+    view_score: Query<'w, 's, &'static mut Asking<ViewScore>>,
+}
+
+/// Calls `$f` on each of the slot queries of an [`AllSlots`].
+macro_rules! each_slot {
+    ($slots:expr, $f:expr) => {{
+        let s = $slots;
+        $f(&mut s.relevance);
+        $f(&mut s.directions);
+        $f(&mut s.verify);
+        $f(&mut s.escape);
+        $f(&mut s.zoom);
+        $f(&mut s.layout);
+        $f(&mut s.view_score);
+    }};
+}
+
+/// Spawns the questions waiting in every slot as request entities (Reason, Send).
+pub fn send_requests(mut commands: Commands, mut slots: AllSlots) {
+    each_slot!(&mut slots, |q| send_slot(&mut commands, q));
+}
+
+/// Moves the replies of every slot's requests into the slots, typed, and despawns the request
+/// entities (Reason, Receive).
+pub fn receive_replies(mut commands: Commands, replies: Query<&VlmReply>, mut slots: AllSlots) {
+    each_slot!(&mut slots, |q| receive_slot(&mut commands, &replies, q));
+}
+
+/// [`send_requests`] for the slots of type `Q`.
+fn send_slot<Q: VlmAsk>(commands: &mut Commands, slots: &mut Query<&mut Asking<Q>>) {
+    for mut slot in slots.iter_mut() {
         if !slot.pending.iter().any(|p| matches!(p, Pending::Wanted(_))) {
             continue;
         }
@@ -167,14 +206,13 @@ pub fn send_requests<Q: VlmAsk>(mut commands: Commands, mut slots: Query<&mut As
     }
 }
 
-/// Moves the replies of slots of type `Q` into their slots, typed, and despawns the request
-/// entities (Reason, Receive).
-pub fn receive_replies<Q: VlmAsk>(
-    mut commands: Commands,
-    replies: Query<&VlmReply>,
-    mut slots: Query<&mut Asking<Q>>,
+/// [`receive_replies`] for the slots of type `Q`.
+fn receive_slot<Q: VlmAsk>(
+    commands: &mut Commands,
+    replies: &Query<&VlmReply>,
+    slots: &mut Query<&mut Asking<Q>>,
 ) {
-    for mut slot in &mut slots {
+    for mut slot in slots.iter_mut() {
         let landed = |p: &Pending| matches!(p, Pending::Sent(e, _) if replies.contains(*e));
         if !slot.pending.iter().any(landed) {
             continue;

@@ -9,7 +9,7 @@ use bevy_ecs::query::QueryData;
 use ferret_components::agent::{AgentPose, CameraPitch};
 use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, GridFrame, GridWindow};
-use ferret_components::maps::{MapScratch, SemanticMaps};
+use ferret_components::maps::{MapFrame, MapScratch, SemanticMaps};
 use ferret_components::objects::RejectedTargets;
 use ferret_components::perception::Detections;
 use ferret_components::scene_library::LoadedScene;
@@ -207,4 +207,40 @@ pub fn detected_target_points(
         .map(|(_, cell)| frame.centre_xz(*cell))
         .filter(|&p| not_rejected(rejected, p))
         .collect()
+}
+
+/// What the point-goal routine reads of the agent's view: this frame's detections, their
+/// pixels' map cells, the map frame and the pose (VLFM, Chain-of-Search).
+#[derive(QueryData)]
+pub struct DetectionView {
+    /// This frame's detections.
+    pub detections: &'static Detections,
+    /// This frame's detected pixels' cells.
+    pub scratch: &'static MapScratch,
+    /// The map frame.
+    pub frame: &'static MapFrame,
+    /// The agent's pose.
+    pub pose: &'static AgentPose,
+}
+
+impl DetectionViewItem<'_, '_> {
+    /// The agent in world (x, z).
+    pub fn at(&self) -> Vec2 {
+        Vec2::new(self.pose.position.x, self.pose.position.z)
+    }
+
+    /// The target's points this frame away from `rejected`, and the box of the largest
+    /// confident target detection.
+    pub fn target_points(
+        &self,
+        episode: &Episode,
+        rejected: &[Vec2],
+    ) -> (Vec<Vec2>, Option<PixelBox>) {
+        let (detections, scratch) = (self.detections, self.scratch);
+        let points = detected_target_points(episode, detections, scratch, &self.frame.0, rejected);
+        (
+            points,
+            target_box(detections, episode.spec.category, COCO_CONFIDENCE),
+        )
+    }
 }

@@ -7,21 +7,16 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use bevy_ecs::query::QueryData;
-use ferret_components::agent::{Action, AgentPose, CameraPitch, NextAction, Odometry, Stepping};
+use ferret_components::agent::{Action, CameraPitch, NextAction, Odometry, Stepping};
 use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, GridFrame};
-use ferret_components::maps::{
-    ConeConfidence, ExploredMode, Frontiers, MapFrame, MapScratch, MappingConfig, ValueFusion,
-    ValueLayers,
-};
+use ferret_components::maps::{ConeConfidence, Frontiers, MappingConfig, ValueFusion, ValueLayers};
 use ferret_components::objects::RejectedTargets;
-use ferret_components::perception::{Detections, Detector};
+use ferret_components::perception::Detector;
 use ferret_components::planning::NavGoal;
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::CameraRig;
 use ferret_components::strategy::{StrategyRegistry, by_name};
-use ferret_components::vlm::PixelBox;
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
@@ -29,8 +24,7 @@ use crate::kit::frontier_choice::still_there;
 use crate::kit::perception::{POINT_GOAL_STOP_M, insert_perception, point_goal_planner};
 use crate::kit::requests::{Asking, VerifyTarget};
 use crate::kit::target_check::{
-    COCO_CONFIDENCE, TargetCheck, detected_target_points, target_box, target_check_components,
-    verify_request,
+    DetectionView, TargetCheck, target_check_components, verify_request,
 };
 use crate::planning::planner_components;
 use crate::schedule::{ReasonSet, Step, StepSet};
@@ -138,10 +132,7 @@ impl Plugin for ChainOfSearchPlugin {
                     Confidence::Cos2 => ConeConfidence::Cos2,
                     Confidence::Uniform => ConeConfidence::Uniform,
                 };
-                let mapping = MappingConfig {
-                    explored: ExploredMode::FogOfWar,
-                    ..MappingConfig::default()
-                };
+                let mapping = MappingConfig::fog_of_war();
                 insert_perception(agent, cos.detector, None, mapping, true)?;
                 agent.insert(view_scoring_components(confidence, ValueFusion::Weighted));
                 agent.insert((cos, CosState::default(), target_check_components()));
@@ -227,37 +218,6 @@ pub fn nearest_quarter_centroid(points: &[Vec2], at: Vec2) -> Option<Vec2> {
     Some(sorted[..n].iter().copied().sum::<Vec2>() / n as f32)
 }
 
-/// What RDV reads of the agent's view: the detections, the pixels' map cells, the frame.
-#[derive(QueryData)]
-pub struct DetectedView {
-    /// This frame's detections.
-    pub detections: &'static Detections,
-    /// This frame's detected pixels' cells.
-    pub scratch: &'static MapScratch,
-    /// The map frame.
-    pub frame: &'static MapFrame,
-    /// The agent's pose.
-    pub pose: &'static AgentPose,
-}
-
-impl DetectedViewItem<'_, '_> {
-    /// The agent in world (x, z).
-    fn at(&self) -> Vec2 {
-        Vec2::new(self.pose.position.x, self.pose.position.z)
-    }
-
-    /// The target's points this frame away from `rejected`, and the box of the largest
-    /// confident target detection.
-    fn target_points(&self, episode: &Episode, rejected: &[Vec2]) -> (Vec<Vec2>, Option<PixelBox>) {
-        let (detections, scratch) = (self.detections, self.scratch);
-        let points = detected_target_points(episode, detections, scratch, &self.frame.0, rejected);
-        (
-            points,
-            target_box(detections, episode.spec.category, COCO_CONFIDENCE),
-        )
-    }
-}
-
 /// RDV's verdict (Reason, Read): "no" rejects the candidate (the nearest quarter of its
 /// points) and goes back to exploring; "yes", or a failed call, fixes the goal point there.
 pub fn read_cos_verdict(
@@ -270,7 +230,7 @@ pub fn read_cos_verdict(
                 &mut RejectedTargets,
             ),
             (&Episode, &Odometry),
-            DetectedView,
+            DetectionView,
         ),
         Stepping,
     >,
@@ -301,7 +261,7 @@ pub fn verify_cos_candidate(
             ),
             (&Episode, &Odometry, &RejectedTargets),
             (&CameraRig, &CameraPitch),
-            DetectedView,
+            DetectionView,
         ),
         Stepping,
     >,
@@ -345,7 +305,7 @@ pub fn decide_cos(
             ),
             (&Episode, &Odometry, &Frontiers, &ValueLayers),
             (&mut NavGoal, &mut NextAction),
-            DetectedView,
+            DetectionView,
         ),
         Stepping,
     >,

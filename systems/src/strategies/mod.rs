@@ -20,7 +20,7 @@ pub use cos::{
 };
 pub use fbe::{Fbe, FbePlugin, FbeState, decide_fbe, read_fbe_verdict, verify_fbe_target};
 pub use hule::{
-    HuleNav, HuleNavPlugin, HuleState, HuleTerms, Scan, add_direction_score, ask_hule_queries,
+    HuleNav, HuleNavPlugin, HuleState, HuleTerms, add_direction_score, ask_hule_queries,
     choose_long_term_goal, decide_hule_nav, direction_value, is_observation_point, object_value,
     read_hule_replies, trajectory_value,
 };

@@ -1,10 +1,7 @@
-//! `topv_nav`: TopV-Nav (docs/METHODS.md §2.8). The agent's map is drawn as a top-view picture with
-//! adaptive visual prompts (explored floor, obstacles, trajectory, frontier cells, the objects
-//! worth showing, numbered key-area markers found by DBSCAN, the previous predicted target);
-//! dynamic map scaling lets the VLM zoom in around the agent and the map is redrawn at that
-//! scale; target-guided navigation takes the VLM's predicted target location (possibly in
-//! unknown space) and its per-marker layout scores, adds a Gaussian position score around the
-//! target and sends the FMM planner to the best marker. A mapped target is gone for directly.
+//! `topv_nav`: TopV-Nav (docs/METHODS.md §2.8). The agent's map drawn as a top-view picture with
+//! visual prompts (`prompts`); the VLM zooms in around the agent (DMS), then predicts the target
+//! location and scores the key-area markers (TGN); a Gaussian position score around the target
+//! picks the marker the FMM planner goes to. A mapped target is gone for directly.
 
 use std::collections::BTreeMap;
 

@@ -12,7 +12,7 @@ use ferret_components::agent::{Action, NextAction, Odometry, Stepping};
 use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, TiledGrid};
 use ferret_components::maps::{
-    ConeConfidence, ExploredMode, Frontiers, MapScratch, MappingConfig, ValueFusion, ValueLayers,
+    ConeConfidence, Frontiers, MapScratch, MappingConfig, ValueFusion, ValueLayers,
 };
 use ferret_components::perception::{Detections, Detector};
 use ferret_components::planning::NavGoal;
@@ -89,10 +89,7 @@ impl Plugin for VlfmPlugin {
                     Fusion::Weighted => ValueFusion::Vlfm,
                     Fusion::MaxConfidence => ValueFusion::MaxConfidence,
                 };
-                let mapping = MappingConfig {
-                    explored: ExploredMode::FogOfWar,
-                    ..MappingConfig::default()
-                };
+                let mapping = MappingConfig::fog_of_war();
                 insert_perception(agent, vlfm.detector, None, mapping, true)?;
                 agent.insert(view_scoring_components(ConeConfidence::VlfmCos2, fusion));
                 agent.insert((vlfm, VlfmState::default()));

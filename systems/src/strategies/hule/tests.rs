@@ -1,6 +1,7 @@
 //! HuLE-Nav's equations and observation points against hand-worked values.
 
 use super::*;
+use ferret_components::grid::TiledGrid;
 
 fn hule() -> HuleNav {
     HuleNav::default()

@@ -51,14 +51,14 @@ impl StubbornClassifier {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use ferret_components::stubborn::EMBEDDED_STUBBORN_MODEL;
 
-    #[test]
-    fn the_classifier_separates_what_it_was_trained_on() {
-        // Real targets: seen often, confidently, without conflict; false ones the reverse.
-        let sample = |label: bool, k: f64| StubbornSample {
+    /// A bed candidate: real ones seen often, confidently, without conflict (more so with
+    /// `k`); false ones the reverse.
+    pub(in super::super) fn sample(label: bool, k: f64) -> StubbornSample {
+        StubbornSample {
             category: Category::Bed,
             features: CandidateFeatures(if label {
                 [8.0 + k, 10.0 + k, 0.9, 0.95, 0.0]
@@ -67,13 +67,22 @@ mod tests {
             }),
             label,
             episode: String::new(),
-        };
+        }
+    }
+
+    /// The classifier fitted on six such samples, alternately real and false.
+    pub(in super::super) fn fitted() -> StubbornClassifier {
         let file = StubbornModelFile {
             trained_on: "test".into(),
             alpha: 1.0,
             samples: (0..6).map(|k| sample(k % 2 == 0, k as f64)).collect(),
         };
-        let nb = StubbornClassifier::fit(&file).unwrap();
+        StubbornClassifier::fit(&file).unwrap()
+    }
+
+    #[test]
+    fn the_classifier_separates_what_it_was_trained_on() {
+        let nb = fitted();
         let accepts = |c: Category, label: bool, k: f64| nb.accepts(c, &sample(label, k).features);
         assert_eq!(accepts(Category::Bed, true, 3.0), Some(true));
         assert_eq!(accepts(Category::Bed, false, 0.0), Some(false));

@@ -5,31 +5,14 @@ use ferret_components::episode::{EpisodeKey, EpisodeSpec};
 use ferret_components::grid::GridFrame;
 use ferret_components::maps::{MapChanges, MapFrame, ObstacleMap};
 use ferret_components::scene_library::SceneHandle;
-use ferret_components::stubborn::{
-    BlockEvidence, CandidateFeatures, StubbornModelFile, StubbornSample, block_of, block_window,
-};
+use ferret_components::stubborn::{BlockEvidence, block_of, block_window};
 use ferret_scenes::Category;
 use glam::Vec3;
 
 /// A classifier that calls a rarely seen, conflicted candidate false and a well-seen,
 /// clean one true.
 fn classifier() -> Arc<StubbornClassifier> {
-    let sample = |label: bool| StubbornSample {
-        category: Category::Bed,
-        features: CandidateFeatures(if label {
-            [9.0, 10.0, 0.9, 0.95, 0.0]
-        } else {
-            [0.9, 1.0, 0.9, 0.9, 0.95]
-        }),
-        label,
-        episode: String::new(),
-    };
-    let file = StubbornModelFile {
-        trained_on: "test".into(),
-        alpha: 1.0,
-        samples: vec![sample(true), sample(false), sample(true), sample(false)],
-    };
-    Arc::new(StubbornClassifier::fit(&file).unwrap())
+    Arc::new(super::classifier::tests::fitted())
 }
 
 /// Plants a candidate: goal cells around `at` with this evidence (and conflict).

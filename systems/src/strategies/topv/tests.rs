@@ -4,13 +4,8 @@ use std::collections::BTreeMap;
 
 use super::prompts::*;
 use super::*;
+use crate::kit::cells::tests::blob;
 use ferret_components::grid::GridWindow;
-
-fn blob(at: Cell, k: i32) -> Vec<Cell> {
-    (0..k)
-        .flat_map(|dr| (0..k).map(move |dc| Cell::new(at.r + dr, at.c + dc)))
-        .collect()
-}
 
 #[test]
 fn markers_are_snapped_and_numbered_by_distance() {
