@@ -44,10 +44,7 @@ impl Plugin for VerifiedFrontierPlugin {
 
 /// Books the VLM's verdict: a "no" rejects the goal cells' centre.
 fn read_verdict(
-    mut agents: Query<
-        (Verification, &NavGoal, &MapFrame, &Odometry),
-        (With<VerifiedFrontier>, Without<EpisodeEnded>),
-    >,
+    mut agents: Query<(Verification, &NavGoal, &MapFrame, &Odometry), With<VerifiedFrontier>>,
 ) {
     for (mut verification, goal, frame, odometry) in &mut agents {
         verification.read(odometry.steps, || centre_of(&goal.cells, &frame.0));

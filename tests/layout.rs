@@ -116,7 +116,6 @@ fn every_reference_to_the_task_methods_and_scenes_notes_resolves_in_the_reposito
             // A section is a heading `## N.` or `### N.M`.
             let heading = |l: &str| {
                 l.trim_start_matches('#')
-                    .trim()
                     .split_whitespace()
                     .next()
                     .is_some_and(|n| n.trim_end_matches('.') == section)

@@ -6,6 +6,7 @@ use std::collections::VecDeque;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::Stepping;
 use ferret_components::grid::{BitWindow, Cell, GridFrame, GridWindow, TiledGrid};
 use ferret_components::maps::{
@@ -24,19 +25,30 @@ impl Plugin for FrontierPlugin {
     }
 }
 
+/// What `extract_frontiers` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct ExtractFrontiersQuery {
+    frame: &'static MapFrame,
+    explored: &'static ExploredMap,
+    obstacle: &'static ObstacleMap,
+    changes: &'static MapChanges,
+    config: &'static FrontierConfig,
+    frontiers: &'static mut Frontiers,
+}
+
 /// Updates an agent's frontiers around what its maps changed this step (Map set, after
 /// projection).
-pub fn extract_frontiers(
-    mut agents: Query<
-        (
-            (&MapFrame, &ExploredMap, &ObstacleMap),
-            (&MapChanges, &FrontierConfig, &mut Frontiers),
-        ),
-        Stepping,
-    >,
-) {
+pub fn extract_frontiers(mut agents: Query<ExtractFrontiersQuery, Stepping>) {
     agents.par_iter_mut().for_each(
-        |((frame, explored, obstacle), (changes, config, mut frontiers))| {
+        |ExtractFrontiersQueryItem {
+             frame,
+             explored,
+             obstacle,
+             changes,
+             config,
+             mut frontiers,
+         }| {
             if changes.cells == 0 {
                 return;
             }

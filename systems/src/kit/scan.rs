@@ -30,7 +30,7 @@ impl Scan {
         see: impl FnOnce() -> Vec<Cell>,
         picture: Option<impl FnOnce() -> VlmView>,
     ) -> Option<ScanResult> {
-        if self.turns % 2 == 0 {
+        if self.turns.is_multiple_of(2) {
             self.cells.push(see());
             if let Some(picture) = picture {
                 self.views.push(picture());

@@ -3,6 +3,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::AwaitingVlm;
 use ferret_components::agent::{AgentPose, Odometry, Trajectory};
 use ferret_components::episode::{
@@ -154,25 +155,36 @@ pub fn episode_result(
 /// in multiples of the step limit.
 const STALL_FACTOR: u32 = 20;
 
+/// What `end_episodes` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct EndEpisodesQuery {
+    entity: Entity,
+    episode: &'static Episode,
+    pose: &'static AgentPose,
+    odometry: &'static Odometry,
+    trajectory: &'static Trajectory,
+    measures: &'static mut Measures,
+    waiting: Has<AwaitingVlm>,
+}
+
 /// Ends episodes that stopped or used up their steps, attaching their [`Outcome`].
 pub fn end_episodes(
     mut commands: Commands,
     library: Res<SceneLibrary>,
     task: Res<TaskConfig>,
-    mut agents: Query<
-        (
-            Entity,
-            &Episode,
-            &AgentPose,
-            &Odometry,
-            &Trajectory,
-            &mut Measures,
-            Has<AwaitingVlm>,
-        ),
-        Without<EpisodeEnded>,
-    >,
+    mut agents: Query<EndEpisodesQuery, Without<EpisodeEnded>>,
 ) {
-    for (entity, episode, pose, odometry, trajectory, mut measures, waiting) in &mut agents {
+    for EndEpisodesQueryItem {
+        entity,
+        episode,
+        pose,
+        odometry,
+        trajectory,
+        mut measures,
+        waiting,
+    } in &mut agents
+    {
         // Waiting for a model is not stalling: a slow server must not end the episode.
         measures.ticks += !waiting as u32;
         let stalled = measures.ticks >= STALL_FACTOR * task.step_limit;

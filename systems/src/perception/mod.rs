@@ -4,6 +4,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::Stepping;
 use ferret_components::episode::{Episode, EpisodeRng};
 use ferret_components::perception::{
@@ -177,20 +178,31 @@ pub fn detect_frame(
     }
 }
 
+/// What `detect_objects` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct DetectObjectsQuery {
+    episode: &'static Episode,
+    detector: &'static DetectorModel,
+    rig: &'static CameraRig,
+    semantic: &'static SemanticFrame,
+    depth: Option<&'static DepthFrame>,
+    rng: &'static mut EpisodeRng,
+    detections: &'static mut Detections,
+}
+
 /// Runs each agent's detector on its semantic (and depth) frame.
-pub fn detect_objects(
-    library: Res<SceneLibrary>,
-    mut agents: Query<
-        (
-            (&Episode, &DetectorModel, &CameraRig),
-            (&SemanticFrame, Option<&DepthFrame>),
-            (&mut EpisodeRng, &mut Detections),
-        ),
-        Stepping,
-    >,
-) {
+pub fn detect_objects(library: Res<SceneLibrary>, mut agents: Query<DetectObjectsQuery, Stepping>) {
     agents.par_iter_mut().for_each(
-        |((episode, detector, rig), (semantic, depth), (mut rng, mut detections))| {
+        |DetectObjectsQueryItem {
+             episode,
+             detector,
+             rig,
+             semantic,
+             depth,
+             mut rng,
+             mut detections,
+         }| {
             if semantic.0.len() != rig.pixels() {
                 return;
             }

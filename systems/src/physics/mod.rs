@@ -3,6 +3,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::Stepping;
 use ferret_components::agent::{
     Action, AgentPose, Body, CameraPitch, NextAction, Odometry, Trajectory,
@@ -81,25 +82,35 @@ pub fn forward_motion(
     (end, collided)
 }
 
+/// What `apply_actions` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct ApplyActionsQuery {
+    episode: &'static Episode,
+    body: &'static Body,
+    pose: &'static mut AgentPose,
+    pitch: &'static mut CameraPitch,
+    next: &'static mut NextAction,
+    odo: &'static mut Odometry,
+    trajectory: &'static mut Trajectory,
+}
+
 /// Applies every ready agent's action; waiting agents and ended episodes are skipped.
 pub fn apply_actions(
     library: Res<SceneLibrary>,
     task: Res<TaskConfig>,
-    mut agents: Query<
-        (
-            &Episode,
-            &Body,
-            &mut AgentPose,
-            &mut CameraPitch,
-            &mut NextAction,
-            &mut Odometry,
-            &mut Trajectory,
-        ),
-        Stepping,
-    >,
+    mut agents: Query<ApplyActionsQuery, Stepping>,
 ) {
     agents.par_iter_mut().for_each(
-        |(episode, body, mut pose, mut pitch, mut next, mut odo, mut trajectory)| {
+        |ApplyActionsQueryItem {
+             episode,
+             body,
+             mut pose,
+             mut pitch,
+             mut next,
+             mut odo,
+             mut trajectory,
+         }| {
             let Some(action) = next.0.take() else { return };
             odo.steps += 1;
             odo.collided = false;

@@ -379,28 +379,34 @@ pub fn signed_angle(yaw: f32, d: Vec2) -> f32 {
     (f.y * d.x - f.x * d.y).atan2(f.dot(d))
 }
 
+/// What `mark_visited_and_collisions` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct MarkVisitedAndCollisionsQuery {
+    frame: &'static MapFrame,
+    pose: &'static AgentPose,
+    odometry: &'static Odometry,
+    config: &'static PlannerConfig,
+    visited: &'static mut VisitedMap,
+    collision: &'static mut CollisionMap,
+    pessimistic: Option<&'static mut PessimisticCollisionMap>,
+    state: &'static mut PlannerState,
+}
+
 /// Marks the visited 5 × 5 and, after a forward that moved less than the threshold, the
 /// collision cells ahead of the agent by the config's rule (docs/METHODS.md §1.6).
-pub fn mark_visited_and_collisions(
-    mut agents: Query<
-        (
-            (&MapFrame, &AgentPose, &Odometry, &PlannerConfig),
-            (
-                &mut VisitedMap,
-                &mut CollisionMap,
-                Option<&mut PessimisticCollisionMap>,
-            ),
-            &mut PlannerState,
-        ),
-        Stepping,
-    >,
-) {
+pub fn mark_visited_and_collisions(mut agents: Query<MarkVisitedAndCollisionsQuery, Stepping>) {
     agents.par_iter_mut().for_each(
-        |(
-            (frame, pose, odometry, config),
-            (mut visited, mut collision, pessimistic),
-            mut state,
-        )| {
+        |MarkVisitedAndCollisionsQueryItem {
+             frame,
+             pose,
+             odometry,
+             config,
+             mut visited,
+             mut collision,
+             pessimistic,
+             mut state,
+         }| {
             let at = frame.0.cell_of(pose.position);
             for dr in -2..=2 {
                 for dc in -2..=2 {

@@ -3,6 +3,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::Stepping;
 use ferret_components::agent::{AgentPose, CameraPitch, Odometry};
 use ferret_components::episode::{Episode, Measures, TaskConfig};
@@ -90,25 +91,36 @@ pub fn render_frame(
     }
 }
 
+/// What `render_camera_frames` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct RenderCameraFramesQuery {
+    episode: &'static Episode,
+    rig: &'static CameraRig,
+    pose: &'static AgentPose,
+    pitch: &'static CameraPitch,
+    depth: Option<&'static mut DepthFrame>,
+    semantic: Option<&'static mut SemanticFrame>,
+    rgb: Option<&'static mut RgbFrame>,
+    rgb_wanted: Has<RgbRequest>,
+}
+
 /// Renders depth, semantic and (on request) RGB for agents that carry those frames.
 pub fn render_camera_frames(
     library: Res<SceneLibrary>,
-    mut agents: Query<
-        (
-            &Episode,
-            &CameraRig,
-            &AgentPose,
-            &CameraPitch,
-            Option<&mut DepthFrame>,
-            Option<&mut SemanticFrame>,
-            Option<&mut RgbFrame>,
-            Has<RgbRequest>,
-        ),
-        Stepping,
-    >,
+    mut agents: Query<RenderCameraFramesQuery, Stepping>,
 ) {
     agents.par_iter_mut().for_each(
-        |(episode, rig, pose, pitch, depth, semantic, rgb, rgb_wanted)| {
+        |RenderCameraFramesQueryItem {
+             episode,
+             rig,
+             pose,
+             pitch,
+             depth,
+             semantic,
+             rgb,
+             rgb_wanted,
+         }| {
             let scene = library.get(episode.spec.scene);
             let n = rig.pixels();
             let depth = depth.map(|d| {

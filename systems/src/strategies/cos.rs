@@ -7,6 +7,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::{Action, CameraPitch, NextAction, Odometry, Stepping};
 use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, GridFrame};
@@ -218,24 +219,32 @@ pub fn nearest_quarter_centroid(points: &[Vec2], at: Vec2) -> Option<Vec2> {
     Some(sorted[..n].iter().copied().sum::<Vec2>() / n as f32)
 }
 
+/// What `read_cos_verdict` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct ReadCosVerdictQuery {
+    state: &'static mut CosState,
+    check: &'static mut TargetCheck,
+    slot: &'static mut Asking<VerifyTarget>,
+    rejected: &'static mut RejectedTargets,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    view: DetectionView,
+}
+
 /// RDV's verdict (Reason, Read): "no" rejects the candidate (the nearest quarter of its
 /// points) and goes back to exploring; "yes", or a failed call, fixes the goal point there.
-pub fn read_cos_verdict(
-    mut agents: Query<
-        (
-            (
-                &mut CosState,
-                &mut TargetCheck,
-                &mut Asking<VerifyTarget>,
-                &mut RejectedTargets,
-            ),
-            (&Episode, &Odometry),
-            DetectionView,
-        ),
-        Stepping,
-    >,
-) {
-    for ((mut state, mut check, mut slot, mut rejected), (episode, odometry), view) in &mut agents {
+pub fn read_cos_verdict(mut agents: Query<ReadCosVerdictQuery, Stepping>) {
+    for ReadCosVerdictQueryItem {
+        mut state,
+        mut check,
+        mut slot,
+        mut rejected,
+        episode,
+        odometry,
+        view,
+    } in &mut agents
+    {
         let (points, _) = view.target_points(episode, &rejected.0);
         let centre = nearest_quarter_centroid(&points, view.at());
         match check.read(&mut slot, &mut rejected, odometry.steps, || centre) {
@@ -246,33 +255,42 @@ pub fn read_cos_verdict(
     }
 }
 
+/// What `verify_cos_candidate` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct VerifyCosCandidateQuery {
+    entity: Entity,
+    cos: &'static ChainOfSearch,
+    state: &'static mut CosState,
+    check: &'static mut TargetCheck,
+    slot: &'static mut Asking<VerifyTarget>,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    rejected: &'static RejectedTargets,
+    rig: &'static CameraRig,
+    pitch: &'static CameraPitch,
+    view: DetectionView,
+}
+
 /// RDV (Decide, before `decide_cos`): while a candidate is in view and unconfirmed, asks
 /// VerifyTarget on its first frame and then every few steps.
 pub fn verify_cos_candidate(
     library: Res<SceneLibrary>,
-    mut agents: Query<
-        (
-            Entity,
-            (
-                &ChainOfSearch,
-                &mut CosState,
-                &mut TargetCheck,
-                &mut Asking<VerifyTarget>,
-            ),
-            (&Episode, &Odometry, &RejectedTargets),
-            (&CameraRig, &CameraPitch),
-            DetectionView,
-        ),
-        Stepping,
-    >,
+    mut agents: Query<VerifyCosCandidateQuery, Stepping>,
 ) {
-    for (
+    for VerifyCosCandidateQueryItem {
         entity,
-        (cos, mut state, mut check, mut slot),
-        (episode, odometry, rejected),
-        (rig, pitch),
+        cos,
+        mut state,
+        mut check,
+        mut slot,
+        episode,
+        odometry,
+        rejected,
+        rig,
+        pitch,
         view,
-    ) in &mut agents
+    } in &mut agents
     {
         let steps = odometry.steps;
         if !cos.rdv || steps < cos.initial_turns || slot.is_waiting() || check.answered_at(steps) {
@@ -292,31 +310,40 @@ pub fn verify_cos_candidate(
     }
 }
 
+/// What `decide_cos` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct DecideCosQuery {
+    cos: &'static ChainOfSearch,
+    state: &'static mut CosState,
+    slot: &'static Asking<VerifyTarget>,
+    rejected: &'static RejectedTargets,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    frontiers: &'static Frontiers,
+    layers: &'static ValueLayers,
+    goal: &'static mut NavGoal,
+    next: &'static mut NextAction,
+    view: DetectionView,
+}
+
 /// The start turns, the point goal of a verified (or, without RDV, any) detection, else the
 /// best frontier by the multi-map score (Decide).
-pub fn decide_cos(
-    mut agents: Query<
-        (
-            (
-                &ChainOfSearch,
-                &mut CosState,
-                &Asking<VerifyTarget>,
-                &RejectedTargets,
-            ),
-            (&Episode, &Odometry, &Frontiers, &ValueLayers),
-            (&mut NavGoal, &mut NextAction),
-            DetectionView,
-        ),
-        Stepping,
-    >,
-) {
+pub fn decide_cos(mut agents: Query<DecideCosQuery, Stepping>) {
     agents.par_iter_mut().for_each(
-        |(
-            (cos, mut state, slot, rejected),
-            (episode, odometry, frontiers, layers),
-            (mut goal, mut next),
-            view,
-        )| {
+        |DecideCosQueryItem {
+             cos,
+             mut state,
+             slot,
+             rejected,
+             episode,
+             odometry,
+             frontiers,
+             layers,
+             mut goal,
+             mut next,
+             view,
+         }| {
             if odometry.steps < cos.initial_turns {
                 next.0 = Some(Action::TurnLeft);
                 return;

@@ -7,6 +7,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::{AgentPose, CameraPitch, Odometry, Stepping};
 use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::maps::{Frontiers, MapFrame, MappingConfig, SemanticMaps};
@@ -96,25 +97,39 @@ fn spawn_fbe(agent: &mut EntityWorldMut, mut fbe: Fbe, verify: bool) -> Result<(
     Ok(())
 }
 
+/// What `decide_fbe` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct DecideFbeQuery {
+    fbe: &'static Fbe,
+    state: &'static mut FbeState,
+    check: &'static mut TargetCheck,
+    rejected: &'static RejectedTargets,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    semantic: &'static SemanticMaps,
+    frontiers: &'static mut Frontiers,
+    choice: &'static mut FrontierChoice,
+    goal: &'static mut NavGoal,
+    plan: PlanView,
+}
+
 /// Sets the planner's goal: the mapped target if any, else the nearest reachable frontier.
-pub fn decide_fbe(
-    mut agents: Query<
-        (
-            (&Fbe, &mut FbeState, &mut TargetCheck, &RejectedTargets),
-            (&Episode, &Odometry, &SemanticMaps),
-            (&mut Frontiers, &mut FrontierChoice, &mut NavGoal),
-            PlanView,
-        ),
-        Stepping,
-    >,
-) {
+pub fn decide_fbe(mut agents: Query<DecideFbeQuery, Stepping>) {
     agents.par_iter_mut().for_each(
-        |(
-            (fbe, mut state, mut check, rejected),
-            (episode, odometry, semantic),
-            (mut frontiers, mut choice, mut goal),
-            plan,
-        )| {
+        |DecideFbeQueryItem {
+             fbe,
+             mut state,
+             mut check,
+             rejected,
+             episode,
+             odometry,
+             semantic,
+             mut frontiers,
+             mut choice,
+             mut goal,
+             plan,
+         }| {
             let (agent, window) = (plan.agent(), plan.window());
             let target = target_cells(
                 semantic,
@@ -147,20 +162,31 @@ pub fn decide_fbe(
 /// without a box.
 const TURNS_BEFORE_ASKING: u32 = 12;
 
+/// What `read_fbe_verdict` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct ReadFbeVerdictQuery {
+    state: &'static mut FbeState,
+    check: &'static mut TargetCheck,
+    slot: &'static mut Asking<VerifyTarget>,
+    rejected: &'static mut RejectedTargets,
+    goal: &'static NavGoal,
+    frame: &'static MapFrame,
+    odometry: &'static Odometry,
+}
+
 /// Books a verification's verdict (Reason, Read): "no" rejects the target cells' centre.
-pub fn read_fbe_verdict(
-    mut agents: Query<
-        (
-            &mut FbeState,
-            &mut TargetCheck,
-            &mut Asking<VerifyTarget>,
-            &mut RejectedTargets,
-            (&NavGoal, &MapFrame, &Odometry),
-        ),
-        Without<EpisodeEnded>,
-    >,
-) {
-    for (mut state, mut check, mut slot, mut rejected, (goal, frame, odometry)) in &mut agents {
+pub fn read_fbe_verdict(mut agents: Query<ReadFbeVerdictQuery, Without<EpisodeEnded>>) {
+    for ReadFbeVerdictQueryItem {
+        mut state,
+        mut check,
+        mut slot,
+        mut rejected,
+        goal,
+        frame,
+        odometry,
+    } in &mut agents
+    {
         let centre = || centre_of(&goal.cells, &frame.0);
         if check
             .read(&mut slot, &mut rejected, odometry.steps, centre)
@@ -171,32 +197,41 @@ pub fn read_fbe_verdict(
     }
 }
 
+/// What `verify_fbe_target` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct VerifyFbeTargetQuery {
+    entity: Entity,
+    fbe: &'static Fbe,
+    state: &'static mut FbeState,
+    check: &'static mut TargetCheck,
+    slot: &'static mut Asking<VerifyTarget>,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    detections: &'static Detections,
+    planner: &'static PlannerState,
+    camera: (&'static CameraRig, &'static AgentPose, &'static CameraPitch),
+}
+
 /// `fbe_verify` (Decide, before `decide_fbe`): at the target (the planner reached it without
 /// stopping) asks the VLM to verify it with the current view and the target detection's box;
 /// `decide_fbe` lets the agent STOP once it is confirmed.
 pub fn verify_fbe_target(
     library: Res<SceneLibrary>,
-    mut agents: Query<
-        (
-            Entity,
-            (
-                &Fbe,
-                &mut FbeState,
-                &mut TargetCheck,
-                &mut Asking<VerifyTarget>,
-            ),
-            (&Episode, &Odometry, &Detections, &PlannerState),
-            (&CameraRig, &AgentPose, &CameraPitch),
-        ),
-        Stepping,
-    >,
+    mut agents: Query<VerifyFbeTargetQuery, Stepping>,
 ) {
-    for (
+    for VerifyFbeTargetQueryItem {
         entity,
-        (fbe, mut state, mut check, mut slot),
-        (episode, odometry, detections, planner),
+        fbe,
+        mut state,
+        mut check,
+        mut slot,
+        episode,
+        odometry,
+        detections,
+        planner,
         camera,
-    ) in &mut agents
+    } in &mut agents
     {
         if !fbe.verify || slot.is_waiting() || check.answered_at(odometry.steps) {
             continue;

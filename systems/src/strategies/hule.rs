@@ -325,34 +325,48 @@ fn start_scan(s: &mut HuleState, agent: Cell, steps: u32) {
     s.observation_points.push(agent);
 }
 
+/// What `decide_hule_nav` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct DecideHuleNavQuery {
+    hule: &'static HuleNav,
+    s: &'static HuleState,
+    check: &'static TargetCheck,
+    rejected: &'static RejectedTargets,
+    directions: &'static Asking<DirectionScores>,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    trajectory: &'static Trajectory,
+    semantic: &'static SemanticMaps,
+    frontiers: &'static mut Frontiers,
+    layers: &'static ValueLayers,
+    choice: &'static mut FrontierChoice,
+    goal: &'static mut NavGoal,
+    next: &'static mut NextAction,
+    plan: PlanView,
+}
+
 /// The verified target's largest component, else the long-term goal by eq. 7, re-chosen after
 /// a scan, every 25 steps, on arrival, when unreachable or when its frontier vanished (Decide).
-pub fn decide_hule_nav(
-    mut agents: Query<
-        (
-            (
-                &HuleNav,
-                &HuleState,
-                &TargetCheck,
-                &RejectedTargets,
-                &Asking<DirectionScores>,
-            ),
-            (&Episode, &Odometry, &Trajectory),
-            (&SemanticMaps, &mut Frontiers, &ValueLayers),
-            (&mut FrontierChoice, &mut NavGoal, &mut NextAction),
-            PlanView,
-        ),
-        Stepping,
-    >,
-) {
+pub fn decide_hule_nav(mut agents: Query<DecideHuleNavQuery, Stepping>) {
     agents.par_iter_mut().for_each(
-        |(
-            (hule, s, check, rejected, directions),
-            (episode, odometry, trajectory),
-            (semantic, mut frontiers, layers),
-            (mut choice, mut goal, mut next),
-            plan,
-        )| {
+        |DecideHuleNavQueryItem {
+             hule,
+             s,
+             check,
+             rejected,
+             directions,
+             episode,
+             odometry,
+             trajectory,
+             semantic,
+             mut frontiers,
+             layers,
+             mut choice,
+             mut goal,
+             mut next,
+             plan,
+         }| {
             if next.0.is_some() {
                 return;
             }

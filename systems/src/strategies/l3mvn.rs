@@ -6,6 +6,7 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::{Action, NextAction, Odometry, Stepping};
 use ferret_components::episode::{Episode, EpisodeEnded, EpisodeRng};
 use ferret_components::grid::{Cell, GridWindow};
@@ -166,37 +167,45 @@ pub fn choose_l3mvn(scored: &[(Cell, f32)]) -> Option<Cell> {
         .map(|(c, _)| *c)
 }
 
+/// What `decide_l3mvn` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct DecideL3mvnQuery {
+    entity: Entity,
+    unused_1: &'static L3mvn,
+    state: &'static mut L3mvnState,
+    slot: &'static mut Asking<ObjectRelevance>,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    maps: &'static SemanticMaps,
+    frontiers: &'static mut Frontiers,
+    choice: &'static mut FrontierChoice,
+    rng: &'static mut EpisodeRng,
+    goal: &'static mut NavGoal,
+    next: &'static mut NextAction,
+    plan: PlanView,
+}
+
 /// At the first step the relevance of every map category to each goal label is asked (the
 /// agent turns while the answers are out); then the target's largest mapped component, else
 /// a frontier by L3MVN's rule (Decide).
-pub fn decide_l3mvn(
-    mut agents: Query<
-        (
-            (
-                Entity,
-                &L3mvn,
-                &mut L3mvnState,
-                &mut Asking<ObjectRelevance>,
-            ),
-            (&Episode, &Odometry, &SemanticMaps, &mut Frontiers),
-            (
-                &mut FrontierChoice,
-                &mut EpisodeRng,
-                &mut NavGoal,
-                &mut NextAction,
-            ),
-            PlanView,
-        ),
-        Stepping,
-    >,
-) {
+pub fn decide_l3mvn(mut agents: Query<DecideL3mvnQuery, Stepping>) {
     agents.par_iter_mut().for_each(
-        |(
-            (entity, _, mut state, mut slot),
-            (episode, odometry, maps, mut frontiers),
-            (mut choice, mut rng, mut goal, mut next),
-            plan,
-        )| {
+        |DecideL3mvnQueryItem {
+             entity,
+             unused_1: _,
+             mut state,
+             mut slot,
+             episode,
+             odometry,
+             maps,
+             mut frontiers,
+             mut choice,
+             mut rng,
+             mut goal,
+             mut next,
+             plan,
+         }| {
             if !state.asked {
                 state.asked = true;
                 for label in Category::GOALS {

@@ -2,8 +2,8 @@
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use ferret_components::agent::{Action, AwaitingVlm, NextAction};
-use ferret_components::episode::{EpisodeEnded, EpisodeRng};
+use ferret_components::agent::{Action, NextAction, Stepping};
+use ferret_components::episode::EpisodeRng;
 use ferret_components::strategy::StrategyRegistry;
 use rand::Rng;
 
@@ -33,14 +33,7 @@ impl Plugin for RandomPlugin {
 
 /// Draws the next action from the episode's RNG.
 pub fn decide_random(
-    mut agents: Query<
-        (&mut NextAction, &mut EpisodeRng),
-        (
-            With<RandomWalker>,
-            Without<AwaitingVlm>,
-            Without<EpisodeEnded>,
-        ),
-    >,
+    mut agents: Query<(&mut NextAction, &mut EpisodeRng), (With<RandomWalker>, Stepping)>,
 ) {
     agents.par_iter_mut().for_each(|(mut next, mut rng)| {
         let actions = [Action::MoveForward, Action::TurnLeft, Action::TurnRight];

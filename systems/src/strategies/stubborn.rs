@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::{Action, AgentPose, NextAction, Odometry, Stepping};
 use ferret_components::episode::{Episode, TaskConfig};
 use ferret_components::grid::{Cell, GridWindow};
@@ -217,34 +218,38 @@ fn corner_cell(centre: Cell, k: usize) -> Cell {
     Cell::new(centre.r + offset(fz), centre.c + offset(fx))
 }
 
+/// What `decide_stubborn` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct DecideStubbornQuery {
+    params: &'static Stubborn,
+    stubborn: &'static mut StubbornState,
+    identifier: Option<&'static StubbornIdentifier>,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    evidence: &'static mut StubbornEvidence,
+    view: PlannerInputs,
+    state: &'static mut PlannerState,
+    goal: &'static mut NavGoal,
+    next: &'static mut NextAction,
+}
+
 /// Chooses the goal (a candidate or a corner), judges candidates at the planner's STOP.
-pub fn decide_stubborn(
-    task: Res<TaskConfig>,
-    mut agents: Query<
-        (
-            (
-                &Stubborn,
-                &mut StubbornState,
-                Option<&StubbornIdentifier>,
-                &Episode,
-            ),
-            &Odometry,
-            &mut StubbornEvidence,
-            PlannerInputs,
-            (&mut PlannerState, &mut NavGoal, &mut NextAction),
-        ),
-        Stepping,
-    >,
-) {
+pub fn decide_stubborn(task: Res<TaskConfig>, mut agents: Query<DecideStubbornQuery, Stepping>) {
     let step_limit = task.step_limit;
     agents.par_iter_mut().for_each(
-        |(
-            (params, mut stubborn, identifier, episode),
-            odometry,
-            mut evidence,
-            view,
-            (mut state, mut goal, mut next),
-        )| {
+        |DecideStubbornQueryItem {
+             params,
+             mut stubborn,
+             identifier,
+             episode,
+             odometry,
+             mut evidence,
+             view,
+             mut state,
+             mut goal,
+             mut next,
+         }| {
             if next.0.is_some() {
                 return;
             }

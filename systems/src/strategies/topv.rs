@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::{Action, AgentPose, NextAction, Odometry, Stepping, Trajectory};
 use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::grid::{Cell, GridWindow};
@@ -179,27 +180,45 @@ impl Plugin for TopvNavPlugin {
     }
 }
 
+/// What `read_topv_replies` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct ReadTopvRepliesQuery {
+    entity: Entity,
+    topv: &'static TopvNav,
+    state: &'static mut TopvState,
+    relevance: &'static mut Asking<ObjectRelevance>,
+    zoom: &'static mut Asking<TopViewZoom>,
+    layout: &'static mut Asking<TopViewLayout>,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    pose: &'static AgentPose,
+    trajectory: &'static Trajectory,
+    explored: &'static ExploredMap,
+    obstacle: &'static ObstacleMap,
+    frame: &'static MapFrame,
+    frontiers: &'static Frontiers,
+}
+
 /// Books TopV-Nav's VLM answers (Reason, Read): the relevance table; a zoom ratio, after which
 /// the layout question follows on the map redrawn at that scale.
-pub fn read_topv_replies(
-    mut agents: Query<
-        (
-            Entity,
-            (&TopvNav, &mut TopvState, &mut Asking<ObjectRelevance>),
-            (&mut Asking<TopViewZoom>, &mut Asking<TopViewLayout>),
-            (&Episode, &Odometry, &AgentPose, &Trajectory),
-            (&ExploredMap, &ObstacleMap, &MapFrame, &Frontiers),
-        ),
-        Without<EpisodeEnded>,
-    >,
-) {
-    for (
+pub fn read_topv_replies(mut agents: Query<ReadTopvRepliesQuery, Without<EpisodeEnded>>) {
+    for ReadTopvRepliesQueryItem {
         entity,
-        (topv, mut state, mut relevance),
-        (mut zoom, mut layout),
-        (episode, odometry, pose, trajectory),
-        (explored, obstacle, frame, frontiers),
-    ) in &mut agents
+        topv,
+        mut state,
+        mut relevance,
+        mut zoom,
+        mut layout,
+        episode,
+        odometry,
+        pose,
+        trajectory,
+        explored,
+        obstacle,
+        frame,
+        frontiers,
+    } in &mut agents
     {
         if let Some(a) = relevance.take()
             && let Some(r) = a.answer
@@ -225,20 +244,33 @@ pub fn read_topv_replies(
     }
 }
 
+/// What `choose_topv_marker` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct ChooseTopvMarkerQuery {
+    topv: &'static TopvNav,
+    state: &'static mut TopvState,
+    slot: &'static mut Asking<TopViewLayout>,
+    odometry: &'static Odometry,
+    pose: &'static AgentPose,
+    frame: &'static MapFrame,
+    goal: &'static mut NavGoal,
+    layers: &'static mut ValueLayers,
+}
+
 /// The layout answer picks the moving location (Decide, first): layout score plus TGN's
 /// position score around the predicted target; the value layer shows the scores.
-pub fn choose_topv_marker(
-    mut agents: Query<
-        (
-            (&TopvNav, &mut TopvState, &mut Asking<TopViewLayout>),
-            (&Odometry, &AgentPose, &MapFrame),
-            (&mut NavGoal, &mut ValueLayers),
-        ),
-        Stepping,
-    >,
-) {
-    for ((topv, mut state, mut slot), (odometry, pose, frame), (mut goal, mut layers)) in
-        &mut agents
+pub fn choose_topv_marker(mut agents: Query<ChooseTopvMarkerQuery, Stepping>) {
+    for ChooseTopvMarkerQueryItem {
+        topv,
+        mut state,
+        mut slot,
+        odometry,
+        pose,
+        frame,
+        mut goal,
+        mut layers,
+    } in &mut agents
     {
         let Some(a) = slot.take() else {
             continue;
@@ -272,39 +304,59 @@ pub fn choose_topv_marker(
     }
 }
 
+/// What `ask_topv_queries` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct AskTopvQueriesQuery {
+    entity: Entity,
+    topv: &'static TopvNav,
+    state: &'static mut TopvState,
+    relevance: &'static mut Asking<ObjectRelevance>,
+    zoom: &'static mut Asking<TopViewZoom>,
+    layout: &'static mut Asking<TopViewLayout>,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    pose: &'static AgentPose,
+    trajectory: &'static Trajectory,
+    explored: &'static ExploredMap,
+    obstacle: &'static ObstacleMap,
+    frame: &'static MapFrame,
+    frontiers: &'static Frontiers,
+    semantic: &'static SemanticMaps,
+    known: &'static KnownObjects,
+    planner: &'static PlannerState,
+    goal: &'static NavGoal,
+    config: &'static PlannerConfig,
+}
+
 /// Starts TopV-Nav's questions: the relevance table at the start; a decision after the start
 /// turn, on reaching the moving location, when it is unreachable or every 40 steps — objects
 /// and markers are gathered, then the zoom question (DMS) or straight the layout question.
 pub fn ask_topv_queries(
     beliefs: Query<&ObjectBelief>,
-    mut agents: Query<
-        (
-            (Entity, &TopvNav, &mut TopvState),
-            (
-                &mut Asking<ObjectRelevance>,
-                &mut Asking<TopViewZoom>,
-                &mut Asking<TopViewLayout>,
-            ),
-            (&Episode, &Odometry, &AgentPose, &Trajectory),
-            (&ExploredMap, &ObstacleMap, &MapFrame, &Frontiers),
-            (
-                &SemanticMaps,
-                &KnownObjects,
-                &PlannerState,
-                &NavGoal,
-                &PlannerConfig,
-            ),
-        ),
-        Stepping,
-    >,
+    mut agents: Query<AskTopvQueriesQuery, Stepping>,
 ) {
-    for (
-        (entity, topv, mut state),
-        (mut relevance, mut zoom, mut layout),
-        (episode, odometry, pose, trajectory),
-        (explored, obstacle, frame, frontiers),
-        (semantic, known, planner, goal, config),
-    ) in &mut agents
+    for AskTopvQueriesQueryItem {
+        entity,
+        topv,
+        mut state,
+        mut relevance,
+        mut zoom,
+        mut layout,
+        episode,
+        odometry,
+        pose,
+        trajectory,
+        explored,
+        obstacle,
+        frame,
+        frontiers,
+        semantic,
+        known,
+        planner,
+        goal,
+        config,
+    } in &mut agents
     {
         let target = episode.spec.category;
         let ask = |query| VlmRequest::new(entity, episode, odometry.steps, query);
@@ -368,20 +420,36 @@ pub fn ask_topv_queries(
     }
 }
 
+/// What `decide_topv_nav` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct DecideTopvNavQuery {
+    topv: &'static TopvNav,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    frame: &'static MapFrame,
+    pose: &'static AgentPose,
+    semantic: &'static SemanticMaps,
+    config: &'static PlannerConfig,
+    goal: &'static mut NavGoal,
+    next: &'static mut NextAction,
+}
+
 /// The start turn, the mapped target's largest component (go and STOP), or a turn in place
 /// while the first decision is under way (Decide, last).
-pub fn decide_topv_nav(
-    mut agents: Query<
-        (
-            (&TopvNav, &Episode, &Odometry),
-            (&MapFrame, &AgentPose, &SemanticMaps, &PlannerConfig),
-            (&mut NavGoal, &mut NextAction),
-        ),
-        Stepping,
-    >,
-) {
+pub fn decide_topv_nav(mut agents: Query<DecideTopvNavQuery, Stepping>) {
     agents.par_iter_mut().for_each(
-        |((topv, episode, odometry), (frame, pose, semantic, config), (mut goal, mut next))| {
+        |DecideTopvNavQueryItem {
+             topv,
+             episode,
+             odometry,
+             frame,
+             pose,
+             semantic,
+             config,
+             mut goal,
+             mut next,
+         }| {
             let agent = frame.0.cell_of(pose.position);
             let window = GridWindow::centred(agent, config.window_cells);
             let cells = target_cells(semantic, episode.spec.category, &window, &frame.0, &[]);

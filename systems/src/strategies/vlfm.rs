@@ -8,6 +8,7 @@ use std::collections::BTreeSet;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
 use ferret_components::agent::{Action, NextAction, Odometry, Stepping};
 use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, TiledGrid};
@@ -162,25 +163,39 @@ pub fn choose_frontier(
     valued.iter().find(|(c, _)| *c == w).copied()
 }
 
+/// What `decide_vlfm` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct DecideVlfmQuery {
+    vlfm: &'static Vlfm,
+    state: &'static mut VlfmState,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    detections: &'static Detections,
+    scratch: &'static MapScratch,
+    frontiers: &'static Frontiers,
+    layers: &'static ValueLayers,
+    goal: &'static mut NavGoal,
+    next: &'static mut NextAction,
+    plan: PlanView,
+}
+
 /// The start turns, the point-goal routine on a detection, else the frontier choice (Decide).
-pub fn decide_vlfm(
-    mut agents: Query<
-        (
-            (&Vlfm, &mut VlfmState, &Episode, &Odometry),
-            (&Detections, &MapScratch, &Frontiers, &ValueLayers),
-            (&mut NavGoal, &mut NextAction),
-            PlanView,
-        ),
-        Stepping,
-    >,
-) {
+pub fn decide_vlfm(mut agents: Query<DecideVlfmQuery, Stepping>) {
     agents.par_iter_mut().for_each(
-        |(
-            (vlfm, mut state, episode, odometry),
-            (detections, scratch, frontiers, layers),
-            (mut goal, mut next),
-            plan,
-        )| {
+        |DecideVlfmQueryItem {
+             vlfm,
+             mut state,
+             episode,
+             odometry,
+             detections,
+             scratch,
+             frontiers,
+             layers,
+             mut goal,
+             mut next,
+             plan,
+         }| {
             if odometry.steps < vlfm.initial_turns {
                 next.0 = Some(Action::TurnLeft);
                 return;

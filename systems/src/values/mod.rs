@@ -109,22 +109,32 @@ pub struct ScoredView {
     pub rgb: &'static RgbFrame,
 }
 
+/// What `ask_view_scores` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct AskViewScoresQuery {
+    entity: Entity,
+    scoring: &'static mut ViewScoring,
+    slot: &'static mut Asking<ViewScore>,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    view: ScoredView,
+}
+
 /// Asks the view score of this step's RGB frame.
 pub fn ask_view_scores(
     library: Res<SceneLibrary>,
-    mut agents: Query<
-        (
-            Entity,
-            &mut ViewScoring,
-            &mut Asking<ViewScore>,
-            &Episode,
-            &Odometry,
-            ScoredView,
-        ),
-        Stepping,
-    >,
+    mut agents: Query<AskViewScoresQuery, Stepping>,
 ) {
-    for (entity, mut scoring, mut slot, episode, odometry, view) in &mut agents {
+    for AskViewScoresQueryItem {
+        entity,
+        mut scoring,
+        mut slot,
+        episode,
+        odometry,
+        view,
+    } in &mut agents
+    {
         let n = view.rig.pixels();
         if slot.is_waiting() || view.depth.0.len() != n || view.rgb.0.len() != 3 * n {
             continue;
