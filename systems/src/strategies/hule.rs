@@ -1,10 +1,7 @@
-//! `hule_nav`: HuLE-Nav (docs/METHODS.md §2.6) on the L3MVN base. A multi-dimensional semantic
-//! value map scores every frontier waypoint p: the object value S_o (eqs. 1–2, relevance of the
-//! mapped object instances radiated over r = 30 cells), the direction value S_d (eq. 3, the
-//! VLM's scores of six-view circular scans projected over what each view saw, averaged where
-//! they overlap) and the trajectory value S_t (eqs. 4–5, λ = 10); the long-term goal is the
-//! argmax of eq. 7. Scans run at the start and at observation points (eq. 6); a stuck agent
-//! asks the VLM for a 10-action escape plan; a detected target is verified before STOP.
+//! `hule_nav`: HuLE-Nav (docs/METHODS.md §2.6) on the L3MVN base: frontier waypoints scored by
+//! the object, direction and trajectory values (eqs. 1–5, `values`) combined by eq. 7; circular
+//! scans at the start and at observation points (eq. 6); a VLM escape plan when stuck; a
+//! detected target verified before STOP.
 
 use std::collections::BTreeMap;
 

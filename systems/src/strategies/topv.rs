@@ -9,12 +9,9 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use bevy_ecs::query::QueryData;
 use ferret_components::agent::{Action, AgentPose, NextAction, Odometry, Stepping, Trajectory};
-use ferret_components::episode::{Episode, EpisodeEnded};
+use ferret_components::episode::Episode;
 use ferret_components::grid::{Cell, GridWindow};
-use ferret_components::maps::{
-    ExploredMap, Frontiers, MAP_CATEGORIES, MapFrame, MappingConfig, ObstacleMap, SemanticMaps,
-    ValueLayers,
-};
+use ferret_components::maps::{MAP_CATEGORIES, MapFrame, MappingConfig, SemanticMaps, ValueLayers};
 use ferret_components::objects::{KnownObjects, ObjectBelief};
 use ferret_components::perception::Detector;
 use ferret_components::planning::{NavGoal, PlannerConfig, PlannerState};
@@ -36,6 +33,7 @@ mod tests;
 pub use prompts::{
     DrawnMap, choose_marker, key_area_markers, marker_scores, object_shown, position_score,
 };
+pub use prompts::{TopvConversation, TopvConversationItem, read_topv_replies};
 use prompts::{draw_map, frontier_and_path, paint_marker_scores};
 
 /// The zoom ratios offered to the VLM (TopV-Nav Tab. 4).
@@ -180,70 +178,6 @@ impl Plugin for TopvNavPlugin {
     }
 }
 
-/// What `read_topv_replies` reads and writes.
-#[derive(QueryData)]
-#[query_data(mutable)]
-pub struct ReadTopvRepliesQuery {
-    entity: Entity,
-    topv: &'static TopvNav,
-    state: &'static mut TopvState,
-    relevance: &'static mut Asking<ObjectRelevance>,
-    zoom: &'static mut Asking<TopViewZoom>,
-    layout: &'static mut Asking<TopViewLayout>,
-    episode: &'static Episode,
-    odometry: &'static Odometry,
-    pose: &'static AgentPose,
-    trajectory: &'static Trajectory,
-    explored: &'static ExploredMap,
-    obstacle: &'static ObstacleMap,
-    frame: &'static MapFrame,
-    frontiers: &'static Frontiers,
-}
-
-/// Books TopV-Nav's VLM answers (Reason, Read): the relevance table; a zoom ratio, after which
-/// the layout question follows on the map redrawn at that scale.
-pub fn read_topv_replies(mut agents: Query<ReadTopvRepliesQuery, Without<EpisodeEnded>>) {
-    for ReadTopvRepliesQueryItem {
-        entity,
-        topv,
-        mut state,
-        mut relevance,
-        mut zoom,
-        mut layout,
-        episode,
-        odometry,
-        pose,
-        trajectory,
-        explored,
-        obstacle,
-        frame,
-        frontiers,
-    } in &mut agents
-    {
-        if let Some(a) = relevance.take()
-            && let Some(r) = a.answer
-        {
-            state.relevance = r;
-        }
-        let Some(a) = zoom.take() else {
-            continue;
-        };
-        // A failed zoom keeps the full map.
-        let ratio = a.answer.filter(|&r| r > 0.0 && r <= 1.0).unwrap_or(1.0);
-        let agent = frame.0.cell_of(pose.position);
-        let drawn = DrawnMap::around(topv.full_map(frame, trajectory), agent, ratio);
-        let (frontier, path) = frontier_and_path(frontiers, trajectory, frame);
-        let maps = (explored, obstacle, frame);
-        let map = draw_map((topv, &state), maps, &frontier, &path, agent, drawn);
-        let query = VlmQuery::TopViewLayout {
-            target: episode.spec.category,
-            map,
-        };
-        layout.ask(VlmRequest::new(entity, episode, odometry.steps, query));
-        state.layout_map = Some(drawn);
-    }
-}
-
 /// What `choose_topv_marker` reads and writes.
 #[derive(QueryData)]
 #[query_data(mutable)]
@@ -308,20 +242,7 @@ pub fn choose_topv_marker(mut agents: Query<ChooseTopvMarkerQuery, Stepping>) {
 #[derive(QueryData)]
 #[query_data(mutable)]
 pub struct AskTopvQueriesQuery {
-    entity: Entity,
-    topv: &'static TopvNav,
-    state: &'static mut TopvState,
-    relevance: &'static mut Asking<ObjectRelevance>,
-    zoom: &'static mut Asking<TopViewZoom>,
-    layout: &'static mut Asking<TopViewLayout>,
-    episode: &'static Episode,
-    odometry: &'static Odometry,
-    pose: &'static AgentPose,
-    trajectory: &'static Trajectory,
-    explored: &'static ExploredMap,
-    obstacle: &'static ObstacleMap,
-    frame: &'static MapFrame,
-    frontiers: &'static Frontiers,
+    conversation: TopvConversation,
     semantic: &'static SemanticMaps,
     known: &'static KnownObjects,
     planner: &'static PlannerState,
@@ -337,20 +258,23 @@ pub fn ask_topv_queries(
     mut agents: Query<AskTopvQueriesQuery, Stepping>,
 ) {
     for AskTopvQueriesQueryItem {
-        entity,
-        topv,
-        mut state,
-        mut relevance,
-        mut zoom,
-        mut layout,
-        episode,
-        odometry,
-        pose,
-        trajectory,
-        explored,
-        obstacle,
-        frame,
-        frontiers,
+        conversation:
+            TopvConversationItem {
+                entity,
+                topv,
+                mut state,
+                mut relevance,
+                mut zoom,
+                mut layout,
+                episode,
+                odometry,
+                pose,
+                trajectory,
+                explored,
+                obstacle,
+                frame,
+                frontiers,
+            },
         semantic,
         known,
         planner,

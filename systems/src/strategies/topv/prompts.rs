@@ -1,16 +1,22 @@
 //! TopV-Nav's visual prompts and marker scores: the drawn map and its crop (DMS), the
-//! objects worth showing, the DBSCAN key-area markers, and TGN's position score.
+//! objects worth showing, the DBSCAN key-area markers, TGN's position score, and the booking
+//! of the map questions' answers (a zoom answer redraws the map for the layout question).
 
 use std::collections::BTreeMap;
 
-use ferret_components::agent::Trajectory;
+use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
+use ferret_components::agent::{AgentPose, Odometry, Trajectory};
+use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::grid::{Cell, GridWindow};
 use ferret_components::maps::{ExploredMap, Frontiers, MapFrame, ObstacleMap, ValueLayers};
 use ferret_components::vlm::TopViewMap;
+use ferret_components::vlm::{VlmQuery, VlmRequest};
 use ferret_scenes::Category;
 
 use super::{TopvNav, TopvState};
 use crate::kit::cells::dbscan;
+use crate::kit::requests::{Asking, ObjectRelevance, TopViewLayout, TopViewZoom};
 use crate::planning::disk;
 use crate::vlm::topview::{TopViewSpec, draw_top_view};
 
@@ -256,4 +262,82 @@ pub fn frontier_and_path(
     frontier.sort_unstable();
     let path = trajectory.0.iter().map(|p| frame.0.cell_of(*p)).collect();
     (frontier, path)
+}
+
+/// TopV-Nav's conversation with the VLM and the map its pictures are drawn from.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct TopvConversation {
+    /// The agent.
+    pub entity: Entity,
+    /// Its parameters.
+    pub topv: &'static TopvNav,
+    /// Its state.
+    pub state: &'static mut TopvState,
+    /// The relevance slot.
+    pub relevance: &'static mut Asking<ObjectRelevance>,
+    /// The zoom slot.
+    pub zoom: &'static mut Asking<TopViewZoom>,
+    /// The layout slot.
+    pub layout: &'static mut Asking<TopViewLayout>,
+    /// The episode.
+    pub episode: &'static Episode,
+    /// Its steps.
+    pub odometry: &'static Odometry,
+    /// Its pose.
+    pub pose: &'static AgentPose,
+    /// Its path.
+    pub trajectory: &'static Trajectory,
+    /// Explored cells.
+    pub explored: &'static ExploredMap,
+    /// Obstacles.
+    pub obstacle: &'static ObstacleMap,
+    /// The map frame.
+    pub frame: &'static MapFrame,
+    /// Frontiers.
+    pub frontiers: &'static Frontiers,
+}
+
+/// Books TopV-Nav's VLM answers (Reason, Read): the relevance table; a zoom ratio, after which
+/// the layout question follows on the map redrawn at that scale.
+pub fn read_topv_replies(mut agents: Query<TopvConversation, Without<EpisodeEnded>>) {
+    for TopvConversationItem {
+        entity,
+        topv,
+        mut state,
+        mut relevance,
+        mut zoom,
+        mut layout,
+        episode,
+        odometry,
+        pose,
+        trajectory,
+        explored,
+        obstacle,
+        frame,
+        frontiers,
+    } in &mut agents
+    {
+        if let Some(a) = relevance.take()
+            && let Some(r) = a.answer
+        {
+            state.relevance = r;
+        }
+        let Some(a) = zoom.take() else {
+            continue;
+        };
+        // A failed zoom keeps the full map.
+        let ratio = a.answer.filter(|&r| r > 0.0 && r <= 1.0).unwrap_or(1.0);
+        let agent = frame.0.cell_of(pose.position);
+        let drawn = DrawnMap::around(topv.full_map(frame, trajectory), agent, ratio);
+        let (frontier, path) = frontier_and_path(frontiers, trajectory, frame);
+        let maps = (explored, obstacle, frame);
+        let map = draw_map((topv, &state), maps, &frontier, &path, agent, drawn);
+        let query = VlmQuery::TopViewLayout {
+            target: episode.spec.category,
+            map,
+        };
+        layout.ask(VlmRequest::new(entity, episode, odometry.steps, query));
+        state.layout_map = Some(drawn);
+    }
 }
