@@ -8,7 +8,7 @@ use ferret_components::agent::Stepping;
 use ferret_components::agent::{Action, AgentPose, Body, NextAction};
 use ferret_components::episode::{Episode, SuccessRule, TaskConfig};
 use ferret_components::scene_library::SceneLibrary;
-use ferret_components::strategy::{StrategyRegistry, parse_params};
+use ferret_components::strategy::StrategyRegistry;
 use ferret_scenes::viewpoints::yaw_towards;
 use glam::Vec3;
 use serde::Deserialize;
@@ -43,8 +43,8 @@ impl Plugin for OraclePlugin {
     fn build(&self, app: &mut App) {
         app.world_mut()
             .resource_mut::<StrategyRegistry>()
-            .register("oracle", |agent, params| {
-                agent.insert(parse_params::<Oracle>(params)?);
+            .register_params::<Oracle>("oracle", |agent, oracle| {
+                agent.insert(oracle);
                 Ok(())
             });
         app.add_systems(Step, decide_oracle.in_set(StepSet::Decide));
