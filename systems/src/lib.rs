@@ -7,23 +7,23 @@
 //! | [`kit::KitPlugin`] | Reason (Send, Receive) | the typed request slots' `send_requests`, `receive_replies` |
 //! | [`sense::SensePlugin`] | Sense | `render_camera_frames`, `update_gps_compass`, `probe_gt_semantics` |
 //! | [`perception::PerceptionPlugin`] | Perceive | `detect_objects` |
-//! | [`mapping::MappingPlugin`] | Map | `project_depth` |
-//! | [`frontiers::FrontierPlugin`] | Map | `extract_frontiers` (after `project_depth`) |
-//! | [`objects::ObjectTrackingPlugin`] | Map | `track_object_instances` (after `project_depth`) |
-//! | [`planning::PlannerPlugin`] | Map, Plan | `mark_visited_and_collisions`, `plan_local_path` |
-//! | [`vlm::VlmPlugin`] | Reason | `dispatch_vlm_requests`, `collect_vlm_replies` |
+//! | [`mapping::MappingPlugin`] | Map (Project) | `project_depth` |
+//! | [`frontiers::FrontierPlugin`] | Map (Derive) | `extract_frontiers` |
+//! | [`objects::ObjectTrackingPlugin`] | Map (Derive) | `track_object_instances` |
+//! | [`planning::PlannerPlugin`] | Map (Derive), Plan | `mark_visited_and_collisions`, `plan_local_path` |
+//! | [`vlm::VlmPlugin`] | Reason (Dispatch) | `dispatch_vlm_requests`, `collect_vlm_replies` |
 //! | [`physics::PhysicsPlugin`] | Act | `apply_actions` |
 //! | [`measure::MeasurePlugin`] | Measure | `end_episodes` |
 //! | [`strategies::RandomPlugin`] | Decide | `decide_random` |
 //! | [`strategies::OraclePlugin`] | Decide | `decide_oracle` |
-//! | [`strategies::FbePlugin`] | Decide | `decide_fbe` |
-//! | [`values::ValueMapPlugin`] | Reason | `ask_view_scores`, `fuse_view_scores` (agents with `ViewScoring`) |
+//! | [`strategies::FbePlugin`] | Reason (Read), Decide | `read_fbe_verdict`, `verify_fbe_target`, `decide_fbe` |
+//! | [`values::ValueMapPlugin`] | Reason (Ask, Read) | `ask_view_scores`, `fuse_view_scores` (agents with `ViewScoring`) |
 //! | [`strategies::VlfmPlugin`] | Decide | `decide_vlfm` |
-//! | [`strategies::ChainOfSearchPlugin`] | Decide | `verify_cos_candidate`, `decide_cos` |
-//! | [`strategies::L3mvnPlugin`] | Decide | `ask_relevance_l3mvn`, `read_relevance_l3mvn`, `decide_l3mvn` |
-//! | [`strategies::HuleNavPlugin`] | Decide | `read_hule_replies`, `ask_hule_queries`, `decide_hule_nav` |
-//! | [`strategies::TopvNavPlugin`] | Decide | `read_topv_replies`, `ask_topv_queries`, `decide_topv_nav` |
-//! | [`strategies::StubbornPlugin`] | Map, Decide, Measure | `accumulate_stubborn_evidence`, `decide_stubborn`, `label_stubborn_candidates` (training only) |
+//! | [`strategies::ChainOfSearchPlugin`] | Reason (Read), Decide | `read_cos_verdict`, `verify_cos_candidate`, `decide_cos` |
+//! | [`strategies::L3mvnPlugin`] | Reason (Read), Decide | `read_relevance_l3mvn`, `decide_l3mvn` |
+//! | [`strategies::HuleNavPlugin`] | Reason (Read), Decide | `read_hule_replies`, `ask_hule_queries`, `decide_hule_nav` |
+//! | [`strategies::TopvNavPlugin`] | Reason (Read), Decide | `read_topv_replies`, `choose_topv_marker`, `ask_topv_queries`, `decide_topv_nav` |
+//! | [`strategies::StubbornPlugin`] | Map (Derive), Decide, Measure | `accumulate_stubborn_evidence`, `decide_stubborn`, `label_stubborn_candidates` (training only) |
 
 pub mod frontiers;
 pub mod kit;
