@@ -1,6 +1,6 @@
 //! Typed request slots: a strategy asks through an [`Asking<Q>`] component, one per query
 //! type, and reads the typed answer (or the failure) back from it; the request entities, their
-//! replies and their despawning are the slot systems' business (ARCHITECTURE "VLM requests").
+//! replies and their despawning are the slot systems' business (ARCHITECTURE "The strategy kit").
 //!
 //! A question put in a slot in Decide of step t is spawned as a [`VlmRequest`] in
 //! [`ReasonSet::Send`](crate::ReasonSet::Send) of step t + 1, answered in `Dispatch` and moved
