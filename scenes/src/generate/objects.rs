@@ -8,7 +8,7 @@ use rand::Rng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
-use super::presence::{Item::*, draw_presence};
+use super::presence::{Drawn, Item, Item::*, draw_presence};
 use rand_distr::{Beta, Distribution};
 
 use super::sample_median;
@@ -324,6 +324,44 @@ struct WallItem {
     above: Option<Category>,
 }
 
+/// A dining table that takes the drawn chairs, else a lone chair of the `chair` size
+/// (kitchens and living rooms, docs/SCENES.md §2.2).
+fn dining_or_chair(
+    drawn: &Drawn,
+    chair: SizeRule,
+    rng: &mut ChaCha8Rng,
+    units: &mut Vec<Unit>,
+    room: usize,
+) {
+    if drawn.has(Table) {
+        units.push(dining_group(rng, drawn.has(Chair), room));
+    } else if drawn.has(Chair) {
+        units.push(single(Category::Chair, chair(rng), ANY, room));
+    }
+}
+
+/// A size drawn for a unit.
+type SizeRule = fn(&mut ChaCha8Rng) -> Vec3;
+
+/// How an item that stands the same way in every room is placed: its category, size and
+/// anchors (a plant in a corner, a cabinet against a wall); `None` for items with room rules.
+fn standing_rule(item: Item) -> Option<(Category, SizeRule, &'static [Anchor])> {
+    match item {
+        Plant => Some((Category::Plant, plant_size, CORNER)),
+        Cabinet => Some((Category::Cabinet, cabinet_size, EDGE)),
+        _ => None,
+    }
+}
+
+/// Places `item` by its [`standing_rule`] when the room drew it.
+fn standing(drawn: &Drawn, item: Item, rng: &mut ChaCha8Rng, units: &mut Vec<Unit>, room: usize) {
+    if drawn.has(item)
+        && let Some((category, size, anchors)) = standing_rule(item)
+    {
+        units.push(single(category, size(rng), anchors, room));
+    }
+}
+
 /// Draws the presence of each category per room and builds its units (§2.2, ours column).
 fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>) {
     let mut units = Vec::new();
@@ -375,14 +413,8 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     )));
                 }
-                if drawn.has(Table) {
-                    units.push(dining_group(rng, drawn.has(Chair), r));
-                } else if drawn.has(Chair) {
-                    units.push(single(Category::Chair, chair_size(rng), ANY, r));
-                }
-                if drawn.has(Plant) {
-                    units.push(single(Category::Plant, plant_size(rng), CORNER, r));
-                }
+                dining_or_chair(&drawn, chair_size, rng, &mut units, r);
+                standing(&drawn, Plant, rng, &mut units, r);
                 if drawn.has(Tv) {
                     tv(rng, &mut units, &mut walls);
                 }
@@ -399,14 +431,8 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     )));
                 }
-                if drawn.has(Table) {
-                    units.push(dining_group(rng, drawn.has(Chair), r));
-                } else if drawn.has(Chair) {
-                    units.push(single(Category::Chair, armchair_size(rng), ANY, r));
-                }
-                if drawn.has(Plant) {
-                    units.push(single(Category::Plant, plant_size(rng), CORNER, r));
-                }
+                dining_or_chair(&drawn, armchair_size, rng, &mut units, r);
+                standing(&drawn, Plant, rng, &mut units, r);
                 if drawn.has(ChestOfDrawers) {
                     units.push(single(Category::ChestOfDrawers, chest_size(rng), EDGE, r));
                 }
@@ -418,9 +444,7 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     )));
                 }
-                if drawn.has(Cabinet) {
-                    units.push(single(Category::Cabinet, cabinet_size(rng), EDGE, r));
-                }
+                standing(&drawn, Cabinet, rng, &mut units, r);
                 if drawn.has(Mirror) {
                     walls.push(mirror(rng, None));
                 }
@@ -463,9 +487,7 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     ));
                 }
-                if drawn.has(Plant) {
-                    units.push(single(Category::Plant, plant_size(rng), CORNER, r));
-                }
+                standing(&drawn, Plant, rng, &mut units, r);
                 if drawn.has(Tv) {
                     tv(rng, &mut units, &mut walls);
                 }
@@ -477,9 +499,7 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     ));
                 }
-                if drawn.has(Cabinet) {
-                    units.push(single(Category::Cabinet, cabinet_size(rng), EDGE, r));
-                }
+                standing(&drawn, Cabinet, rng, &mut units, r);
                 if drawn.has(Mirror) {
                     walls.push(mirror(rng, Some(Category::ChestOfDrawers)));
                 }
@@ -524,9 +544,7 @@ fn draw_units(rooms: &[Room], rng: &mut ChaCha8Rng) -> (Vec<Unit>, Vec<WallItem>
                         r,
                     ));
                 }
-                if drawn.has(Plant) {
-                    units.push(single(Category::Plant, plant_size(rng), CORNER, r));
-                }
+                standing(&drawn, Plant, rng, &mut units, r);
                 if drawn.has(Table) {
                     units.push(single(Category::Table, side_table_size(rng), CORNER, r));
                 }
