@@ -217,6 +217,8 @@ pub fn run_prepared(
     extra: impl FnOnce(&mut App),
 ) -> Result<RunReport> {
     let app = build_app(suite, prepared.library.clone(), extra)?;
+    // Unknown strategies and bad parameters are an error before anything runs.
+    suite.check_strategies(app.world().resource::<StrategyRegistry>())?;
     run_in(app, suite, prepared, out, options)
 }
 
@@ -243,8 +245,6 @@ fn run_in(
     )
     .map_err(|e| anyhow!("{e}"))?;
     app.insert_resource(service);
-    // Unknown strategies and bad parameters are an error before anything runs.
-    suite.check_strategies(app.world().resource::<StrategyRegistry>())?;
     let previous = read_finished(&out.join(crate::results::EPISODES_FILE))?;
     let done = finished_keys(&previous);
     let mut queue: VecDeque<Job> = episodes

@@ -142,6 +142,11 @@ impl<Q: VlmAsk> Asking<Q> {
         !self.pending.is_empty() || !self.answered.is_empty()
     }
 
+    /// Whether an answer has landed and waits to be taken.
+    pub fn has_answer(&self) -> bool {
+        !self.answered.is_empty()
+    }
+
     /// The oldest answer that landed, removed from the slot.
     pub fn take(&mut self) -> Option<Answered<Q::Answer>> {
         self.answered.pop_front()

@@ -245,6 +245,10 @@ pub fn read_cos_verdict(mut agents: Query<ReadCosVerdictQuery, Stepping>) {
         view,
     } in &mut agents
     {
+        // The candidate's points are only needed when a verdict landed.
+        if !slot.has_answer() {
+            continue;
+        }
         let (points, _) = view.target_points(episode, &rejected.0);
         let centre = nearest_quarter_centroid(&points, view.at());
         match check.read(&mut slot, &mut rejected, odometry.steps, || centre) {
