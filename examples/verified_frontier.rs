@@ -81,10 +81,8 @@ fn decide(
             if plan.state.at_goal && v.may_ask(steps) {
                 let scene = library.get(a.episode.spec.scene);
                 let region = target_box(det, target, 0.0);
-                v.ask(
-                    verify_request(a.entity, a.episode, steps, scene, a.camera, region),
-                    None,
-                );
+                let question = verify_question(a.episode, scene, a.camera, region);
+                v.ask(Asker::new(a.entity, a.episode, steps), question, None);
             }
             continue;
         }

@@ -14,7 +14,10 @@ use ferret::components::agent::{AgentPose, AwaitingVlm};
 use ferret::components::episode::{EpisodeResult, Measures};
 use ferret::components::scene_library::LoadedScene;
 use ferret::components::sensors::CameraRig;
-use ferret::components::vlm::{VlmAnswer, VlmProfile, VlmQuery, VlmReply, VlmRequest, VlmView};
+use ferret::components::vlm::{
+    DirectionScores, EscapePlan, VerifyTarget, ViewScore, VlmAnswer, VlmProfile, VlmQuery,
+    VlmReply, VlmRequest, VlmView,
+};
 use ferret::runner::{RunOptions, VlmOptions, run_suite};
 use ferret::suite::Suite;
 use ferret::systems::vlm::simulated::SimulatedVlm;
@@ -37,25 +40,36 @@ fn rig() -> CameraRig {
 fn answers(views: &[VlmView], seed: u64) -> Vec<(VlmAnswer, Vec<u8>)> {
     let sim = SimulatedVlm::new(VlmProfile::default()).unwrap();
     let target = Category::Sofa;
-    let mut queries = vec![VlmQuery::DirectionScores {
-        target,
-        views: views.to_vec(),
-    }];
+    let mut queries: Vec<VlmQuery> = vec![
+        DirectionScores {
+            target,
+            views: views.to_vec(),
+        }
+        .into(),
+    ];
     for v in views {
-        queries.push(VlmQuery::ViewScore {
-            target,
-            view: v.clone(),
-        });
-        queries.push(VlmQuery::VerifyTarget {
-            target,
-            view: v.clone(),
-            region: None,
-        });
-        queries.push(VlmQuery::EscapePlan {
-            target,
-            view: v.clone(),
-            recent: Vec::new(),
-        });
+        let view = v.clone();
+        queries.push(ViewScore { target, view }.into());
+        let view = v.clone();
+        let region = None;
+        queries.push(
+            VerifyTarget {
+                target,
+                view,
+                region,
+            }
+            .into(),
+        );
+        let view = v.clone();
+        let recent = Vec::new();
+        queries.push(
+            EscapePlan {
+                target,
+                view,
+                recent,
+            }
+            .into(),
+        );
     }
     queries
         .into_iter()
@@ -301,17 +315,17 @@ fn the_openai_backend_answers_retries_and_fails_cleanly_without_losing_a_request
     let mut asked = Vec::new();
     for (k, &target) in targets.iter().enumerate() {
         let agent = app.world_mut().spawn(Measures::default()).id();
-        let query = if k % 2 == 0 {
-            VlmQuery::ViewScore {
-                target,
-                view: tiny_view(),
-            }
+        let view = tiny_view();
+        let query: VlmQuery = if k % 2 == 0 {
+            ViewScore { target, view }.into()
         } else {
-            VlmQuery::VerifyTarget {
+            let region = Some([0, 0, 2, 2]);
+            VerifyTarget {
                 target,
-                view: tiny_view(),
-                region: Some([0, 0, 2, 2]),
+                view,
+                region,
             }
+            .into()
         };
         let request = app
             .world_mut()

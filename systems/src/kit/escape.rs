@@ -7,11 +7,10 @@ use std::collections::VecDeque;
 
 use bevy_ecs::prelude::*;
 use ferret_components::agent::{Action, Odometry, Trajectory};
-use ferret_components::episode::Episode;
-use ferret_components::vlm::{VlmQuery, VlmRequest, VlmView};
+use ferret_components::vlm::{EscapePlan, VlmView};
 use glam::Vec2;
 
-use super::requests::{Asking, EscapePlan};
+use super::requests::{Asker, Asking};
 
 /// Stuck: net displacement over the last [`STUCK_WINDOW_STEPS`] below this (m).
 const STUCK_DISPLACEMENT_M: f32 = 0.5;
@@ -74,21 +73,14 @@ impl Escape {
     }
 
     /// Asks for a plan from `view` with the recent actions, and starts the cool-down.
-    pub fn ask(
-        &mut self,
-        slot: &mut Asking<EscapePlan>,
-        (agent, episode, steps): (Entity, &Episode, u32),
-        view: VlmView,
-    ) {
-        let recent = self.recent.iter().copied().collect();
-        let target = episode.spec.category;
-        let query = VlmQuery::EscapePlan {
-            target,
+    pub fn ask(&mut self, slot: &mut Asking<EscapePlan>, by: Asker, view: VlmView) {
+        let question = EscapePlan {
+            target: by.episode.spec.category,
             view,
-            recent,
+            recent: self.recent.iter().copied().collect(),
         };
-        slot.ask(VlmRequest::new(agent, episode, steps, query));
-        self.ready_at = steps + ESCAPE_COOLDOWN_STEPS;
+        slot.ask(by, question);
+        self.ready_at = by.step + ESCAPE_COOLDOWN_STEPS;
     }
 
     /// Books a landed plan; an unusable one leaves the planner's brute-force untrap to it

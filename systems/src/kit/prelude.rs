@@ -5,16 +5,14 @@ pub use crate::kit::frontier_choice::{
     FrontierChoice, Keep, MIN_FRONTIER_CELLS, PlanView, Reach, nearest, spin_goal, still_there,
 };
 pub use crate::kit::perception::{POINT_GOAL_STOP_M, insert_perception, point_goal_planner};
-pub use crate::kit::requests::{
-    Answered, Asking, DirectionScores, EscapePlan, ObjectRelevance, TopViewLayout, TopViewZoom,
-    VerifyTarget, ViewScore, VlmAsk,
-};
+pub use crate::kit::requests::{Answered, Asker, Asking};
 pub use crate::kit::target_check::{
     COCO_CONFIDENCE, TargetCheck, Verification, centre_of, detected_target_points, target_box,
-    target_cells, target_check_components, target_goal, verify_request,
+    target_cells, target_check_components, target_goal, verify_question,
 };
 pub use crate::planning::planner_components;
 pub use crate::schedule::{MapSet, ReasonSet, Step, StepSet};
+pub use crate::vlm::protocol::Question;
 pub use ferret_components::agent::{
     Action, AgentPose, CameraPitch, NextAction, Odometry, Stepping, Trajectory,
 };
@@ -27,4 +25,7 @@ pub use ferret_components::planning::{NavGoal, PlannerConfig};
 pub use ferret_components::scene_library::SceneLibrary;
 pub use ferret_components::sensors::CameraRig;
 pub use ferret_components::strategy::{StrategyRegistry, by_name};
-pub use ferret_components::vlm::{VlmQuery, VlmRequest};
+pub use ferret_components::vlm::{
+    DirectionScores, EscapePlan, Layout, ObjectRelevance, TopViewLayout, TopViewZoom, Verdict,
+    VerifyTarget, ViewScore,
+};

@@ -1,92 +1,45 @@
-//! Typed request slots: a strategy asks through an [`Asking<Q>`] component, one per query
-//! type, and reads the typed answer (or the failure) back from it; the request entities, their
+//! Typed request slots: a strategy asks through an [`Asking<Q>`] component, one per question
+//! of the VLM protocol ([`Question`]), and reads the typed answer (or the failure) back from it; the request entities, their
 //! replies and their despawning are the slot systems' business (ARCHITECTURE "The strategy kit").
 //!
 //! A question put in a slot in Decide of step t is spawned as a [`VlmRequest`] in
 //! [`ReasonSet::Send`](crate::ReasonSet::Send) of step t + 1, answered in `Dispatch` and moved
 //! into the slot in `Receive`, before the strategy's `Read` systems of that step.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 use std::marker::PhantomData;
 
 use bevy_ecs::prelude::*;
 use bevy_ecs::system::SystemParam;
-use ferret_components::agent::Action;
-use ferret_components::vlm::{VlmAnswer, VlmReply, VlmRequest};
+use ferret_components::episode::Episode;
+use ferret_components::vlm::{
+    DirectionScores, EscapePlan, ObjectRelevance, TopViewLayout, TopViewZoom, VerifyTarget,
+    ViewScore, VlmReply, VlmRequest,
+};
 use ferret_scenes::Category;
 
-/// A query type: its kind and how its typed answer is read from a reply.
-pub trait VlmAsk: Send + Sync + 'static {
-    /// The typed answer.
-    type Answer: Clone + Send + Sync + 'static;
-    /// The query's kind (`VlmQuery::kind`).
-    const KIND: &'static str;
-    /// The typed answer inside a reply's answer; `None` for an answer of another kind.
-    fn answer(answer: VlmAnswer) -> Option<Self::Answer>;
+use crate::vlm::protocol::{self, Question};
+
+/// Who asks: the agent, its episode (whose seed the request carries) and its step.
+#[derive(Clone, Copy)]
+pub struct Asker<'a> {
+    /// The asking agent.
+    pub agent: Entity,
+    /// Its episode.
+    pub episode: &'a Episode,
+    /// Its step count.
+    pub step: u32,
 }
 
-/// Declares a query type whose answer is one `VlmAnswer` variant.
-macro_rules! query_type {
-    ($(#[$doc:meta])* $name:ident, $kind:literal, $answer:ty, $variant:pat => $value:expr) => {
-        $(#[$doc])*
-        pub struct $name;
-
-        impl VlmAsk for $name {
-            type Answer = $answer;
-            const KIND: &'static str = $kind;
-            fn answer(answer: VlmAnswer) -> Option<$answer> {
-                match answer {
-                    $variant => Some($value),
-                    _ => None,
-                }
-            }
+impl<'a> Asker<'a> {
+    /// `agent` of `episode` at its step `step`.
+    pub fn new(agent: Entity, episode: &'a Episode, step: u32) -> Self {
+        Asker {
+            agent,
+            episode,
+            step,
         }
-    };
-}
-
-query_type!(
-    /// Relevance of categories to the target (answer: category → [−1, 1]).
-    ObjectRelevance, "object_relevance", BTreeMap<Category, f32>,
-    VlmAnswer::Relevance(r) => r
-);
-query_type!(
-    /// Which view of a circular scan shows the target (answer: per view, Σ = 1).
-    DirectionScores, "direction_scores", Vec<f32>,
-    VlmAnswer::Directions(p) => p
-);
-query_type!(
-    /// "Is there a <target> in this image?" (answer: yes or no).
-    VerifyTarget, "verify_target", bool,
-    VlmAnswer::Verify { yes, .. } => yes
-);
-query_type!(
-    /// Actions to get unstuck (answer: up to 10 actions).
-    EscapePlan, "escape_plan", Vec<Action>,
-    VlmAnswer::Escape(a) => a
-);
-query_type!(
-    /// The zoom ratio of a top-view map (answer: the ratio).
-    TopViewZoom, "top_view_zoom", f32,
-    VlmAnswer::Zoom(r) => r
-);
-query_type!(
-    /// Target location and marker scores on a top-view map.
-    TopViewLayout, "top_view_layout", Layout,
-    VlmAnswer::Layout { target_xy, layout_scores, .. } => Layout { target_xy, layout_scores }
-);
-query_type!(
-    /// "Is the target likely ahead?" (answer: [0, 1]).
-    ViewScore, "view_score", f32,
-    VlmAnswer::ViewScore(v) => v
-);
-
-/// The answer of a [`TopViewLayout`] question.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Layout {
-    /// Target location in picture pixels `(x, y)`.
-    pub target_xy: [f32; 2],
-    /// Per marker id, a score in [0, 1].
-    pub layout_scores: BTreeMap<u32, f32>,
+    }
 }
 
 /// One landed answer: the target the question was about and the typed answer, `None` when the
@@ -110,13 +63,13 @@ enum Pending {
 /// An agent's questions of one type: waiting to be sent, in flight, and answered but not yet
 /// taken (in asking order).
 #[derive(Component)]
-pub struct Asking<Q: VlmAsk> {
+pub struct Asking<Q: Question> {
     pending: Vec<Pending>,
     answered: VecDeque<Answered<Q::Answer>>,
     query: PhantomData<Q>,
 }
 
-impl<Q: VlmAsk> Default for Asking<Q> {
+impl<Q: Question> Default for Asking<Q> {
     fn default() -> Self {
         Asking {
             pending: Vec::new(),
@@ -126,14 +79,10 @@ impl<Q: VlmAsk> Default for Asking<Q> {
     }
 }
 
-impl<Q: VlmAsk> Asking<Q> {
+impl<Q: Question> Asking<Q> {
     /// Puts a question in the slot; it is sent at the next `Send`.
-    pub fn ask(&mut self, request: VlmRequest) {
-        debug_assert_eq!(
-            request.query.kind(),
-            Q::KIND,
-            "a question in the wrong slot"
-        );
+    pub fn ask(&mut self, by: Asker, question: Q) {
+        let request = VlmRequest::new(by.agent, by.episode, by.step, question);
         self.pending.push(Pending::Wanted(Box::new(request)));
     }
 
@@ -192,7 +141,7 @@ pub fn receive_replies(mut commands: Commands, replies: Query<&VlmReply>, mut sl
 }
 
 /// [`send_requests`] for the slots of type `Q`.
-fn send_slot<Q: VlmAsk>(commands: &mut Commands, slots: &mut Query<&mut Asking<Q>>) {
+fn send_slot<Q: Question>(commands: &mut Commands, slots: &mut Query<&mut Asking<Q>>) {
     for mut slot in slots.iter_mut() {
         if !slot.pending.iter().any(|p| matches!(p, Pending::Wanted(_))) {
             continue;
@@ -202,7 +151,7 @@ fn send_slot<Q: VlmAsk>(commands: &mut Commands, slots: &mut Query<&mut Asking<Q
             .into_iter()
             .map(|p| match p {
                 Pending::Wanted(request) => {
-                    let target = request.query.target();
+                    let target = protocol::target(&request.query);
                     Pending::Sent(commands.spawn(*request).id(), target)
                 }
                 sent => sent,
@@ -212,7 +161,7 @@ fn send_slot<Q: VlmAsk>(commands: &mut Commands, slots: &mut Query<&mut Asking<Q
 }
 
 /// [`receive_replies`] for the slots of type `Q`.
-fn receive_slot<Q: VlmAsk>(
+fn receive_slot<Q: Question>(
     commands: &mut Commands,
     replies: &Query<&VlmReply>,
     slots: &mut Query<&mut Asking<Q>>,
@@ -229,7 +178,7 @@ fn receive_slot<Q: VlmAsk>(
                     commands.entity(*request).despawn();
                     slot.answered.push_back(Answered {
                         target: *target,
-                        answer: reply.answer.clone().and_then(Q::answer),
+                        answer: reply.answer.clone().and_then(Q::answer_of),
                     });
                     false
                 }

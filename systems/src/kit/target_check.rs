@@ -14,12 +14,12 @@ use ferret_components::objects::RejectedTargets;
 use ferret_components::perception::Detections;
 use ferret_components::scene_library::LoadedScene;
 use ferret_components::sensors::CameraRig;
-use ferret_components::vlm::{PixelBox, VlmQuery, VlmRequest};
+use ferret_components::vlm::{PixelBox, VerifyTarget};
 use ferret_scenes::Category;
 use glam::Vec2;
 
 use super::cells::{components_of, largest};
-use super::requests::{Asking, VerifyTarget};
+use super::requests::{Asker, Asking};
 use crate::vlm::views::capture_view;
 
 /// Detections of COCO classes count from this confidence (docs/METHODS.md §1.8, YOLOv7).
@@ -59,8 +59,8 @@ impl VerificationItem<'_, '_> {
     }
 
     /// [`TargetCheck::ask`] through this agent's slot.
-    pub fn ask(&mut self, request: VlmRequest, centre: Option<Vec2>) {
-        self.check.ask(&mut self.slot, request, centre);
+    pub fn ask(&mut self, by: Asker, question: VerifyTarget, centre: Option<Vec2>) {
+        self.check.ask(&mut self.slot, by, question, centre);
     }
 
     /// [`TargetCheck::read`] through this agent's slot and rejected list.
@@ -76,16 +76,17 @@ pub fn target_check_components() -> (TargetCheck, Asking<VerifyTarget>, Rejected
 }
 
 impl TargetCheck {
-    /// Asks whether the target is in `view_request` (made by [`verify_request`]); `centre`
-    /// is the candidate to reject on a "no" (else the reader names it then).
+    /// Asks `question` (made by [`verify_question`]); `centre` is the candidate to reject on
+    /// a "no" (else the reader names it then).
     pub fn ask(
         &mut self,
         slot: &mut Asking<VerifyTarget>,
-        view_request: VlmRequest,
+        by: Asker,
+        question: VerifyTarget,
         centre: Option<Vec2>,
     ) {
         self.asked_centre = centre;
-        slot.ask(view_request);
+        slot.ask(by, question);
     }
 
     /// Books a verdict that landed at step `steps`: on "no" the candidate's centre (the one
@@ -99,7 +100,7 @@ impl TargetCheck {
         steps: u32,
         centre_now: impl FnOnce() -> Option<Vec2>,
     ) -> Option<bool> {
-        let yes = slot.take()?.answer.unwrap_or(true);
+        let yes = slot.take()?.answer.is_none_or(|v| v.yes);
         if yes {
             self.confirmed = true;
         } else {
@@ -121,20 +122,17 @@ impl TargetCheck {
 }
 
 /// The VerifyTarget question about the agent's current view (and the detection's box).
-pub fn verify_request(
-    agent: Entity,
+pub fn verify_question(
     episode: &Episode,
-    steps: u32,
     scene: &LoadedScene,
     (rig, pose, pitch): (&CameraRig, &AgentPose, &CameraPitch),
     region: Option<PixelBox>,
-) -> VlmRequest {
-    let query = VlmQuery::VerifyTarget {
+) -> VerifyTarget {
+    VerifyTarget {
         target: episode.spec.category,
         view: capture_view(scene, rig, pose, pitch.0),
         region,
-    };
-    VlmRequest::new(agent, episode, steps, query)
+    }
 }
 
 /// The box of the largest detection of `target` with at least `min_confidence` (the last of

@@ -18,14 +18,15 @@ use ferret_components::planning::NavGoal;
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::CameraRig;
 use ferret_components::strategy::{StrategyRegistry, by_name};
+use ferret_components::vlm::VerifyTarget;
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
 use crate::kit::frontier_choice::still_there;
 use crate::kit::perception::{POINT_GOAL_STOP_M, insert_perception, point_goal_planner};
-use crate::kit::requests::{Asking, VerifyTarget};
+use crate::kit::requests::{Asker, Asking};
 use crate::kit::target_check::{
-    DetectionView, TargetCheck, target_check_components, verify_request,
+    DetectionView, TargetCheck, target_check_components, verify_question,
 };
 use crate::planning::planner_components;
 use crate::schedule::{ReasonSet, Step, StepSet};
@@ -308,8 +309,13 @@ pub fn verify_cos_candidate(
             continue;
         }
         let scene = library.get(episode.spec.scene);
-        let request = verify_request(entity, episode, steps, scene, (rig, view.pose, pitch), bbox);
-        check.ask(&mut slot, request, None);
+        let question = verify_question(episode, scene, (rig, view.pose, pitch), bbox);
+        check.ask(
+            &mut slot,
+            Asker::new(entity, episode, steps),
+            question,
+            None,
+        );
         state.verified_at = Some(steps);
     }
 }

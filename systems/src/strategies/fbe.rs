@@ -17,13 +17,14 @@ use ferret_components::planning::{NavGoal, PlannerConfig, PlannerState};
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::CameraRig;
 use ferret_components::strategy::{StrategyRegistry, by_name};
+use ferret_components::vlm::VerifyTarget;
 use serde::{Deserialize, Serialize};
 
 use crate::kit::frontier_choice::{FrontierChoice, Keep, PlanView, Reach, nearest, spin_goal};
 use crate::kit::perception::insert_perception;
-use crate::kit::requests::{Asking, VerifyTarget};
+use crate::kit::requests::{Asker, Asking};
 use crate::kit::target_check::{
-    TargetCheck, centre_of, target_box, target_cells, target_check_components, verify_request,
+    TargetCheck, centre_of, target_box, target_cells, target_check_components, verify_question,
 };
 use crate::planning::planner_components;
 use crate::schedule::{ReasonSet, Step, StepSet};
@@ -247,7 +248,8 @@ pub fn verify_fbe_target(
             continue;
         }
         let scene = library.get(episode.spec.scene);
-        let request = verify_request(entity, episode, odometry.steps, scene, camera, seen);
-        check.ask(&mut slot, request, None);
+        let question = verify_question(episode, scene, camera, seen);
+        let by = Asker::new(entity, episode, odometry.steps);
+        check.ask(&mut slot, by, question, None);
     }
 }

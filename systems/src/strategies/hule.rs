@@ -22,7 +22,7 @@ use ferret_components::planning::{NavGoal, PlannerConfig};
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::{CameraRig, DepthFrame};
 use ferret_components::strategy::{StrategyRegistry, by_name};
-use ferret_components::vlm::{VlmQuery, VlmRequest};
+use ferret_components::vlm::{DirectionScores, EscapePlan, ObjectRelevance};
 use ferret_scenes::Category;
 use serde::{Deserialize, Serialize};
 
@@ -31,11 +31,11 @@ use crate::kit::frontier_choice::{
     FrontierChoice, Keep, MIN_FRONTIER_CELLS, PlanView, Reach, spin_goal,
 };
 use crate::kit::perception::insert_perception;
-use crate::kit::requests::{Asking, DirectionScores, EscapePlan, ObjectRelevance};
+use crate::kit::requests::{Asker, Asking};
 use crate::kit::scan::Scan;
 use crate::kit::target_check::{
     TargetCheck, Verification, centre_of, target_box, target_cells, target_check_components,
-    target_goal, verify_request,
+    target_goal, verify_question,
 };
 use crate::mapping::view_cone_cells;
 use crate::planning::planner_components;
@@ -243,15 +243,14 @@ pub fn ask_hule_queries(library: Res<SceneLibrary>, mut agents: Query<HuleLoop, 
             a.entity,
             a.episode,
         );
-        let ask = |query| VlmRequest::new(entity, episode, steps, query);
+        let by = Asker::new(entity, episode, steps);
         let (agent, frame) = (a.plan.agent(), &a.plan.frame.0);
         let (s, (escape, escape_slot), v) = (&mut *a.state, &mut a.escape, &mut a.verification);
         escape.record(a.odometry);
         if !s.started {
             s.started = true;
             let categories = MAP_CATEGORIES.to_vec();
-            a.relevance
-                .ask(ask(VlmQuery::ObjectRelevance { target, categories }));
+            a.relevance.ask(by, ObjectRelevance { target, categories });
             start_scan(s, agent, steps);
         }
         // A newly mapped target (away from rejected ones) is verified before anything else.
@@ -260,8 +259,8 @@ pub fn ask_hule_queries(library: Res<SceneLibrary>, mut agents: Query<HuleLoop, 
             v.check.confirmed = false;
         } else if a.hule.verify && !v.check.confirmed && !v.slot.is_waiting() {
             let seen = target_box(a.detections, target, f32::MIN);
-            let request = verify_request(entity, episode, steps, scene, a.camera, seen);
-            v.ask(request, centre_of(&candidate, frame));
+            let question = verify_question(episode, scene, a.camera, seen);
+            v.ask(by, question, centre_of(&candidate, frame));
             return;
         }
         if !candidate.is_empty() {
@@ -298,8 +297,7 @@ pub fn ask_hule_queries(library: Res<SceneLibrary>, mut agents: Query<HuleLoop, 
                     s.scan = Some(scan);
                 }
                 Some((views, cells)) if direction_map => {
-                    a.directions
-                        .ask(ask(VlmQuery::DirectionScores { target, views }));
+                    a.directions.ask(by, DirectionScores { target, views });
                     s.scan_cells = cells;
                 }
                 Some(_) => a.choice.choose_now = true,
@@ -310,7 +308,7 @@ pub fn ask_hule_queries(library: Res<SceneLibrary>, mut agents: Query<HuleLoop, 
         let stuck = escape.stuck(steps, since, a.hule.escape_after, a.trajectory);
         if a.hule.escape && !escape_slot.is_waiting() && stuck {
             let view = capture_view(scene, rig, pose, pitch.0);
-            escape.ask(escape_slot, (entity, episode, steps), view);
+            escape.ask(escape_slot, by, view);
         }
     });
 }

@@ -14,14 +14,14 @@ use ferret_components::maps::{Frontiers, MAP_CATEGORIES, MappingConfig, Semantic
 use ferret_components::perception::Detector;
 use ferret_components::planning::{NavGoal, PlannerConfig};
 use ferret_components::strategy::{StrategyRegistry, by_name};
-use ferret_components::vlm::{VlmQuery, VlmRequest};
+use ferret_components::vlm::ObjectRelevance;
 use ferret_scenes::Category;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::kit::frontier_choice::{FrontierChoice, Keep, MIN_FRONTIER_CELLS, PlanView, Reach};
 use crate::kit::perception::insert_perception;
-use crate::kit::requests::{Asking, ObjectRelevance};
+use crate::kit::requests::{Asker, Asking};
 use crate::kit::target_check::{target_cells, target_goal};
 use crate::planning::planner_components;
 use crate::schedule::{ReasonSet, Step, StepSet};
@@ -209,11 +209,11 @@ pub fn decide_l3mvn(mut agents: Query<DecideL3mvnQuery, Stepping>) {
             if !state.asked {
                 state.asked = true;
                 for label in Category::GOALS {
-                    let query = VlmQuery::ObjectRelevance {
+                    let question = ObjectRelevance {
                         target: label,
                         categories: MAP_CATEGORIES.to_vec(),
                     };
-                    slot.ask(VlmRequest::new(entity, episode, odometry.steps, query));
+                    slot.ask(Asker::new(entity, episode, odometry.steps), question);
                 }
             }
             if slot.is_waiting() {

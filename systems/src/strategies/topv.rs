@@ -16,12 +16,12 @@ use ferret_components::objects::{KnownObjects, ObjectBelief};
 use ferret_components::perception::Detector;
 use ferret_components::planning::{NavGoal, PlannerConfig, PlannerState};
 use ferret_components::strategy::{StrategyRegistry, by_name};
-use ferret_components::vlm::{VlmQuery, VlmRequest};
+use ferret_components::vlm::{ObjectRelevance, TopViewLayout, TopViewZoom};
 use ferret_scenes::Category;
 use serde::{Deserialize, Serialize};
 
 use crate::kit::perception::insert_perception;
-use crate::kit::requests::{Asking, ObjectRelevance, TopViewLayout, TopViewZoom};
+use crate::kit::requests::{Asker, Asking};
 use crate::kit::target_check::{target_cells, target_goal};
 use crate::planning::planner_components;
 use crate::schedule::{ReasonSet, Step, StepSet};
@@ -283,11 +283,11 @@ pub fn ask_topv_queries(
     } in &mut agents
     {
         let target = episode.spec.category;
-        let ask = |query| VlmRequest::new(entity, episode, odometry.steps, query);
+        let by = Asker::new(entity, episode, odometry.steps);
         if !state.started {
             state.started = true;
             let categories = MAP_CATEGORIES.to_vec();
-            relevance.ask(ask(VlmQuery::ObjectRelevance { target, categories }));
+            relevance.ask(by, ObjectRelevance { target, categories });
         }
         let agent = frame.0.cell_of(pose.position);
         let window = GridWindow::centred(agent, config.window_cells);
@@ -332,13 +332,16 @@ pub fn ask_topv_queries(
         let map = draw_map((topv, &state), maps, &frontier, &path, agent, whole);
         if topv.dms {
             let ratios = ZOOM_RATIOS.to_vec();
-            zoom.ask(ask(VlmQuery::TopViewZoom {
-                target,
-                map,
-                ratios,
-            }));
+            zoom.ask(
+                by,
+                TopViewZoom {
+                    target,
+                    map,
+                    ratios,
+                },
+            );
         } else {
-            layout.ask(ask(VlmQuery::TopViewLayout { target, map }));
+            layout.ask(by, TopViewLayout { target, map });
             state.layout_map = Some(whole);
         }
     }

@@ -13,10 +13,10 @@ use ferret_components::maps::{
 };
 use ferret_components::scene_library::SceneLibrary;
 use ferret_components::sensors::{CameraRig, DepthFrame, RgbFrame, SemanticFrame};
-use ferret_components::vlm::{VlmQuery, VlmRequest};
+use ferret_components::vlm::ViewScore;
 use glam::Vec2;
 
-use crate::kit::requests::{Asking, ViewScore};
+use crate::kit::requests::{Asker, Asking};
 use crate::mapping::view_cone_cells;
 use crate::planning::signed_angle;
 use crate::schedule::{ReasonSet, Step};
@@ -148,11 +148,11 @@ pub fn ask_view_scores(
             &view.ids.0,
             &view.rgb.0,
         );
-        let query = VlmQuery::ViewScore {
+        let question = ViewScore {
             target: episode.spec.category,
             view: picture,
         };
-        slot.ask(VlmRequest::new(entity, episode, odometry.steps, query));
+        slot.ask(Asker::new(entity, episode, odometry.steps), question);
         scoring.asked_from = Some(*view.pose);
     }
 }

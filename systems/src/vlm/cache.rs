@@ -10,6 +10,7 @@ use serde_json::json;
 use sha2::{Digest, Sha256};
 
 use super::prompts::Prompt;
+use super::protocol;
 use super::{RawReply, VlmBackend};
 
 /// The cache key of a request (hex SHA-256).
@@ -21,10 +22,10 @@ pub fn key(backend: &dyn VlmBackend, request: &VlmRequest, prompt: &Prompt) -> S
     };
     part(backend.name().as_bytes());
     part(backend.model().as_bytes());
-    part(request.query.kind().as_bytes());
+    part(protocol::kind(&request.query).as_bytes());
     part(prompt.system.as_bytes());
     part(prompt.user.as_bytes());
-    for (w, hgt, rgb) in request.query.images() {
+    for (w, hgt, rgb) in protocol::images(&request.query) {
         part(&w.to_le_bytes());
         part(&hgt.to_le_bytes());
         part(rgb);

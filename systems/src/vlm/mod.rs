@@ -4,20 +4,23 @@
 //! A strategy spawns a [`VlmRequest`] entity; `dispatch_vlm_requests` marks its agent
 //! [`AwaitingVlm`], answers it from the cache or an inline backend at once, or hands it to the
 //! worker threads of a blocking one; `collect_vlm_replies` inserts the [`VlmReply`] when it is
-//! back, releases the agent and books the call on the agent's [`Measures`]. The strategy reads
-//! the reply (Decide) and despawns the request.
+//! back, releases the agent and books the call on the agent's [`Measures`]. The kit's slot
+//! systems then move the typed answer into the agent's `Asking` slot and despawn the request
+//! (`ReasonSet::Receive`).
 //!
 //! - [`simulated`]: the offline, deterministic backend (answers from what a request shows).
 //! - [`openai`]: OpenAI-compatible chat completions over HTTP.
 //! - [`cache`]: the content-addressed on-disk cache wrapping either.
 //! - [`prompts`]: the prompt templates of `config/prompts/`.
-//! - [`schema`]: the JSON-schema check of returned answers.
+//! - [`protocol`]: the questions on the wire, one module per question behind a trait.
+//! - [`schema`]: the answers' JSON schemas and their check.
 //! - [`views`]: the pictures requests carry, and writing them to PNG.
 //! - [`topview`]: the top-view map picture with visual prompts (TopV-Nav) and its legend.
 
 pub mod cache;
 pub mod openai;
 pub mod prompts;
+pub mod protocol;
 pub mod schema;
 pub mod simulated;
 pub mod topview;
@@ -212,10 +215,7 @@ fn check(request: &VlmRequest, raw: &Result<RawReply, String>) -> VlmReply {
         Ok(v) => v,
         Err(e) => return failed(format!("invalid: answer is not JSON ({e})"), Some(raw)),
     };
-    if let Err(e) = schema::validate(&request.query.json_schema(), &value) {
-        return failed(format!("invalid: {e}"), Some(raw));
-    }
-    match request.query.parse_answer(&value) {
+    match protocol::parse_answer(&request.query, &value) {
         Ok(answer) => VlmReply {
             answer: Some(answer),
             latency_s: raw.latency_s,
@@ -340,7 +340,7 @@ pub fn collect_vlm_replies(
             m.vlm.tokens_out += reply.tokens_out as u64;
         }
         if let Some(e) = &reply.error {
-            tracing::debug!("VLM {}: {e}", request.query.kind());
+            tracing::debug!("VLM {}: {e}", protocol::kind(&request.query));
         }
         commands.entity(request.agent).try_remove::<AwaitingVlm>();
         commands

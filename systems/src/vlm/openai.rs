@@ -11,6 +11,7 @@ use ferret_components::vlm::{VlmProfile, VlmRequest};
 use serde_json::{Value, json};
 
 use super::prompts::Prompt;
+use super::protocol;
 use super::{RawReply, VlmBackend};
 
 /// The HTTP backend.
@@ -49,7 +50,7 @@ impl OpenAiVlm {
     /// The request body of a query.
     pub fn body(&self, request: &VlmRequest, prompt: &Prompt) -> Value {
         let mut content = vec![json!({"type": "text", "text": prompt.user})];
-        for (w, h, rgb) in request.query.images() {
+        for (w, h, rgb) in protocol::images(&request.query) {
             content.push(json!({"type": "image_url",
                 "image_url": {"url": format!("data:image/png;base64,{}", png_base64(w, h, rgb))}}));
         }
@@ -62,8 +63,8 @@ impl OpenAiVlm {
             "temperature": self.profile.temperature,
             "max_tokens": self.profile.max_tokens,
             "response_format": {"type": "json_schema", "json_schema": {
-                "name": request.query.kind(), "strict": true,
-                "schema": request.query.json_schema()}},
+                "name": protocol::kind(&request.query), "strict": true,
+                "schema": protocol::schema(&request.query).to_json()}},
         })
     }
 

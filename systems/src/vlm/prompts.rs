@@ -3,6 +3,8 @@
 
 use ferret_components::vlm::VlmQuery;
 
+use super::protocol;
+
 /// A rendered prompt.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 pub struct Prompt {
@@ -70,10 +72,10 @@ impl Prompts {
         let template = self
             .by_kind
             .iter()
-            .find(|(k, _)| *k == query.kind())
+            .find(|(k, _)| *k == protocol::kind(query))
             .map_or("", |(_, t)| t.as_str());
         let mut user = template.to_string();
-        for (name, value) in query.prompt_fields() {
+        for (name, value) in protocol::prompt_fields(query) {
             user = user.replace(&format!("{{{name}}}"), &value);
         }
         Prompt {
@@ -86,16 +88,17 @@ impl Prompts {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ferret_components::vlm::ObjectRelevance;
     use ferret_scenes::Category;
 
     #[test]
     fn every_query_kind_has_a_template_and_all_its_fields_are_filled() {
         let p = Prompts::embedded();
-        let q = VlmQuery::ObjectRelevance {
+        let q = ObjectRelevance {
             target: Category::TvMonitor,
             categories: vec![Category::Sofa, Category::Bed],
         };
-        let r = p.render(&q);
+        let r = p.render(&q.into());
         assert!(
             r.user.contains("tv monitor") && r.user.contains("sofa, bed"),
             "{}",

@@ -7,7 +7,9 @@ use std::collections::BTreeMap;
 
 use ferret_components::agent::Action;
 use ferret_components::priors::Priors;
-use ferret_components::vlm::{TopViewMap, VlmAnswer, VlmProfile, VlmQuery, VlmRequest, VlmView};
+use ferret_components::vlm::{
+    Layout, TopViewMap, Verdict, VlmAnswer, VlmProfile, VlmQuery, VlmRequest, VlmView,
+};
 use ferret_scenes::{Category, RoomType};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -15,6 +17,7 @@ use rand_distr::{Distribution, Normal};
 use sha2::{Digest, Sha256};
 
 use super::prompts::Prompt;
+use super::protocol;
 use super::{RawReply, VlmBackend};
 
 /// Target pixel share at which the view score's target term saturates (docs/METHODS.md §3: 5 %).
@@ -71,46 +74,49 @@ impl SimulatedVlm {
         let p = &self.profile;
         let noise = Normal::new(0.0, p.score_noise.max(1e-9)).expect("finite sigma");
         match query {
-            VlmQuery::ObjectRelevance { target, categories } => VlmAnswer::Relevance(
-                categories
+            VlmQuery::ObjectRelevance(q) => VlmAnswer::ObjectRelevance(
+                q.categories
                     .iter()
-                    .map(|&c| (c, self.priors.relevance(*target, c)))
+                    .map(|&c| (c, self.priors.relevance(q.target, c)))
                     .collect(),
             ),
-            VlmQuery::DirectionScores { target, views } => {
-                let scores: Vec<f32> = views.iter().map(|v| self.view_score(v, *target)).collect();
+            VlmQuery::DirectionScores(q) => {
+                let scores: Vec<f32> = q
+                    .views
+                    .iter()
+                    .map(|v| self.view_score(v, q.target))
+                    .collect();
                 let m = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
                 let e: Vec<f32> = scores
                     .iter()
                     .map(|s| ((s - m) / DIRECTION_TEMPERATURE).exp())
                     .collect();
                 let sum: f32 = e.iter().sum();
-                VlmAnswer::Directions(e.iter().map(|x| x / sum).collect())
+                VlmAnswer::DirectionScores(e.iter().map(|x| x / sum).collect())
             }
-            VlmQuery::VerifyTarget {
-                target,
-                view,
-                region,
-            } => {
-                let truth = match region {
-                    Some(b) => share_in(view, *target, *b) >= VERIFY_BOX_SHARE,
+            VlmQuery::VerifyTarget(q) => {
+                let view = &q.view;
+                let truth = match q.region {
+                    Some(b) => share_in(view, q.target, b) >= VERIFY_BOX_SHARE,
                     None => {
-                        share_in(view, *target, [0, 0, view.width, view.height])
+                        share_in(view, q.target, [0, 0, view.width, view.height])
                             >= VERIFY_FRAME_SHARE
                     }
                 };
                 let flip = rng.random_bool(if truth { p.verify_fnr } else { p.verify_fpr } as f64);
                 let confidence = (0.9 + noise.sample(rng)).clamp(0.5, 1.0);
-                VlmAnswer::Verify {
+                VlmAnswer::VerifyTarget(Verdict {
                     yes: truth != flip,
                     confidence,
-                }
+                })
             }
-            VlmQuery::EscapePlan { view, .. } => VlmAnswer::Escape(escape_plan(view)),
-            VlmQuery::TopViewZoom { map, ratios, .. } => VlmAnswer::Zoom(zoom(map, ratios)),
-            VlmQuery::TopViewLayout { target, map } => self.layout(map, *target, rng, &noise),
-            VlmQuery::ViewScore { target, view } => {
-                let mut s = self.view_score(view, *target);
+            VlmQuery::EscapePlan(q) => VlmAnswer::EscapePlan(escape_plan(&q.view)),
+            VlmQuery::TopViewZoom(q) => VlmAnswer::TopViewZoom(zoom(&q.map, &q.ratios)),
+            VlmQuery::TopViewLayout(q) => {
+                VlmAnswer::TopViewLayout(self.layout(&q.map, q.target, rng, &noise))
+            }
+            VlmQuery::ViewScore(q) => {
+                let mut s = self.view_score(&q.view, q.target);
                 if rng.random_bool(p.hallucination_rate as f64) {
                     s = 1.0;
                 }
@@ -172,7 +178,7 @@ impl SimulatedVlm {
         target: Category,
         rng: &mut ChaCha8Rng,
         noise: &Normal<f32>,
-    ) -> VlmAnswer {
+    ) -> Layout {
         let radius_px = LAYOUT_RADIUS_M / map.metres_per_px.max(1e-6);
         let mut scores = BTreeMap::new();
         for m in &map.markers {
@@ -218,12 +224,12 @@ impl SimulatedVlm {
                     .unwrap_or_else(|| at(radius_px))
             }
         };
-        VlmAnswer::Layout {
+        Layout {
             target_xy,
             layout_scores: scores,
             reason: format!(
                 "the numbered area with the most {}-related objects and open frontier",
-                target.name().replace('_', " ")
+                protocol::words(target)
             ),
         }
     }
@@ -273,9 +279,11 @@ impl VlmBackend for SimulatedVlm {
 
     fn call(&self, request: &VlmRequest, _prompt: &Prompt) -> Result<RawReply, String> {
         let answer = self.answer_request(request);
-        let images = request.query.images().len() as u32;
+        let json = protocol::answer_json(&request.query, answer)
+            .ok_or("simulated: an answer to another question")?;
+        let images = protocol::images(&request.query).len() as u32;
         Ok(RawReply {
-            json: answer.to_json().to_string(),
+            json: json.to_string(),
             latency_s: self.profile.latency_s,
             tokens_in: self.profile.tokens_text + images * self.profile.tokens_per_image,
             tokens_out: self.profile.tokens_out,
@@ -285,8 +293,8 @@ impl VlmBackend for SimulatedVlm {
 
 /// Everything a query shows, as bytes: target, categories, pixel ground truth, the drawn map.
 fn ground_truth_bytes(query: &VlmQuery, out: &mut Vec<u8>) {
-    out.extend(query.kind().as_bytes());
-    out.extend(query.target().name().as_bytes());
+    out.extend(protocol::kind(query).as_bytes());
+    out.extend(protocol::target(query).name().as_bytes());
     let view = |v: &VlmView, out: &mut Vec<u8>| {
         out.extend(v.width.to_le_bytes());
         out.extend(v.height.to_le_bytes());
@@ -318,38 +326,34 @@ fn ground_truth_bytes(query: &VlmQuery, out: &mut Vec<u8>) {
         out.extend(m.unknown.iter().map(|&u| u as u8));
     };
     match query {
-        VlmQuery::ObjectRelevance { categories, .. } => {
-            for c in categories {
+        VlmQuery::ObjectRelevance(q) => {
+            for c in &q.categories {
                 out.extend(c.name().as_bytes());
                 out.push(0);
             }
         }
-        VlmQuery::DirectionScores { views, .. } => views.iter().for_each(|v| view(v, out)),
-        VlmQuery::VerifyTarget {
-            view: v, region, ..
-        } => {
-            view(v, out);
-            for x in region.unwrap_or([u32::MAX; 4]) {
+        VlmQuery::DirectionScores(q) => q.views.iter().for_each(|v| view(v, out)),
+        VlmQuery::VerifyTarget(q) => {
+            view(&q.view, out);
+            for x in q.region.unwrap_or([u32::MAX; 4]) {
                 out.extend(x.to_le_bytes());
             }
         }
-        VlmQuery::EscapePlan {
-            view: v, recent, ..
-        } => {
-            view(v, out);
-            for (a, hit) in recent {
+        VlmQuery::EscapePlan(q) => {
+            view(&q.view, out);
+            for (a, hit) in &q.recent {
                 out.push(*a as u8);
                 out.push(*hit as u8);
             }
         }
-        VlmQuery::ViewScore { view: v, .. } => view(v, out),
-        VlmQuery::TopViewZoom { map: m, ratios, .. } => {
-            map(m, out);
-            for r in ratios {
+        VlmQuery::ViewScore(q) => view(&q.view, out),
+        VlmQuery::TopViewZoom(q) => {
+            map(&q.map, out);
+            for r in &q.ratios {
                 out.extend(r.to_le_bytes());
             }
         }
-        VlmQuery::TopViewLayout { map: m, .. } => map(m, out),
+        VlmQuery::TopViewLayout(q) => map(&q.map, out),
     }
 }
 
@@ -449,7 +453,7 @@ fn dist(a: [f32; 2], b: [f32; 2]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ferret_components::vlm::{MapMarker, MapObject};
+    use ferret_components::vlm::{DirectionScores, MapMarker, MapObject, VerifyTarget};
 
     fn view_of(category: Option<Category>, share: f32) -> VlmView {
         let (w, h) = (40u32, 30u32);
@@ -490,7 +494,7 @@ mod tests {
         assert_eq!(target, 1.0);
         assert!(related > unrelated, "{related} vs {unrelated}");
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let q = VlmQuery::DirectionScores {
+        let q = DirectionScores {
             target: Category::Bed,
             views: vec![
                 view_of(Some(Category::Toilet), 0.3),
@@ -498,7 +502,7 @@ mod tests {
                 view_of(None, 0.0),
             ],
         };
-        let VlmAnswer::Directions(p) = s.answer(&q, &mut rng) else {
+        let VlmAnswer::DirectionScores(p) = s.answer(&q.into(), &mut rng) else {
             panic!()
         };
         assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-5);
@@ -512,20 +516,21 @@ mod tests {
         let n = 4000;
         for seed in 0..n {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let there = VlmQuery::VerifyTarget {
+            let there = VerifyTarget {
                 target: Category::Sofa,
                 view: view_of(Some(Category::Sofa), 0.05),
                 region: None,
             };
-            let not = VlmQuery::VerifyTarget {
+            let not = VerifyTarget {
                 target: Category::Sofa,
                 view: view_of(Some(Category::Bed), 0.05),
                 region: None,
             };
-            if let VlmAnswer::Verify { yes: true, .. } = s.answer(&there, &mut rng) {
+            let yes = |a| matches!(a, VlmAnswer::VerifyTarget(Verdict { yes: true, .. }));
+            if yes(s.answer(&there.into(), &mut rng)) {
                 yes_when_there += 1;
             }
-            if let VlmAnswer::Verify { yes: true, .. } = s.answer(&not, &mut rng) {
+            if yes(s.answer(&not.into(), &mut rng)) {
                 yes_when_not += 1;
             }
         }
@@ -588,18 +593,16 @@ mod tests {
         };
         let s = sim();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let q = VlmQuery::TopViewLayout {
-            target: Category::Bed,
-            map: map.clone(),
-        };
-        let VlmAnswer::Layout {
+        let Layout {
             target_xy,
             layout_scores,
             ..
-        } = s.answer(&q, &mut rng)
-        else {
-            panic!()
-        };
+        } = s.layout(
+            &map,
+            Category::Bed,
+            &mut rng,
+            &Normal::new(0.0, 1e-9).unwrap(),
+        );
         assert!(layout_scores[&1] > layout_scores[&2], "{layout_scores:?}");
         // 2 m = 40 px past marker 1, away from the agent.
         assert!((target_xy[0] - 160.0).abs() < 1.0 && (target_xy[1] - 100.0).abs() < 1.0);

@@ -12,6 +12,7 @@ use ferret_components::vlm::{VlmRequest, VlmView};
 use ferret_scenes::RoomType;
 use glam::Vec3;
 
+use super::protocol;
 use crate::sense::render_frame;
 
 /// Renders the sensor's view at a pose (yaw, camera pitch in rad): RGB, depth, and per pixel
@@ -81,12 +82,12 @@ pub fn save_request_images(dir: &Path, request: &VlmRequest, entity: Entity) {
         tracing::warn!("--save-vlm-images {}: {e}", dir.display());
         return;
     }
-    for (k, (w, h, rgb)) in request.query.images().into_iter().enumerate() {
+    for (k, (w, h, rgb)) in protocol::images(&request.query).into_iter().enumerate() {
         let path = dir.join(format!(
             "step{:04}-{}-{}-{k}.png",
             request.issued_at_step,
             entity.index(),
-            request.query.kind()
+            protocol::kind(&request.query)
         ));
         if let Err(e) = image::save_buffer(&path, rgb, w, h, image::ExtendedColorType::Rgb8) {
             tracing::warn!("{}: {e}", path.display());

@@ -11,12 +11,12 @@ use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::grid::{Cell, GridWindow};
 use ferret_components::maps::{ExploredMap, Frontiers, MapFrame, ObstacleMap, ValueLayers};
 use ferret_components::vlm::TopViewMap;
-use ferret_components::vlm::{VlmQuery, VlmRequest};
+use ferret_components::vlm::{ObjectRelevance, TopViewLayout, TopViewZoom};
 use ferret_scenes::Category;
 
 use super::{TopvNav, TopvState};
 use crate::kit::cells::dbscan;
-use crate::kit::requests::{Asking, ObjectRelevance, TopViewLayout, TopViewZoom};
+use crate::kit::requests::{Asker, Asking};
 use crate::planning::disk;
 use crate::vlm::topview::{TopViewSpec, draw_top_view};
 
@@ -333,11 +333,11 @@ pub fn read_topv_replies(mut agents: Query<TopvConversation, Without<EpisodeEnde
         let (frontier, path) = frontier_and_path(frontiers, trajectory, frame);
         let maps = (explored, obstacle, frame);
         let map = draw_map((topv, &state), maps, &frontier, &path, agent, drawn);
-        let query = VlmQuery::TopViewLayout {
+        let question = TopViewLayout {
             target: episode.spec.category,
             map,
         };
-        layout.ask(VlmRequest::new(entity, episode, odometry.steps, query));
+        layout.ask(Asker::new(entity, episode, odometry.steps), question);
         state.layout_map = Some(drawn);
     }
 }
