@@ -10,76 +10,40 @@ use super::{Image, PromptFields, Question, Schema, view_image};
 /// The most actions a plan may hold.
 pub const MAX_ACTIONS: usize = 10;
 
-/// An action as Habitat names it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "SCREAMING_SNAKE_CASE")]
-pub enum HabitatAction {
-    /// `STOP`.
-    Stop,
-    /// `MOVE_FORWARD`.
-    MoveForward,
-    /// `TURN_LEFT`.
-    TurnLeft,
-    /// `TURN_RIGHT`.
-    TurnRight,
-    /// `LOOK_UP`.
-    LookUp,
-    /// `LOOK_DOWN`.
-    LookDown,
-}
-
-impl HabitatAction {
-    /// Habitat's name (as serialised).
-    pub fn name(self) -> &'static str {
-        match self {
-            HabitatAction::Stop => "STOP",
-            HabitatAction::MoveForward => "MOVE_FORWARD",
-            HabitatAction::TurnLeft => "TURN_LEFT",
-            HabitatAction::TurnRight => "TURN_RIGHT",
-            HabitatAction::LookUp => "LOOK_UP",
-            HabitatAction::LookDown => "LOOK_DOWN",
-        }
-    }
-}
-
-impl From<Action> for HabitatAction {
-    fn from(a: Action) -> HabitatAction {
-        match a {
-            Action::Stop => HabitatAction::Stop,
-            Action::MoveForward => HabitatAction::MoveForward,
-            Action::TurnLeft => HabitatAction::TurnLeft,
-            Action::TurnRight => HabitatAction::TurnRight,
-            Action::LookUp => HabitatAction::LookUp,
-            Action::LookDown => HabitatAction::LookDown,
-        }
-    }
-}
-
-impl From<HabitatAction> for Action {
-    fn from(a: HabitatAction) -> Action {
-        match a {
-            HabitatAction::Stop => Action::Stop,
-            HabitatAction::MoveForward => Action::MoveForward,
-            HabitatAction::TurnLeft => Action::TurnLeft,
-            HabitatAction::TurnRight => Action::TurnRight,
-            HabitatAction::LookUp => Action::LookUp,
-            HabitatAction::LookDown => Action::LookDown,
-        }
-    }
-}
+/// Habitat's name of each action.
+const HABITAT_NAMES: [(Action, &str); 6] = [
+    (Action::Stop, "STOP"),
+    (Action::MoveForward, "MOVE_FORWARD"),
+    (Action::TurnLeft, "TURN_LEFT"),
+    (Action::TurnRight, "TURN_RIGHT"),
+    (Action::LookUp, "LOOK_UP"),
+    (Action::LookDown, "LOOK_DOWN"),
+];
 
 /// The actions a plan may use: moving and turning.
-const PLAN_ACTIONS: [HabitatAction; 3] = [
-    HabitatAction::MoveForward,
-    HabitatAction::TurnLeft,
-    HabitatAction::TurnRight,
-];
+const PLAN_ACTIONS: [Action; 3] = [Action::MoveForward, Action::TurnLeft, Action::TurnRight];
+
+/// Habitat's name of an action.
+pub fn habitat_name(action: Action) -> &'static str {
+    HABITAT_NAMES
+        .iter()
+        .find(|(a, _)| *a == action)
+        .map_or("STOP", |(_, name)| name)
+}
+
+/// The action Habitat names `name`.
+pub fn habitat_action(name: &str) -> Option<Action> {
+    HABITAT_NAMES
+        .iter()
+        .find(|(_, n)| *n == name)
+        .map(|(a, _)| *a)
+}
 
 /// `{"actions": ["MOVE_FORWARD" | "TURN_LEFT" | "TURN_RIGHT", …]}`.
 #[derive(Serialize, Deserialize)]
 pub struct Wire {
-    /// The plan, first action first.
-    pub actions: Vec<HabitatAction>,
+    /// The plan, first action first, by Habitat name.
+    pub actions: Vec<String>,
 }
 
 impl Question for EscapePlan {
@@ -101,30 +65,30 @@ impl Question for EscapePlan {
             .iter()
             .map(|&(a, hit)| {
                 let collided = if hit { " (collided)" } else { "" };
-                format!("{}{collided}", HabitatAction::from(a).name())
+                format!("{}{collided}", habitat_name(a))
             })
             .collect();
         fields.insert("recent", recent.join(", "));
     }
 
     fn schema(&self) -> Schema {
-        let names = PLAN_ACTIONS.map(HabitatAction::name);
+        let names = PLAN_ACTIONS.map(habitat_name);
         let actions = Schema::array(Schema::string_of(&names), (1, MAX_ACTIONS));
         Schema::object([("actions", actions)])
     }
 
     fn read(&self, wire: Wire) -> Result<Vec<Action>, String> {
-        Ok(wire
-            .actions
-            .into_iter()
+        wire.actions
+            .iter()
             .take(MAX_ACTIONS)
-            .map(Action::from)
-            .collect())
+            .map(|name| habitat_action(name).ok_or(format!("actions: {name} is not an action")))
+            .collect()
     }
 
     fn write(answer: &Vec<Action>) -> Wire {
+        let actions = answer.iter().map(|&a| habitat_name(a).to_string());
         Wire {
-            actions: answer.iter().map(|&a| a.into()).collect(),
+            actions: actions.collect(),
         }
     }
 
@@ -145,11 +109,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn habitat_names_are_the_serialised_names() {
-        use HabitatAction::*;
-        for a in [Stop, MoveForward, TurnLeft, TurnRight, LookUp, LookDown] {
-            assert_eq!(serde_json::to_value(a).unwrap(), a.name());
-            assert_eq!(HabitatAction::from(Action::from(a)), a);
+    fn every_action_has_one_habitat_name() {
+        for (a, name) in HABITAT_NAMES {
+            assert_eq!(habitat_name(a), name);
+            assert_eq!(habitat_action(name), Some(a));
         }
+        assert_eq!(habitat_action("JUMP"), None);
     }
 }
