@@ -26,7 +26,7 @@ use crate::kit::frontier_choice::still_there;
 use crate::kit::perception::{POINT_GOAL_STOP_M, insert_perception, point_goal_planner};
 use crate::kit::requests::{Asker, Asking};
 use crate::kit::target_check::{
-    DetectionView, TargetCheck, target_check_components, verify_question,
+    DetectionView, Verification, target_check_components, verify_question,
 };
 use crate::planning::planner_components;
 use crate::schedule::{ReasonSet, Step, StepSet};
@@ -225,9 +225,7 @@ pub fn nearest_quarter_centroid(points: &[Vec2], at: Vec2) -> Option<Vec2> {
 #[query_data(mutable)]
 pub struct ReadCosVerdictQuery {
     state: &'static mut CosState,
-    check: &'static mut TargetCheck,
-    slot: &'static mut Asking<VerifyTarget>,
-    rejected: &'static mut RejectedTargets,
+    verification: Verification,
     episode: &'static Episode,
     odometry: &'static Odometry,
     view: DetectionView,
@@ -238,21 +236,19 @@ pub struct ReadCosVerdictQuery {
 pub fn read_cos_verdict(mut agents: Query<ReadCosVerdictQuery, Stepping>) {
     for ReadCosVerdictQueryItem {
         mut state,
-        mut check,
-        mut slot,
-        mut rejected,
+        verification: mut v,
         episode,
         odometry,
         view,
     } in &mut agents
     {
         // The candidate's points are only needed when a verdict landed.
-        if !slot.has_answer() {
+        if !v.slot.has_answer() {
             continue;
         }
-        let (points, _) = view.target_points(episode, &rejected.0);
+        let (points, _) = view.target_points(episode, &v.rejected.0);
         let centre = nearest_quarter_centroid(&points, view.at());
-        match check.read(&mut slot, &mut rejected, odometry.steps, || centre) {
+        match v.read(odometry.steps, || centre) {
             Some(true) => state.goal_point = centre.or(state.goal_point),
             Some(false) => state.goal_point = None,
             None => {}
@@ -267,11 +263,9 @@ pub struct VerifyCosCandidateQuery {
     entity: Entity,
     cos: &'static ChainOfSearch,
     state: &'static mut CosState,
-    check: &'static mut TargetCheck,
-    slot: &'static mut Asking<VerifyTarget>,
+    verification: Verification,
     episode: &'static Episode,
     odometry: &'static Odometry,
-    rejected: &'static RejectedTargets,
     rig: &'static CameraRig,
     pitch: &'static CameraPitch,
     view: DetectionView,
@@ -287,21 +281,23 @@ pub fn verify_cos_candidate(
         entity,
         cos,
         mut state,
-        mut check,
-        mut slot,
+        verification: mut v,
         episode,
         odometry,
-        rejected,
         rig,
         pitch,
         view,
     } in &mut agents
     {
         let steps = odometry.steps;
-        if !cos.rdv || steps < cos.initial_turns || slot.is_waiting() || check.answered_at(steps) {
+        if !cos.rdv
+            || steps < cos.initial_turns
+            || v.slot.is_waiting()
+            || v.check.answered_at(steps)
+        {
             continue;
         }
-        let (points, bbox) = view.target_points(episode, &rejected.0);
+        let (points, bbox) = view.target_points(episode, &v.rejected.0);
         let due = state
             .verified_at
             .is_none_or(|s| steps >= s + cos.verify_every);
@@ -310,12 +306,7 @@ pub fn verify_cos_candidate(
         }
         let scene = library.get(episode.spec.scene);
         let question = verify_question(episode, scene, (rig, view.pose, pitch), bbox);
-        check.ask(
-            &mut slot,
-            Asker::new(entity, episode, steps),
-            question,
-            None,
-        );
+        v.ask(Asker::new(entity, episode, steps), question, None);
         state.verified_at = Some(steps);
     }
 }
