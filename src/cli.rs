@@ -239,6 +239,19 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 100)]
         steps: u32,
     },
+    /// The column caster against the reference BVH: every pixel of random frames in generated
+    /// and hand-made scenes compared (worst pixel reported), then both casters' ray rates.
+    Render {
+        /// Generated houses to check (the hand-made scenes are always checked).
+        #[arg(long, default_value_t = 20)]
+        houses: u64,
+        /// Frames per scene at the `fast` camera (a tenth of that at `habitat`).
+        #[arg(long, default_value_t = 500)]
+        frames: usize,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Milliseconds per agent-step of the mapping, frontier, decision and planning phases of
     /// `fbe` and `stubborn`, and the map memory their agents end with.
     Maps {
@@ -305,6 +318,11 @@ pub fn run(cli: Cli) -> Result<()> {
             crate::bench::scenes(houses, threads)
         }
         Command::Bench(BenchCommand::Run { threads, steps }) => crate::bench::run(threads, steps),
+        Command::Bench(BenchCommand::Render {
+            houses,
+            frames,
+            threads,
+        }) => crate::render_check::bench(houses, frames, threads),
         Command::Bench(BenchCommand::Maps { threads, episodes }) => {
             crate::bench::maps(threads, episodes)
         }

@@ -36,7 +36,7 @@ impl SceneGeometry {
         body: AgentBody,
     ) -> SceneGeometry {
         let boxes = solid_boxes(scene, options);
-        let rays = RayCaster::new(&boxes);
+        let rays = RayCaster::new(&boxes).with_renderer(options.renderer);
         let floor_y = scene.storeys.first().map_or(0.0, |s| s.floor_height);
         let nav = NavGrid::build(&boxes, floor_y, body);
         SceneGeometry {

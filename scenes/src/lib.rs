@@ -24,4 +24,4 @@ pub use geometry::SceneGeometry;
 pub use io::{SceneError, load_scene, parse_scene, save_scene, scene_to_ron};
 pub use model::{Category, InstanceId, Obb, ObjectInstance, Room, RoomType, Scene, Wall};
 pub use navgrid::{AgentBody, NavGrid};
-pub use raycast::{RayCaster, RayHit};
+pub use raycast::{FrameCamera, RayCaster, RayHit, Renderer};

@@ -38,6 +38,8 @@ pub struct SolidBox {
 pub struct CompileOptions {
     /// Leave window holes open instead of filling them with opaque panes.
     pub transparent_windows: bool,
+    /// How camera frames are cast (the same pixels either way).
+    pub renderer: crate::raycast::Renderer,
 }
 
 /// Splits an axis-aligned polygon into rectangles `(min, max)` on the floor plane.

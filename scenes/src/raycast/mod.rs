@@ -1,14 +1,64 @@
-//! Ray casts against a scene's solid boxes through a parry3d BVH.
+//! Ray casts against a scene's solid boxes: single rays through a parry3d BVH (the
+//! reference), whole camera frames column by column where the frame is level
+//! ([`columns`], the same pixels).
 //!
 //! Built once per scene and shared across episodes behind an `Arc`.
+
+mod columns;
 
 use glam::Vec3;
 use parry3d::bounding_volume::Aabb;
 use parry3d::partitioning::{Bvh, BvhBuildStrategy};
 use parry3d::query::{Ray, RayCast};
+use serde::{Deserialize, Serialize};
 
 use crate::model::InstanceId;
 use crate::solid::{SolidBox, Surface};
+use crate::viewpoints::camera_basis;
+
+/// How camera frames are cast.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Renderer {
+    /// Level frames column by column, pitched ones ray by ray through the BVH.
+    #[default]
+    Columns,
+    /// Every ray through the BVH (the reference the column caster is checked against).
+    Reference,
+}
+
+/// A pinhole camera for one frame, Habitat conventions (docs/TASK.md §1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameCamera {
+    /// Optical centre (world, m).
+    pub eye: Vec3,
+    /// Habitat yaw (rad, counter-clockwise from −z).
+    pub yaw: f32,
+    /// Pitch (rad, up positive).
+    pub pitch: f32,
+    /// Width (px).
+    pub width: u32,
+    /// Height (px).
+    pub height: u32,
+    /// Focal length fx = fy (px).
+    pub focal_px: f32,
+}
+
+impl FrameCamera {
+    /// `(right, up, forward)` (world, unit).
+    pub fn basis(&self) -> (Vec3, Vec3, Vec3) {
+        camera_basis(self.yaw, self.pitch)
+    }
+
+    /// `(focal, cx, cy)` (px).
+    fn intrinsics(&self) -> (f32, f32, f32) {
+        (
+            self.focal_px,
+            0.5 * self.width as f32,
+            0.5 * self.height as f32,
+        )
+    }
+}
 
 /// The first surface a ray meets.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -61,6 +111,7 @@ impl Prim {
 pub struct RayCaster {
     bvh: Bvh,
     prims: Vec<Prim>,
+    renderer: Renderer,
 }
 
 impl RayCaster {
@@ -90,6 +141,44 @@ impl RayCaster {
         RayCaster {
             bvh: Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves),
             prims,
+            renderer: Renderer::default(),
+        }
+    }
+
+    /// The same caster casting frames with `renderer`.
+    pub fn with_renderer(mut self, renderer: Renderer) -> RayCaster {
+        self.renderer = renderer;
+        self
+    }
+
+    /// How this caster casts frames.
+    pub fn renderer(&self) -> Renderer {
+        self.renderer
+    }
+
+    /// Casts every pixel's primary ray of a frame, within `max_m` (m), and calls
+    /// `pixel(k, dir, hit)` once per pixel: its row-major index, its unit direction (world) and
+    /// the box and distance hit (m along `dir`), as [`RayCaster::cast_distance`] gives them.
+    /// Pixels come in no particular order.
+    pub fn cast_frame(
+        &self,
+        camera: &FrameCamera,
+        max_m: f32,
+        mut pixel: impl FnMut(usize, Vec3, Option<(u32, f32)>),
+    ) {
+        if self.renderer == Renderer::Columns && camera.pitch == 0.0 {
+            return self.cast_level_frame(camera, max_m, &mut pixel);
+        }
+        let (right, up, forward) = camera.basis();
+        let (f, cx, cy) = camera.intrinsics();
+        let w = camera.width as usize;
+        for v in 0..camera.height as usize {
+            let y = (cy - (v as f32 + 0.5)) / f;
+            for u in 0..w {
+                let x = (u as f32 + 0.5 - cx) / f;
+                let dir = (forward + right * x + up * y).normalize();
+                pixel(v * w + u, dir, self.cast_distance(camera.eye, dir, max_m));
+            }
         }
     }
 
