@@ -166,6 +166,7 @@ pub fn run(threads: Option<usize>, steps: u32) -> Result<()> {
                         library: prepared.library.clone(),
                         episodes: prepared.episodes.iter().take(jobs).cloned().collect(),
                         problems: Vec::new(),
+                        timings: Default::default(),
                     };
                     let _ = std::fs::remove_dir_all(&out);
                     PEAK_LIVE.store(0, Relaxed);
@@ -347,6 +348,7 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
             library: prepared.library.clone(),
             episodes: prepared.episodes.iter().take(episodes).cloned().collect(),
             problems: Vec::new(),
+            timings: Default::default(),
         };
         let _ = std::fs::remove_dir_all(&out);
         let clock = MapClock::default();

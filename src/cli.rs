@@ -122,6 +122,13 @@ pub struct RunArgs {
     /// Write every picture sent to the VLM as PNG into this folder.
     #[arg(long)]
     pub save_vlm_images: Option<PathBuf>,
+    /// How camera frames are cast: `columns` or `reference` (the BVH for every ray; the same
+    /// results, slower — for checking).
+    #[arg(long, value_parser = parse_renderer)]
+    pub renderer: Option<ferret_scenes::Renderer>,
+    /// Time every step set and print where a step's time goes.
+    #[arg(long)]
+    pub profile: bool,
 }
 
 /// The VLM settings of `ferret run`: a profile by name or file, with the command line's
@@ -378,6 +385,17 @@ pub fn apply_overrides(suite: &mut crate::suite::Suite, args: &RunArgs) {
     if let Some(s) = args.seed {
         suite.seed = s;
     }
+    if let Some(r) = args.renderer {
+        suite.renderer = r;
+    }
+}
+
+/// Reads a `--renderer` value by its serde name.
+fn parse_renderer(name: &str) -> Result<ferret_scenes::Renderer, String> {
+    use serde::de::IntoDeserializer;
+    let de: serde::de::value::StrDeserializer<'_, serde::de::value::Error> =
+        name.into_deserializer();
+    serde::Deserialize::deserialize(de).map_err(|e| e.to_string())
 }
 
 /// `ferret run`.
@@ -392,19 +410,49 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
     let options = crate::runner::RunOptions {
         parallel: args.parallel,
         progress: true,
+        profile: args.profile,
         vlm: vlm_options(args)?,
         ..Default::default()
     };
     let t = std::time::Instant::now();
     let report = crate::runner::run_suite(&suite, &out, &options, |_| {})?;
     println!("{}", report.table);
+    let s = &report.setup;
     println!(
-        "{} episodes run now, {} resumed, {} agent-steps in {:.1} s; results in {}",
+        "{} episodes run now, {} resumed, {} agent-steps in {:.1} s: setup {:.1} s (scenes {:.1}, geometry {:.1}, goal fields {:.1}, episodes {:.1}), stepping {:.1} s; results in {}",
         report.finished_now,
         report.resumed,
         report.agent_steps,
         t.elapsed().as_secs_f64(),
+        s.total_s(),
+        s.scenes_s,
+        s.geometry_s,
+        s.goal_fields_s,
+        s.episodes_s,
+        report.step_seconds,
         out.display()
     );
+    if let Some(p) = &report.profile {
+        println!("{}", profile_table(p));
+    }
     Ok(())
+}
+
+/// The per-phase profile as a table: ms per agent-step and share of the step.
+pub fn profile_table(p: &ferret_systems::profile::StepProfile) -> String {
+    use ferret_systems::profile::PHASES;
+    let total: f64 = p.seconds.iter().sum();
+    let ms = p.ms_per_agent_step();
+    let mut out = format!(
+        "phase     ms/agent-step  share   ({} steps, {} agent-steps)",
+        p.steps, p.agent_steps
+    );
+    for (k, (_, name)) in PHASES.iter().enumerate() {
+        out.push_str(&format!(
+            "\n{name:<9} {:>13.4}  {:>4.1} %",
+            ms[k],
+            100.0 * p.seconds[k] / total.max(1e-12)
+        ));
+    }
+    out
 }

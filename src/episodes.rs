@@ -3,6 +3,7 @@
 
 use std::io::Write;
 use std::path::Path;
+use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow};
 use ferret_components::episode::{EpisodeKey, EpisodeSpec};
@@ -28,6 +29,28 @@ pub struct PreparedSuite {
     pub episodes: Vec<EpisodeSpec>,
     /// Scenes or episodes that could not be made, one line each.
     pub problems: Vec<String>,
+    /// Wall time of each stage of the preparation.
+    pub timings: SetupTimings,
+}
+
+/// Wall time of the stages of [`prepare`] (s).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct SetupTimings {
+    /// Generating (and validating) or loading the scene models.
+    pub scenes_s: f64,
+    /// Solid boxes, ray casters, colliders and navigability grids.
+    pub geometry_s: f64,
+    /// View points and geodesic goal fields of the suite's categories.
+    pub goal_fields_s: f64,
+    /// Sampling the episodes.
+    pub episodes_s: f64,
+}
+
+impl SetupTimings {
+    /// All stages together (s).
+    pub fn total_s(&self) -> f64 {
+        self.scenes_s + self.geometry_s + self.goal_fields_s + self.episodes_s
+    }
 }
 
 /// The suite's scene models, in order; a scene that cannot be had is reported and skipped.
@@ -67,20 +90,32 @@ pub fn suite_scenes(suite: &Suite) -> (Vec<Scene>, Vec<String>) {
 
 /// Compiles the scenes, computes the goal fields the suite needs and samples its episodes.
 pub fn prepare(suite: &Suite) -> PreparedSuite {
+    let mut timings = SetupTimings::default();
+    let clock = Instant::now();
     let (scenes, mut problems) = suite_scenes(suite);
+    timings.scenes_s = clock.elapsed().as_secs_f64();
     let categories = suite.goal_categories();
+    let clock = Instant::now();
+    let options = CompileOptions {
+        renderer: suite.renderer,
+        ..Default::default()
+    };
     let loaded: Vec<LoadedScene> = scenes
         .into_par_iter()
         .map(|scene| {
-            let geometry =
-                SceneGeometry::build(&scene, CompileOptions::default(), suite.house.body);
-            let loaded = LoadedScene::new(scene, geometry);
-            for &c in &categories {
-                loaded.goals(c);
-            }
-            loaded
+            let geometry = SceneGeometry::build(&scene, options, suite.house.body);
+            LoadedScene::new(scene, geometry)
         })
         .collect();
+    timings.geometry_s = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
+    loaded.par_iter().for_each(|l| {
+        for &c in &categories {
+            l.goals(c);
+        }
+    });
+    timings.goal_fields_s = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
     let mut library = SceneLibrary::default();
     for l in loaded {
         library.add(l);
@@ -94,10 +129,12 @@ pub fn prepare(suite: &Suite) -> PreparedSuite {
         episodes.extend(e);
         problems.extend(p);
     }
+    timings.episodes_s = clock.elapsed().as_secs_f64();
     PreparedSuite {
         library,
         episodes,
         problems,
+        timings,
     }
 }
 

@@ -161,6 +161,10 @@ pub struct RunReport {
     pub agent_steps: u64,
     /// Seconds spent stepping the world (preparation excluded).
     pub step_seconds: f64,
+    /// Wall time of the preparation (scenes, geometry, goal fields, episodes).
+    pub setup: crate::episodes::SetupTimings,
+    /// Wall time per step set, when the run was profiled.
+    pub profile: Option<ferret_systems::profile::StepProfile>,
     /// Problems reported and skipped.
     pub problems: Vec<String>,
     /// The printed table.
@@ -176,6 +180,8 @@ pub struct RunOptions {
     pub progress: bool,
     /// Give every agent depth and semantic frames from the suite camera.
     pub render_frames: bool,
+    /// Time every step set (`StepProfile` in the report).
+    pub profile: bool,
     /// Called after every step with the number of live episodes (for benchmarks).
     pub on_step: Option<fn(usize)>,
     /// Which VLM answers the strategies' requests.
@@ -233,8 +239,12 @@ fn run_in(
     let PreparedSuite {
         episodes,
         mut problems,
+        timings: setup,
         ..
     } = prepared;
+    if options.profile {
+        app.add_plugins(ferret_systems::profile::StepProfilePlugin);
+    }
     for p in &problems {
         eprintln!("warning: {p}");
     }
@@ -346,6 +356,8 @@ fn run_in(
         "vlm_cache_hits_this_run": cache_hits,
         "vlm_backend_calls_this_run": backend_calls,
         "problems": problems,
+        "setup_s": setup,
+        "stepping_s": step_seconds,
     });
     let path = out.join("summary.json");
     std::fs::write(&path, serde_json::to_string_pretty(&summary)?)
@@ -356,6 +368,11 @@ fn run_in(
         ticks,
         agent_steps,
         step_seconds,
+        setup,
+        profile: app
+            .world()
+            .get_resource::<ferret_systems::profile::StepProfile>()
+            .cloned(),
         problems,
         table,
     })

@@ -89,6 +89,10 @@ pub struct Suite {
     pub sensor: SensorSpec,
     /// Episodes alive in the world at once.
     pub max_live_episodes: usize,
+    /// How camera frames are cast: `columns` (default) or `reference` (every ray through the
+    /// BVH); the same pixels either way.
+    #[serde(default, deserialize_with = "ferret_components::strategy::by_name")]
+    pub renderer: ferret_scenes::Renderer,
     /// Folder of the suite file, for relative paths (set when loading).
     #[serde(skip)]
     pub base_dir: PathBuf,

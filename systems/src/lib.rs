@@ -33,6 +33,7 @@ pub mod objects;
 pub mod perception;
 pub mod physics;
 pub mod planning;
+pub mod profile;
 pub mod schedule;
 pub mod sense;
 pub mod strategies;

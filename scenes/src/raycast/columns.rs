@@ -109,11 +109,13 @@ impl RayCaster {
             for v in 0..h {
                 let y = (cy - (v as f32 + 0.5)) / f;
                 let dir_raw = forward + right * x + up * y;
-                let dir = dir_raw.normalize();
+                // `normalize` is exactly this; the length is needed below.
+                let len = dir_raw.length();
+                let dir = dir_raw * (1.0 / len);
                 let k = v * w + u;
                 let hit = self
                     .resolve_row(
-                        (eye, dir, dir_raw.length()),
+                        (eye, dir, len),
                         (g2, g_len, up.y * y),
                         max_m,
                         (candidates, &mut next, spans),
@@ -133,8 +135,7 @@ impl RayCaster {
         max_m: f32,
         (candidates, next, spans): (&[(f32, u32)], &mut usize, &mut Vec<Span>),
     ) -> Option<(u32, f32)> {
-        let eye2 = Vec2::new(eye.x, eye.z);
-        let ey = eye.y;
+        let (eye2, ey) = (Vec2::new(eye.x, eye.z), eye.y);
         // Spans are made lazily, nearest candidate first, as far as a row needs them: the
         // next span whose key is within `limit`, if any.
         let extend = |limit: f32, spans: &mut Vec<Span>, next: &mut usize| {
@@ -152,6 +153,7 @@ impl RayCaster {
             }
             false
         };
+        let inv_slope = if slope == 0.0 { 0.0 } else { 1.0 / slope };
         let hit_of = |sp: &Span| -> Option<(f32, f32)> {
             let (lo, hi) = if slope == 0.0 {
                 if ey < sp.y0 || ey > sp.y1 {
@@ -159,16 +161,15 @@ impl RayCaster {
                 }
                 (sp.s0, sp.s1)
             } else {
-                let (a, b) = ((sp.y0 - ey) / slope, (sp.y1 - ey) / slope);
-                let (a, b) = if a > b { (b, a) } else { (a, b) };
+                let (a, b) = ((sp.y0 - ey) * inv_slope, (sp.y1 - ey) * inv_slope);
+                let (a, b) = if inv_slope > 0.0 { (a, b) } else { (b, a) };
                 (sp.s0.max(a), sp.s1.min(b))
             };
             (lo <= hi && hi >= 0.0).then_some((lo.max(0.0), hi))
         };
-        // The nearest padded hit.
-        let mut best = f32::INFINITY;
-        let mut best_at = usize::MAX;
-        let mut best_len = 0.0;
+        // The nearest padded hit, and the nearest of the others seen on the way.
+        let (mut best, mut second) = (f32::INFINITY, f32::INFINITY);
+        let (mut best_at, mut best_len) = (usize::MAX, 0.0);
         let mut i = 0;
         loop {
             if i == spans.len() && !extend(best, spans, next) {
@@ -179,12 +180,13 @@ impl RayCaster {
             if sp.key > best {
                 break;
             }
-            if let Some((lo, hi)) = hit_of(&sp)
-                && lo < best
-            {
-                best = lo;
-                best_at = i;
-                best_len = hi - lo;
+            if let Some((lo, hi)) = hit_of(&sp) {
+                if lo < best {
+                    second = best;
+                    (best, best_at, best_len) = (lo, i, hi - lo);
+                } else {
+                    second = second.min(lo);
+                }
             }
             i += 1;
         }
@@ -199,14 +201,21 @@ impl RayCaster {
         // No other box may come within the margin of the exact hit.
         let s = t / dir_len;
         let bound = s + MARGIN_ABS + MARGIN_REL * s;
-        while extend(bound, spans, next) {}
-        for (j, sp) in spans.iter().enumerate() {
+        if second <= bound {
+            return None;
+        }
+        loop {
+            if i == spans.len() && !extend(bound, spans, next) {
+                break;
+            }
+            let sp = spans[i];
             if sp.key > bound {
                 break;
             }
-            if j != best_at && hit_of(sp).is_some_and(|(lo, _)| lo <= bound) {
+            if hit_of(&sp).is_some_and(|(lo, _)| lo <= bound) {
                 return None;
             }
+            i += 1;
         }
         Some((chosen, t))
     }
