@@ -17,7 +17,6 @@
 use std::cell::RefCell;
 
 use glam::{Vec2, Vec3};
-use parry3d::query::RayCast;
 
 use super::{FrameCamera, Prim, RayCaster};
 
@@ -34,16 +33,16 @@ const GRAZE_S: f32 = 1e-3;
 /// Corners closer to the camera plane than this (m) make a box span every column.
 const NEAR_PLANE_M: f32 = 1e-3;
 
-/// A box's part in a column: where the column's 2-D ray is inside its padded footprint
-/// (`s0..s1`, in the column's ray parameter), its padded height range (m), and the lower bound
-/// of `s0` the column's candidates are ordered by.
+/// A box's part in a column: the lower bound of `s0` the column's candidates are ordered by,
+/// where the column's 2-D ray is inside its padded footprint (`s0..s1`, in the column's ray
+/// parameter), and its padded height range relative to the eye (m).
 #[derive(Clone, Copy)]
 struct Span {
     key: f32,
     s0: f32,
     s1: f32,
-    y0: f32,
-    y1: f32,
+    dy0: f32,
+    dy1: f32,
     prim: u32,
 }
 
@@ -59,7 +58,7 @@ struct Scratch {
     starts: Vec<u32>,
     /// Candidates of every column, column after column, nearest first: `(distance, prim)`.
     cells: Vec<(f32, u32)>,
-    /// The current column's spans, nearest candidate first.
+    /// The current column's spans, nearest candidate first (candidates it misses left out).
     spans: Vec<Span>,
 }
 
@@ -90,6 +89,7 @@ impl RayCaster {
         let (w, h) = (camera.width as usize, camera.height as usize);
         let (f, cx, cy) = camera.intrinsics();
         let eye = camera.eye;
+        let eye2 = Vec2::new(eye.x, eye.z);
         self.bucket_by_column(camera, scratch);
         let Scratch {
             starts,
@@ -103,66 +103,49 @@ impl RayCaster {
             let g = forward + right * x;
             let g2 = Vec2::new(g.x, g.z);
             let g_len = g2.length();
-            let candidates = &cells[starts[u] as usize..starts[u + 1] as usize];
             spans.clear();
-            let mut next = 0;
+            for &(d, prim) in &cells[starts[u] as usize..starts[u + 1] as usize] {
+                let p = &self.prims[prim as usize];
+                if let Some(span) = p.column_span(eye2, g2, (d / g_len, eye.y), prim) {
+                    spans.push(span);
+                }
+            }
             for v in 0..h {
                 let y = (cy - (v as f32 + 0.5)) / f;
                 let dir_raw = forward + right * x + up * y;
                 // `normalize` is exactly this; the length is needed below.
                 let len = dir_raw.length();
                 let dir = dir_raw * (1.0 / len);
-                let k = v * w + u;
                 let hit = self
-                    .resolve_row(
-                        (eye, dir, len),
-                        (g2, g_len, up.y * y),
-                        max_m,
-                        (candidates, &mut next, spans),
-                    )
+                    .resolve_row(spans, up.y * y, (eye, dir, len), max_m)
                     .or_else(|| self.cast_distance(eye, dir, max_m));
-                pixel(k, dir, hit);
+                pixel(v * w + u, dir, hit);
             }
         }
     }
 
-    /// The hit of one row from the column's spans, or `None` when the reference must decide
-    /// (uncertain, or nothing hit). `next` is how many candidates already have spans.
+    /// The hit of one row of slope `slope` (height per unit `s`) from the column's spans, or
+    /// `None` when the reference must decide (uncertain, or nothing hit).
+    #[inline]
     fn resolve_row(
         &self,
+        spans: &[Span],
+        slope: f32,
         (eye, dir, dir_len): (Vec3, Vec3, f32),
-        (g2, g_len, slope): (Vec2, f32, f32),
         max_m: f32,
-        (candidates, next, spans): (&[(f32, u32)], &mut usize, &mut Vec<Span>),
     ) -> Option<(u32, f32)> {
-        let (eye2, ey) = (Vec2::new(eye.x, eye.z), eye.y);
-        // Spans are made lazily, nearest candidate first, as far as a row needs them: the
-        // next span whose key is within `limit`, if any.
-        let extend = |limit: f32, spans: &mut Vec<Span>, next: &mut usize| {
-            while *next < candidates.len() {
-                let (d, prim) = candidates[*next];
-                let key = d / g_len;
-                if key > limit {
-                    return false;
-                }
-                *next += 1;
-                if let Some(span) = self.prims[prim as usize].column_span(eye2, g2, key, prim) {
-                    spans.push(span);
-                    return true;
-                }
-            }
-            false
-        };
-        let inv_slope = if slope == 0.0 { 0.0 } else { 1.0 / slope };
-        let hit_of = |sp: &Span| -> Option<(f32, f32)> {
-            let (lo, hi) = if slope == 0.0 {
-                if ey < sp.y0 || ey > sp.y1 {
+        let flat = slope == 0.0;
+        let inv = if flat { 0.0 } else { 1.0 / slope };
+        // Where the row's line is inside a span's rectangle, `(lo, hi)` in `s`.
+        let hit = |sp: &Span| -> Option<(f32, f32)> {
+            let (lo, hi) = if flat {
+                if sp.dy0 > 0.0 || sp.dy1 < 0.0 {
                     return None;
                 }
                 (sp.s0, sp.s1)
             } else {
-                let (a, b) = ((sp.y0 - ey) * inv_slope, (sp.y1 - ey) * inv_slope);
-                let (a, b) = if inv_slope > 0.0 { (a, b) } else { (b, a) };
+                let (a, b) = (sp.dy0 * inv, sp.dy1 * inv);
+                let (a, b) = if inv > 0.0 { (a, b) } else { (b, a) };
                 (sp.s0.max(a), sp.s1.min(b))
             };
             (lo <= hi && hi >= 0.0).then_some((lo.max(0.0), hi))
@@ -170,17 +153,14 @@ impl RayCaster {
         // The nearest padded hit, and the nearest of the others seen on the way.
         let (mut best, mut second) = (f32::INFINITY, f32::INFINITY);
         let (mut best_at, mut best_len) = (usize::MAX, 0.0);
-        let mut i = 0;
-        loop {
-            if i == spans.len() && !extend(best, spans, next) {
-                break;
-            }
-            let sp = spans[i];
+        let mut stop = spans.len();
+        for (i, sp) in spans.iter().enumerate() {
             // Later spans start no nearer than this one's key.
             if sp.key > best {
+                stop = i;
                 break;
             }
-            if let Some((lo, hi)) = hit_of(&sp) {
+            if let Some((lo, hi)) = hit(sp) {
                 if lo < best {
                     second = best;
                     (best, best_at, best_len) = (lo, i, hi - lo);
@@ -188,34 +168,25 @@ impl RayCaster {
                     second = second.min(lo);
                 }
             }
-            i += 1;
         }
         if best_at == usize::MAX || best_len < GRAZE_S {
             return None;
         }
         let chosen = spans[best_at].prim;
-        let p = &self.prims[chosen as usize];
-        let t = p
-            .local
-            .cast_local_ray(&p.local_ray(eye, dir), max_m, true)?;
+        let t = self.prims[chosen as usize].cast(eye, dir, max_m)?;
         // No other box may come within the margin of the exact hit.
         let s = t / dir_len;
         let bound = s + MARGIN_ABS + MARGIN_REL * s;
         if second <= bound {
             return None;
         }
-        loop {
-            if i == spans.len() && !extend(bound, spans, next) {
-                break;
-            }
-            let sp = spans[i];
+        for sp in &spans[stop..] {
             if sp.key > bound {
                 break;
             }
-            if hit_of(&sp).is_some_and(|(lo, _)| lo <= bound) {
+            if hit(sp).is_some_and(|(lo, _)| lo <= bound) {
                 return None;
             }
-            i += 1;
         }
         Some((chosen, t))
     }
@@ -333,8 +304,8 @@ impl Prim {
     }
 
     /// The column's 2-D ray `eye + g s` through the padded footprint, with the padded
-    /// height range; `None` when it misses.
-    fn column_span(&self, eye: Vec2, g: Vec2, key: f32, prim: u32) -> Option<Span> {
+    /// height range above `eye_y`; `None` when it misses.
+    fn column_span(&self, eye: Vec2, g: Vec2, (key, eye_y): (f32, f32), prim: u32) -> Option<Span> {
         let o = self.to_local2(eye - Vec2::new(self.centre.x, self.centre.z));
         let d = self.to_local2(g);
         let half = Vec2::new(self.local.maxs.x, self.local.maxs.z) + PAD_M;
@@ -357,8 +328,8 @@ impl Prim {
             key,
             s0,
             s1,
-            y0: y - hy,
-            y1: y + hy,
+            dy0: y - hy - eye_y,
+            dy1: y + hy - eye_y,
             prim,
         })
     }

@@ -98,6 +98,44 @@ impl Prim {
         Ray::new(rot(d), rot(dir))
     }
 
+    /// Distance along the unit `dir` from `origin` (world) to where the ray enters the box,
+    /// 0 from inside, within `max_m` (m).
+    ///
+    /// The slab test of parry's `Aabb::cast_local_ray` (solid), written out for the three axes
+    /// so it inlines: the BVH's leaves and the column caster use this one function, so both
+    /// produce the same `f32` for the same ray and box.
+    #[inline]
+    fn cast(&self, origin: Vec3, dir: Vec3, max_m: f32) -> Option<f32> {
+        let ray = self.local_ray(origin, dir);
+        let (o, d) = (ray.origin, ray.dir);
+        let (lo, hi) = (self.local.mins, self.local.maxs);
+        let mut tmin = 0.0f32;
+        let mut tmax = max_m;
+        for (o, d, lo, hi) in [
+            (o.x, d.x, lo.x, hi.x),
+            (o.y, d.y, lo.y, hi.y),
+            (o.z, d.z, lo.z, hi.z),
+        ] {
+            if d == 0.0 {
+                if o < lo || o > hi {
+                    return None;
+                }
+            } else {
+                let denom = 1.0 / d;
+                let (mut near, mut far) = ((lo - o) * denom, (hi - o) * denom);
+                if near > far {
+                    std::mem::swap(&mut near, &mut far);
+                }
+                tmin = tmin.max(near);
+                tmax = tmax.min(far);
+                if tmin > tmax {
+                    return None;
+                }
+            }
+        }
+        Some(tmin)
+    }
+
     fn normal_to_world(&self, n: Vec3) -> Vec3 {
         Vec3::new(
             self.cos * n.x + self.sin * n.z,
@@ -201,9 +239,7 @@ impl RayCaster {
     pub fn cast_distance(&self, origin: Vec3, dir: Vec3, max_m: f32) -> Option<(u32, f32)> {
         let ray = Ray::new(origin, dir);
         self.bvh.cast_ray(&ray, max_m, |leaf, best| {
-            let p = &self.prims[leaf as usize];
-            p.local
-                .cast_local_ray(&p.local_ray(origin, dir), best, true)
+            self.prims[leaf as usize].cast(origin, dir, best)
         })
     }
 
@@ -305,5 +341,39 @@ mod tests {
         );
         let n = hit.normal;
         assert!((n.x - n.z).abs() < 1e-4 && n.z > 0.0, "{n}");
+    }
+    #[test]
+    fn the_slab_test_is_parrys_to_the_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut hits = 0;
+        for _ in 0..20_000 {
+            let mut v = |a: f32| {
+                Vec3::new(
+                    rng.random_range(-a..a),
+                    rng.random_range(-a..a),
+                    rng.random_range(-a..a),
+                )
+            };
+            let (centre, half, origin) = (v(5.0), v(2.0).abs() + 0.01, v(6.0));
+            // Mostly towards the box; axis-parallel directions too, where a slab is skipped.
+            let mut dir = centre - origin + v(1.5);
+            if rng.random_bool(0.2) {
+                dir.x = 0.0;
+            }
+            let dir = dir.normalize();
+            let b = wall(1, centre, half, rng.random_range(-3.2..3.2));
+            let rc = RayCaster::new(&[b]);
+            let p = &rc.prims[0];
+            let parry = p
+                .local
+                .cast_local_ray(&p.local_ray(origin, dir), 50.0, true);
+            assert_eq!(
+                p.cast(origin, dir, 50.0).map(f32::to_bits),
+                parry.map(f32::to_bits)
+            );
+            hits += parry.is_some() as u32;
+        }
+        assert!(hits > 2000, "{hits} hits");
     }
 }
