@@ -144,55 +144,74 @@ pub fn run(threads: Option<usize>, steps: u32) -> Result<()> {
         t.elapsed().as_secs_f64(),
         rayon::current_num_threads()
     );
-    println!("strategy  camera   frames  live  steps/ep  agent-steps/s  MB/live");
+    println!(
+        "strategy  camera   frames  live  steps/ep  agent-steps/s  MB/live  ms per agent-step: {}",
+        ferret_systems::profile::PHASES.map(|p| p.1).join(" / ")
+    );
+    // Oracle and random with and without frames at both cameras and 1, 64, 256 live episodes;
+    // then the map strategies (their own camera, RGB every step for vlfm) with 256 live.
+    let mut rows = Vec::new();
     for preset in ["fast", "habitat"] {
         for frames in [false, true] {
             for live in [1usize, 64, 256] {
                 for strategy in ["oracle", "random"] {
-                    let mut suite = suite.clone();
-                    suite.strategies = vec![StrategySpec {
-                        name: strategy.into(),
-                        label: None,
-                        params: ron::Value::Unit,
-                    }];
-                    suite.sensor = SensorSpec::Preset(preset.into());
-                    suite.task.step_limit = if frames && preset == "habitat" {
-                        (steps / 10).max(1)
-                    } else {
-                        steps
-                    };
-                    let jobs = live.max(8);
-                    let run_set = PreparedSuite {
-                        library: prepared.library.clone(),
-                        episodes: prepared.episodes.iter().take(jobs).cloned().collect(),
-                        problems: Vec::new(),
-                        timings: Default::default(),
-                    };
-                    let _ = std::fs::remove_dir_all(&out);
-                    PEAK_LIVE.store(0, Relaxed);
-                    PEAK_RSS.store(0, Relaxed);
-                    let base = resident_bytes();
-                    let options = RunOptions {
-                        parallel: Some(live),
-                        progress: false,
-                        render_frames: frames,
-                        on_step: Some(record_peak),
-                        ..Default::default()
-                    };
-                    let report = run_prepared(&suite, run_set, &out, &options, |_| {})?;
-                    let peak_live = PEAK_LIVE.load(Relaxed).max(1);
-                    let per_live =
-                        PEAK_RSS.load(Relaxed).saturating_sub(base) as f64 / peak_live as f64 / 1e6;
-                    println!(
-                        "{strategy:<9} {preset:<8} {:<7} {live:>4}  {:>8}  {:>13.0}  {:>7.2}",
-                        if frames { "yes" } else { "no" },
-                        suite.task.step_limit,
-                        report.agent_steps as f64 / report.step_seconds,
-                        per_live
-                    );
+                    rows.push((strategy, preset, frames, live));
                 }
             }
         }
+    }
+    for strategy in ["fbe", "stubborn", "vlfm"] {
+        rows.push((strategy, "fast", true, 256));
+    }
+    for (strategy, preset, frames, live) in rows {
+        let mut suite = suite.clone();
+        suite.strategies = vec![StrategySpec {
+            name: strategy.into(),
+            label: None,
+            params: ron::Value::Unit,
+        }];
+        suite.sensor = SensorSpec::Preset(preset.into());
+        suite.task.step_limit = if frames && preset == "habitat" {
+            (steps / 10).max(1)
+        } else {
+            steps
+        };
+        let jobs = live.max(8);
+        let run_set = PreparedSuite {
+            library: prepared.library.clone(),
+            episodes: prepared.episodes.iter().take(jobs).cloned().collect(),
+            problems: Vec::new(),
+            timings: Default::default(),
+        };
+        let _ = std::fs::remove_dir_all(&out);
+        PEAK_LIVE.store(0, Relaxed);
+        PEAK_RSS.store(0, Relaxed);
+        let base = resident_bytes();
+        let options = RunOptions {
+            parallel: Some(live),
+            progress: false,
+            render_frames: frames,
+            on_step: Some(record_peak),
+            profile: true,
+            ..Default::default()
+        };
+        let report = run_prepared(&suite, run_set, &out, &options, |_| {})?;
+        let peak_live = PEAK_LIVE.load(Relaxed).max(1);
+        let per_live = PEAK_RSS.load(Relaxed).saturating_sub(base) as f64 / peak_live as f64 / 1e6;
+        let phases = report
+            .profile
+            .map(|p| {
+                let ms = p.ms_per_agent_step();
+                ms.map(|m| format!("{m:.3}")).join(" / ")
+            })
+            .unwrap_or_default();
+        println!(
+            "{strategy:<9} {preset:<8} {:<7} {live:>4}  {:>8}  {:>13.0}  {:>7.2}  {phases}",
+            if frames { "yes" } else { "no" },
+            suite.task.step_limit,
+            report.agent_steps as f64 / report.step_seconds,
+            per_live
+        );
     }
     let _ = std::fs::remove_dir_all(&out);
     Ok(())
