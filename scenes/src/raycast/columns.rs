@@ -243,7 +243,7 @@ impl RayCaster {
 
 impl Prim {
     /// World → local on the floor plane (the yaw inverse, as [`Prim::local_ray`]).
-    fn to_local2(&self, v: Vec2) -> Vec2 {
+    fn local_xz(&self, v: Vec2) -> Vec2 {
         Vec2::new(
             self.cos * v.x - self.sin * v.y,
             self.sin * v.x + self.cos * v.y,
@@ -252,7 +252,7 @@ impl Prim {
 
     /// Distance on the floor plane from `eye` to the padded footprint (m, 0 inside).
     fn footprint_distance(&self, eye: Vec2) -> f32 {
-        let l = self.to_local2(eye - Vec2::new(self.centre.x, self.centre.z));
+        let l = self.local_xz(eye - Vec2::new(self.centre.x, self.centre.z));
         let half = Vec2::new(self.local.maxs.x, self.local.maxs.z) + PAD_M;
         (l.abs() - half).max(Vec2::ZERO).length()
     }
@@ -272,7 +272,7 @@ impl Prim {
         let (mut nearest, mut farthest) = (f32::INFINITY, f32::NEG_INFINITY);
         for (sx, sz) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
             let l = Vec2::new(sx * half.x, sz * half.y);
-            // Local → world: the transpose of `to_local2`.
+            // Local → world: the transpose of `local_xz`.
             let p = c + Vec2::new(
                 self.cos * l.x + self.sin * l.y,
                 -self.sin * l.x + self.cos * l.y,
@@ -306,8 +306,8 @@ impl Prim {
     /// The column's 2-D ray `eye + g s` through the padded footprint, with the padded
     /// height range above `eye_y`; `None` when it misses.
     fn column_span(&self, eye: Vec2, g: Vec2, (key, eye_y): (f32, f32), prim: u32) -> Option<Span> {
-        let o = self.to_local2(eye - Vec2::new(self.centre.x, self.centre.z));
-        let d = self.to_local2(g);
+        let o = self.local_xz(eye - Vec2::new(self.centre.x, self.centre.z));
+        let d = self.local_xz(g);
         let half = Vec2::new(self.local.maxs.x, self.local.maxs.z) + PAD_M;
         let (mut s0, mut s1) = (0.0f32, f32::INFINITY);
         for (o, d, h) in [(o.x, d.x, half.x), (o.y, d.y, half.y)] {
