@@ -17,9 +17,12 @@
 use std::cell::RefCell;
 
 use glam::{Vec2, Vec3};
+use wide::f32x8;
 
 use super::{FrameCamera, Prim, RayCaster};
 
+/// Rows resolved together (the lanes of `f32x8`).
+const LANES: usize = 8;
 /// Padding of every box for the column analysis (m): far above the analysis' rounding
 /// (≈ 1e-6 m at house scale), so a box the exact test could hit is never left out.
 const PAD_M: f32 = 1e-4;
@@ -58,8 +61,15 @@ struct Scratch {
     starts: Vec<u32>,
     /// Candidates of every column, column after column, nearest first: `(distance, prim)`.
     cells: Vec<(f32, u32)>,
-    /// The current column's spans, nearest candidate first (candidates it misses left out).
-    spans: Vec<Span>,
+    /// The current column's spans that reach down to eye level or below, and those that reach
+    /// up to it or above, nearest candidate first (candidates it misses left out): a row
+    /// looking down can only hit the first, one looking up only the second.
+    down: Vec<Span>,
+    up: Vec<Span>,
+    /// Per row: the slope of its rays (height per unit `s`) and its inverse (0 when level).
+    rows: Vec<(f32, f32)>,
+    /// Per row: `up · y`, the vertical part of its rays' unnormalised directions.
+    lifts: Vec<Vec3>,
 }
 
 thread_local! {
@@ -94,62 +104,90 @@ impl RayCaster {
         let Scratch {
             starts,
             cells,
-            spans,
+            down,
+            up: up_spans,
+            rows,
+            lifts,
             ..
         } = scratch;
+        rows.clear();
+        lifts.clear();
+        for v in 0..h {
+            let y = (cy - (v as f32 + 0.5)) / f;
+            let slope = up.y * y;
+            rows.push((slope, if slope == 0.0 { 0.0 } else { 1.0 / slope }));
+            lifts.push(up * y);
+        }
         for u in 0..w {
             let x = (u as f32 + 0.5 - cx) / f;
             // The horizontal part of every ray of this column (exactly: up has no x, z).
             let g = forward + right * x;
             let g2 = Vec2::new(g.x, g.z);
             let g_len = g2.length();
-            spans.clear();
+            down.clear();
+            up_spans.clear();
             for &(d, prim) in &cells[starts[u] as usize..starts[u + 1] as usize] {
                 let p = &self.prims[prim as usize];
                 if let Some(span) = p.column_span(eye2, g2, (d / g_len, eye.y), prim) {
-                    spans.push(span);
+                    if span.dy0 <= 0.0 {
+                        down.push(span);
+                    }
+                    if span.dy1 >= 0.0 {
+                        up_spans.push(span);
+                    }
                 }
             }
-            for v in 0..h {
-                let y = (cy - (v as f32 + 0.5)) / f;
-                let dir_raw = forward + right * x + up * y;
-                // `normalize` is exactly this; the length is needed below.
-                let len = dir_raw.length();
-                let dir = dir_raw * (1.0 / len);
+            // The ray of row `v` of this column: unit direction and inverse raw length.
+            let ray = |v: usize| {
+                // Bit for bit `forward + right * x + up * y`, evaluated left to right.
+                let dir_raw = g + lifts[v];
+                // `normalize` is exactly this; the inverse length is needed below.
+                let recip = 1.0 / dir_raw.length();
+                (dir_raw * recip, recip)
+            };
+            let mut v = 0;
+            while v < h {
+                // Eight rows on one side of the horizon go together.
+                let side = rows[v].0 > 0.0;
+                let packet = v + LANES <= h
+                    && rows[v..v + LANES]
+                        .iter()
+                        .all(|r| r.0 != 0.0 && (r.0 > 0.0) == side);
+                if packet {
+                    let spans = if side { &up_spans[..] } else { &down[..] };
+                    let rays = Packet::new(g, &lifts[v..v + LANES]);
+                    let hits = self.resolve_packet(spans, &rows[v..v + LANES], side, eye, &rays, max_m);
+                    for (l, hit) in hits.into_iter().enumerate() {
+                        let dir = rays.dirs[l];
+                        let hit = hit.or_else(|| self.cast_distance(eye, dir, max_m));
+                        pixel((v + l) * w + u, dir, hit);
+                    }
+                    v += LANES;
+                    continue;
+                }
+                let (dir, recip) = ray(v);
+                let spans = if rows[v].0 > 0.0 { &up_spans[..] } else { &down[..] };
                 let hit = self
-                    .resolve_row(spans, up.y * y, (eye, dir, len), max_m)
+                    .resolve_row(spans, rows[v], (eye, dir, recip), max_m)
                     .or_else(|| self.cast_distance(eye, dir, max_m));
                 pixel(v * w + u, dir, hit);
+                v += 1;
             }
         }
     }
 
-    /// The hit of one row of slope `slope` (height per unit `s`) from the column's spans, or
-    /// `None` when the reference must decide (uncertain, or nothing hit).
+    /// The hit of one row of slope `slope` (height per unit `s`, with its inverse `inv`) from
+    /// the column's spans, or `None` when the reference must decide (uncertain, or nothing
+    /// hit). `recip` is the inverse length of the row's unnormalised direction.
     #[inline]
     fn resolve_row(
         &self,
         spans: &[Span],
-        slope: f32,
-        (eye, dir, dir_len): (Vec3, Vec3, f32),
+        (slope, inv): (f32, f32),
+        (eye, dir, recip): (Vec3, Vec3, f32),
         max_m: f32,
     ) -> Option<(u32, f32)> {
-        let flat = slope == 0.0;
-        let inv = if flat { 0.0 } else { 1.0 / slope };
-        // Where the row's line is inside a span's rectangle, `(lo, hi)` in `s`.
-        let hit = |sp: &Span| -> Option<(f32, f32)> {
-            let (lo, hi) = if flat {
-                if sp.dy0 > 0.0 || sp.dy1 < 0.0 {
-                    return None;
-                }
-                (sp.s0, sp.s1)
-            } else {
-                let (a, b) = (sp.dy0 * inv, sp.dy1 * inv);
-                let (a, b) = if inv > 0.0 { (a, b) } else { (b, a) };
-                (sp.s0.max(a), sp.s1.min(b))
-            };
-            (lo <= hi && hi >= 0.0).then_some((lo.max(0.0), hi))
-        };
+        let hit = |sp: &Span| span_hit(sp, slope, inv);
         // The nearest padded hit, and the nearest of the others seen on the way.
         let (mut best, mut second) = (f32::INFINITY, f32::INFINITY);
         let (mut best_at, mut best_len) = (usize::MAX, 0.0);
@@ -175,7 +213,7 @@ impl RayCaster {
         let chosen = spans[best_at].prim;
         let t = self.prims[chosen as usize].cast(eye, dir, max_m)?;
         // No other box may come within the margin of the exact hit.
-        let s = t / dir_len;
+        let s = t * recip;
         let bound = s + MARGIN_ABS + MARGIN_REL * s;
         if second <= bound {
             return None;
@@ -189,6 +227,86 @@ impl RayCaster {
             }
         }
         Some((chosen, t))
+    }
+
+    /// [`RayCaster::resolve_row`] for eight rows at once, all looking up (`up`) or all down
+    /// and none level: the search for the nearest span, and the exact cast when every lane
+    /// chose the same box, run on the eight lanes together; the margin checks lane by lane.
+    fn resolve_packet(
+        &self,
+        spans: &[Span],
+        rows: &[(f32, f32)],
+        up: bool,
+        eye: Vec3,
+        rays: &Packet,
+        max_m: f32,
+    ) -> [Option<(u32, f32)>; LANES] {
+        let inv = f32x8::new(std::array::from_fn(|l| rows[l].1));
+        let (zero, inf) = (f32x8::splat(0.0), f32x8::splat(f32::INFINITY));
+        let (mut best, mut second, mut best_len) = (inf, inf, zero);
+        let mut best_at = f32x8::splat(-1.0);
+        let mut stop = spans.len();
+        let mut farthest = f32::INFINITY;
+        for (i, sp) in spans.iter().enumerate() {
+            if sp.key > farthest {
+                stop = i;
+                break;
+            }
+            let (a, b) = (f32x8::splat(sp.dy0) * inv, f32x8::splat(sp.dy1) * inv);
+            let (a, b) = if up { (a, b) } else { (b, a) };
+            let lo = f32x8::splat(sp.s0).max(a);
+            let hi = f32x8::splat(sp.s1).min(b);
+            let valid = lo.simd_le(hi) & hi.simd_ge(zero);
+            let lo = lo.max(zero);
+            let better = valid & lo.simd_lt(best);
+            second = better.select(best, valid.select(second.min(lo), second));
+            best_len = better.select(hi - lo, best_len);
+            best_at = better.select(f32x8::splat(i as f32), best_at);
+            best = better.select(lo, best);
+            farthest = best.to_array().into_iter().fold(f32::NEG_INFINITY, f32::max);
+        }
+        let (best_at, best_len) = (best_at.to_array(), best_len.to_array());
+        let (second, recip) = (second.to_array(), rays.recip.to_array());
+        let mut chosen = [u32::MAX; LANES];
+        for l in 0..LANES {
+            if best_at[l] >= 0.0 && best_len[l] >= GRAZE_S {
+                chosen[l] = spans[best_at[l] as usize].prim;
+            }
+        }
+        // Adjacent rows mostly hit the same box: then one cast of all eight lanes.
+        let mut exact = [None; LANES];
+        let shared = chosen[0] != u32::MAX && chosen.iter().all(|&c| c == chosen[0]);
+        match shared.then(|| self.prims[chosen[0] as usize].cast8(eye, rays, max_m)).flatten() {
+            Some(t) => exact = t,
+            None => {
+                for l in 0..LANES {
+                    if chosen[l] != u32::MAX {
+                        exact[l] = self.prims[chosen[l] as usize].cast(eye, rays.dirs[l], max_m);
+                    }
+                }
+            }
+        }
+        let mut out = [None; LANES];
+        'lanes: for l in 0..LANES {
+            let Some(t) = exact[l] else { continue };
+            // No other box may come within the margin of the exact hit.
+            let s = t * recip[l];
+            let bound = s + MARGIN_ABS + MARGIN_REL * s;
+            if second[l] <= bound {
+                continue;
+            }
+            let (slope, inv) = rows[l];
+            for sp in &spans[stop..] {
+                if sp.key > bound {
+                    break;
+                }
+                if span_hit(sp, slope, inv).is_some_and(|(lo, _)| lo <= bound) {
+                    continue 'lanes;
+                }
+            }
+            out[l] = Some((chosen[l], t));
+        }
+        out
     }
 
     /// Sorts the boxes a frame can see by distance and lists each column's candidates.
@@ -241,7 +359,92 @@ impl RayCaster {
     }
 }
 
+/// The rays of eight rows of a column: unit directions (world) and the inverse lengths of the
+/// unnormalised ones, lane by lane bit for bit what `Vec3::normalize` gives.
+struct Packet {
+    x: f32x8,
+    y: f32x8,
+    z: f32x8,
+    recip: f32x8,
+    dirs: [Vec3; LANES],
+}
+
+impl Packet {
+    /// The rays `g + lift` (the column's horizontal part plus each row's vertical part).
+    fn new(g: Vec3, lifts: &[Vec3]) -> Packet {
+        let lane = |k: usize| f32x8::new(std::array::from_fn(|l| lifts[l][k]));
+        let (x, y, z) = (
+            f32x8::splat(g.x) + lane(0),
+            f32x8::splat(g.y) + lane(1),
+            f32x8::splat(g.z) + lane(2),
+        );
+        // glam: `length` = sqrt((x·x + y·y) + z·z), `normalize` = self × (1 / length).
+        let len = (x * x + y * y + z * z).sqrt();
+        let recip = f32x8::splat(1.0) / len;
+        let (x, y, z) = (x * recip, y * recip, z * recip);
+        let (xs, ys, zs) = (x.to_array(), y.to_array(), z.to_array());
+        Packet {
+            x,
+            y,
+            z,
+            recip,
+            dirs: std::array::from_fn(|l| Vec3::new(xs[l], ys[l], zs[l])),
+        }
+    }
+}
+
+/// Where a row's line (slope `slope`, inverse `inv`, 0 when level) is inside a span's
+/// rectangle: `(lo, hi)` in `s`, `None` when it misses.
+#[inline]
+fn span_hit(sp: &Span, slope: f32, inv: f32) -> Option<(f32, f32)> {
+    let (lo, hi) = if slope == 0.0 {
+        if sp.dy0 > 0.0 || sp.dy1 < 0.0 {
+            return None;
+        }
+        (sp.s0, sp.s1)
+    } else {
+        let (a, b) = (sp.dy0 * inv, sp.dy1 * inv);
+        let (a, b) = if inv > 0.0 { (a, b) } else { (b, a) };
+        (sp.s0.max(a), sp.s1.min(b))
+    };
+    (lo <= hi && hi >= 0.0).then_some((lo.max(0.0), hi))
+}
+
 impl Prim {
+    /// [`Prim::cast`] of eight rays from one origin, lane by lane the same `f32`; `None` when
+    /// a lane's local direction has a zero or non-finite inverse component (the scalar path
+    /// takes those).
+    fn cast8(&self, origin: Vec3, rays: &Packet, max_m: f32) -> Option<[Option<f32>; LANES]> {
+        // `local_ray`, with the origin's part done once.
+        let d = origin - self.centre;
+        let o = [self.cos * d.x - self.sin * d.z, d.y, self.sin * d.x + self.cos * d.z];
+        let (c, s) = (f32x8::splat(self.cos), f32x8::splat(self.sin));
+        let dirs = [c * rays.x - s * rays.z, rays.y, s * rays.x + c * rays.z];
+        let (lo, hi) = (self.local.mins, self.local.maxs);
+        let one = f32x8::splat(1.0);
+        let mut tmin = f32x8::splat(0.0);
+        let mut tmax = f32x8::splat(max_m);
+        for k in 0..3 {
+            let denom = one / dirs[k];
+            if !(denom.is_finite().all()) {
+                return None;
+            }
+            let near = f32x8::splat(lo[k] - o[k]) * denom;
+            let far = f32x8::splat(hi[k] - o[k]) * denom;
+            let swap = near.simd_gt(far);
+            tmin = tmin.max(swap.select(far, near));
+            tmax = tmax.min(swap.select(near, far));
+        }
+        let (hit, tmin) = (tmin.simd_le(tmax).to_bitmask(), tmin.to_array());
+        let mut out = [None; LANES];
+        for l in 0..LANES {
+            if hit >> l & 1 == 1 {
+                out[l] = Some(tmin[l]);
+            }
+        }
+        Some(out)
+    }
+
     /// World → local on the floor plane (the yaw inverse, as [`Prim::local_ray`]).
     fn local_xz(&self, v: Vec2) -> Vec2 {
         Vec2::new(
