@@ -156,7 +156,8 @@ impl RayCaster {
                 if packet {
                     let spans = if side { &up_spans[..] } else { &down[..] };
                     let rays = Packet::new(g, &lifts[v..v + LANES]);
-                    let hits = self.resolve_packet(spans, &rows[v..v + LANES], side, eye, &rays, max_m);
+                    let hits =
+                        self.resolve_packet(spans, &rows[v..v + LANES], side, eye, &rays, max_m);
                     for (l, hit) in hits.into_iter().enumerate() {
                         let dir = rays.dirs[l];
                         let hit = hit.or_else(|| self.cast_distance(eye, dir, max_m));
@@ -166,7 +167,11 @@ impl RayCaster {
                     continue;
                 }
                 let (dir, recip) = ray(v);
-                let spans = if rows[v].0 > 0.0 { &up_spans[..] } else { &down[..] };
+                let spans = if rows[v].0 > 0.0 {
+                    &up_spans[..]
+                } else {
+                    &down[..]
+                };
                 let hit = self
                     .resolve_row(spans, rows[v], (eye, dir, recip), max_m)
                     .or_else(|| self.cast_distance(eye, dir, max_m));
@@ -246,9 +251,9 @@ impl RayCaster {
         let (mut best, mut second, mut best_len) = (inf, inf, zero);
         let mut best_at = f32x8::splat(-1.0);
         let mut stop = spans.len();
-        let mut farthest = f32::INFINITY;
         for (i, sp) in spans.iter().enumerate() {
-            if sp.key > farthest {
+            // Every lane has its best nearer than this span can start.
+            if best.simd_lt(f32x8::splat(sp.key)).all() {
                 stop = i;
                 break;
             }
@@ -263,7 +268,6 @@ impl RayCaster {
             best_len = better.select(hi - lo, best_len);
             best_at = better.select(f32x8::splat(i as f32), best_at);
             best = better.select(lo, best);
-            farthest = best.to_array().into_iter().fold(f32::NEG_INFINITY, f32::max);
         }
         let (best_at, best_len) = (best_at.to_array(), best_len.to_array());
         let (second, recip) = (second.to_array(), rays.recip.to_array());
@@ -276,7 +280,10 @@ impl RayCaster {
         // Adjacent rows mostly hit the same box: then one cast of all eight lanes.
         let mut exact = [None; LANES];
         let shared = chosen[0] != u32::MAX && chosen.iter().all(|&c| c == chosen[0]);
-        match shared.then(|| self.prims[chosen[0] as usize].cast8(eye, rays, max_m)).flatten() {
+        match shared
+            .then(|| self.prims[chosen[0] as usize].cast8(eye, rays, max_m))
+            .flatten()
+        {
             Some(t) => exact = t,
             None => {
                 for l in 0..LANES {
@@ -417,7 +424,11 @@ impl Prim {
     fn cast8(&self, origin: Vec3, rays: &Packet, max_m: f32) -> Option<[Option<f32>; LANES]> {
         // `local_ray`, with the origin's part done once.
         let d = origin - self.centre;
-        let o = [self.cos * d.x - self.sin * d.z, d.y, self.sin * d.x + self.cos * d.z];
+        let o = [
+            self.cos * d.x - self.sin * d.z,
+            d.y,
+            self.sin * d.x + self.cos * d.z,
+        ];
         let (c, s) = (f32x8::splat(self.cos), f32x8::splat(self.sin));
         let dirs = [c * rays.x - s * rays.z, rays.y, s * rays.x + c * rays.z];
         let (lo, hi) = (self.local.mins, self.local.maxs);

@@ -59,34 +59,39 @@ pub fn render_frame(
     };
     let forward = camera.basis().2;
     let l = light();
-    rays.cast_frame(&camera, FAR_M, |k, dir, hit| {
-        if let Some(d) = depth.as_deref_mut() {
-            d[k] = match hit {
-                None => 0.0,
-                Some((_, t)) => (t * dir.dot(forward)).clamp(rig.min_depth_m, rig.max_depth_m),
-            };
-        }
-        if let Some(s) = semantic.as_deref_mut() {
-            s[k] = hit.map_or(0, |(leaf, _)| rays.instance_of(leaf).0);
-        }
-        // Normals are only worked out for the RGB frame.
-        if let Some(c) = rgb.as_deref_mut() {
-            let px = match hit {
-                None => [0, 0, 0],
-                Some((leaf, t)) => {
-                    let (normal, surface) = rays.surface_at(leaf, eye, dir, t);
-                    let base = surface_colour(surface);
-                    let id = rays.instance_of(leaf).0;
-                    // Lambert plus ambient, and a per-instance tint so instances differ.
-                    let jitter =
-                        0.9 + 0.2 * ((id.wrapping_mul(2_654_435_761) >> 24) as f32 / 255.0);
-                    let shade = (0.45 + 0.55 * normal.dot(l).max(0.0)) * jitter;
-                    base.map(|b| (b as f32 * shade).clamp(0.0, 255.0) as u8)
-                }
-            };
-            c[3 * k..3 * k + 3].copy_from_slice(&px);
-        }
-    });
+    rays.cast_frame(
+        &camera,
+        FAR_M,
+        #[inline(always)]
+        |k, dir, hit| {
+            if let Some(d) = depth.as_deref_mut() {
+                d[k] = match hit {
+                    None => 0.0,
+                    Some((_, t)) => (t * dir.dot(forward)).clamp(rig.min_depth_m, rig.max_depth_m),
+                };
+            }
+            if let Some(s) = semantic.as_deref_mut() {
+                s[k] = hit.map_or(0, |(leaf, _)| rays.instance_of(leaf).0);
+            }
+            // Normals are only worked out for the RGB frame.
+            if let Some(c) = rgb.as_deref_mut() {
+                let px = match hit {
+                    None => [0, 0, 0],
+                    Some((leaf, t)) => {
+                        let (normal, surface) = rays.surface_at(leaf, eye, dir, t);
+                        let base = surface_colour(surface);
+                        let id = rays.instance_of(leaf).0;
+                        // Lambert plus ambient, and a per-instance tint so instances differ.
+                        let jitter =
+                            0.9 + 0.2 * ((id.wrapping_mul(2_654_435_761) >> 24) as f32 / 255.0);
+                        let shade = (0.45 + 0.55 * normal.dot(l).max(0.0)) * jitter;
+                        base.map(|b| (b as f32 * shade).clamp(0.0, 255.0) as u8)
+                    }
+                };
+                c[3 * k..3 * k + 3].copy_from_slice(&px);
+            }
+        },
+    );
 }
 
 /// What `render_camera_frames` reads and writes.
