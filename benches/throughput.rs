@@ -4,5 +4,5 @@
 fn main() -> anyhow::Result<()> {
     ferret::runner::init_thread_pools(None);
     ferret::bench::scenes(200, None)?;
-    ferret::bench::run(None, 100)
+    ferret::bench::run(None, 100, Default::default(), None)
 }

@@ -124,7 +124,12 @@ fn record_peak(live: usize) {
 /// episodes are prepared once; each configuration runs one episode per live slot (8 for a
 /// single slot, run one after another), `steps` actions each (a tenth of that when every agent
 /// renders full Habitat frames).
-pub fn run(threads: Option<usize>, steps: u32) -> Result<()> {
+pub fn run(
+    threads: Option<usize>,
+    steps: u32,
+    renderer: ferret_scenes::Renderer,
+    only: Option<Vec<String>>,
+) -> Result<()> {
     use crate::episodes::PreparedSuite;
     use crate::runner::{RunOptions, init_thread_pools, run_prepared};
     use crate::suite::{SceneSource, SensorSpec, StrategySpec, Suite};
@@ -135,6 +140,7 @@ pub fn run(threads: Option<usize>, steps: u32) -> Result<()> {
     suite.name = "bench".into();
     suite.scenes = SceneSource::Generated { count: 8, seed: 1 };
     suite.episodes_per_scene = 32;
+    suite.renderer = renderer;
     let t = Instant::now();
     let prepared = crate::episodes::prepare(&suite);
     println!(
@@ -163,7 +169,8 @@ pub fn run(threads: Option<usize>, steps: u32) -> Result<()> {
     for strategy in ["fbe", "stubborn", "vlfm"] {
         rows.push((strategy, "fast", true, 256));
     }
-    for (strategy, preset, frames, live) in rows {
+    let wanted = |s: &str| only.as_ref().is_none_or(|o| o.iter().any(|n| n == s));
+    for (strategy, preset, frames, live) in rows.into_iter().filter(|r| wanted(r.0)) {
         let mut suite = suite.clone();
         suite.strategies = vec![StrategySpec {
             name: strategy.into(),

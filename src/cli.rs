@@ -92,17 +92,17 @@ pub struct RunArgs {
     /// Run only these strategies (comma-separated), with their suite parameters if listed.
     #[arg(long, value_delimiter = ',')]
     pub strategies: Option<Vec<String>>,
-    /// Number of scenes (generated houses, or the first N files).
-    #[arg(long)]
+    /// Number of scenes (generated houses, or the first N files), at most 100 000.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=crate::suite::MAX_SCENES))]
     pub scenes: Option<u64>,
-    /// Episodes per scene.
-    #[arg(long)]
+    /// Episodes per scene, at most 10 000.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=crate::suite::MAX_EPISODES_PER_SCENE as i64))]
     pub episodes_per_scene: Option<u32>,
-    /// Episodes alive at once.
-    #[arg(long)]
+    /// Episodes alive at once, 1 to 100 000.
+    #[arg(long, value_parser = parse_parallel)]
     pub parallel: Option<usize>,
-    /// Worker threads.
-    #[arg(long)]
+    /// Worker threads, 1 to 256.
+    #[arg(long, value_parser = parse_threads)]
     pub threads: Option<usize>,
     /// Suite seed.
     #[arg(long)]
@@ -145,8 +145,7 @@ pub fn vlm_options(args: &RunArgs) -> Result<crate::runner::VlmOptions> {
                     args.vlm
                 );
             }
-            let text = std::fs::read_to_string(&path)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            let text = ferret_scenes::io::read_text(&path)?;
             ferret_scenes::io::parse_ron::<VlmProfile>(&text, &path)?
         }
     };
@@ -194,8 +193,8 @@ pub enum EpisodesCommand {
 /// Arguments of `ferret scenes generate`.
 #[derive(Args, Debug)]
 pub struct GenerateArgs {
-    /// Number of houses.
-    #[arg(long, default_value_t = 10)]
+    /// Number of houses, at most 100 000.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=crate::suite::MAX_SCENES))]
     pub count: u64,
     /// Batch seed: the same seed writes byte-identical files.
     #[arg(long, default_value_t = 0)]
@@ -219,8 +218,8 @@ pub struct RenderArgs {
     /// Output PNG.
     #[arg(long)]
     pub out: PathBuf,
-    /// Pixels per metre.
-    #[arg(long, default_value_t = 40.0)]
+    /// Pixels per metre, above 0 and at most 200 (the picture is capped at 16 384 px a side).
+    #[arg(long, default_value_t = 40.0, value_parser = parse_scale)]
     pub scale: f32,
 }
 
@@ -245,6 +244,12 @@ pub enum BenchCommand {
         /// Step limit of the benchmark episodes.
         #[arg(long, default_value_t = 100)]
         steps: u32,
+        /// How frames are cast (`columns`, `reference`).
+        #[arg(long, value_parser = parse_renderer, default_value = "columns")]
+        renderer: ferret_scenes::Renderer,
+        /// Only these strategies' rows (comma-separated).
+        #[arg(long, value_delimiter = ',')]
+        only: Option<Vec<String>>,
     },
     /// The column caster against the reference BVH: every pixel of random frames in generated
     /// and hand-made scenes compared (worst pixel reported), then both casters' ray rates.
@@ -324,7 +329,12 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench(BenchCommand::Scenes { houses, threads }) => {
             crate::bench::scenes(houses, threads)
         }
-        Command::Bench(BenchCommand::Run { threads, steps }) => crate::bench::run(threads, steps),
+        Command::Bench(BenchCommand::Run {
+            threads,
+            steps,
+            renderer,
+            only,
+        }) => crate::bench::run(threads, steps, renderer, only),
         Command::Bench(BenchCommand::Render {
             houses,
             frames,
@@ -353,7 +363,7 @@ pub fn run(cli: Cli) -> Result<()> {
 }
 
 /// Applies the command-line overrides to a suite.
-pub fn apply_overrides(suite: &mut crate::suite::Suite, args: &RunArgs) {
+pub fn apply_overrides(suite: &mut crate::suite::Suite, args: &RunArgs) -> Result<()> {
     use crate::suite::{SceneSource, StrategySpec};
     if let Some(names) = &args.strategies {
         suite.strategies = names
@@ -388,6 +398,36 @@ pub fn apply_overrides(suite: &mut crate::suite::Suite, args: &RunArgs) {
     if let Some(r) = args.renderer {
         suite.renderer = r;
     }
+    // `--strategies random,random` would record every episode twice under one label.
+    suite.check()
+}
+
+/// Reads `--scale` (px per m).
+fn parse_scale(text: &str) -> Result<f32, String> {
+    match text.parse::<f32>() {
+        Ok(s) if s > 0.0 && s <= 200.0 => Ok(s),
+        _ => Err(format!(
+            "`{text}` is not a scale above 0 and at most 200 px per m"
+        )),
+    }
+}
+
+/// Reads a count in `1..=max`.
+fn parse_count(text: &str, max: usize) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(n) if (1..=max).contains(&n) => Ok(n),
+        _ => Err(format!("`{text}` is not a whole number from 1 to {max}")),
+    }
+}
+
+/// Reads `--parallel`.
+fn parse_parallel(text: &str) -> Result<usize, String> {
+    parse_count(text, crate::suite::MAX_LIVE_EPISODES)
+}
+
+/// Reads `--threads`.
+fn parse_threads(text: &str) -> Result<usize, String> {
+    parse_count(text, ferret_scenes::limits::MAX_WORKERS)
 }
 
 /// Reads a `--renderer` value by its serde name.
@@ -402,7 +442,7 @@ fn parse_renderer(name: &str) -> Result<ferret_scenes::Renderer, String> {
 pub fn run_command(args: &RunArgs) -> Result<()> {
     crate::runner::init_thread_pools(args.threads);
     let mut suite = crate::suite::Suite::load(&args.suite)?;
-    apply_overrides(&mut suite, args);
+    apply_overrides(&mut suite, args)?;
     let out = args
         .out
         .clone()
@@ -419,7 +459,7 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
     println!("{}", report.table);
     let s = &report.setup;
     println!(
-        "{} episodes run now, {} resumed, {} agent-steps in {:.1} s: setup {:.1} s (scenes {:.1}, geometry {:.1}, goal fields {:.1}, episodes {:.1}), stepping {:.1} s; results in {}",
+        "{} episodes run now, {} resumed, {} agent-steps in {:.1} s: setup {:.1} s (scenes {:.1}, geometry {:.1}, goal fields {:.1}, episodes {:.1}), stepping {:.1} s; {} VLM calls, {} failed; results in {}",
         report.finished_now,
         report.resumed,
         report.agent_steps,
@@ -430,6 +470,8 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
         s.goal_fields_s,
         s.episodes_s,
         report.step_seconds,
+        report.vlm_calls.0,
+        report.vlm_calls.1,
         out.display()
     );
     if let Some(p) = &report.profile {

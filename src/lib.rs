@@ -10,6 +10,7 @@ pub mod episodes;
 pub mod render_check;
 pub mod render_episode;
 pub mod results;
+pub mod run_folder;
 pub mod runner;
 pub mod scenes_cmd;
 pub mod suite;

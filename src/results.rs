@@ -92,6 +92,44 @@ impl ResultsWriter {
     }
 }
 
+/// Drops repeated (episode, strategy) lines from a results file (as [`read_finished`] read
+/// it), keeping the first of each line as written, with a warning (two runs that once wrote
+/// one folder at the same time leave them).
+pub fn drop_duplicates(path: &Path, results: Vec<EpisodeResult>) -> Result<Vec<EpisodeResult>> {
+    let mut seen = HashSet::new();
+    let keep: Vec<bool> = results
+        .iter()
+        .map(|r| seen.insert((r.episode_id.clone(), r.strategy.clone())))
+        .collect();
+    let dropped = keep.iter().filter(|k| !**k).count();
+    if dropped == 0 {
+        return Ok(results);
+    }
+    eprintln!(
+        "warning: {}: {dropped} repeated (episode, strategy) lines dropped",
+        path.display()
+    );
+    // The lines are kept byte for byte: floats re-serialised need not print the same.
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let mut out = String::with_capacity(text.len());
+    for (line, k) in text.lines().zip(&keep) {
+        if *k {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    let tmp = path.with_extension("jsonl.tmp");
+    std::fs::write(&tmp, out)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .with_context(|| format!("{}: cannot rewrite", path.display()))?;
+    Ok(results
+        .into_iter()
+        .zip(keep)
+        .filter_map(|(r, k)| k.then_some(r))
+        .collect())
+}
+
 /// Keys of finished (episode, strategy) pairs.
 pub fn finished_keys(results: &[EpisodeResult]) -> HashSet<(String, String)> {
     results

@@ -22,7 +22,9 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
 use crate::episodes::{PreparedSuite, prepare};
-use crate::results::{ResultsWriter, finished_keys, format_table, read_finished, summarise};
+use crate::results::{
+    ResultsWriter, drop_duplicates, finished_keys, format_table, read_finished, summarise,
+};
 use crate::suite::{StrategySpec, Suite};
 
 /// Sizes rayon's global pool and bevy's compute pool (the one `par_iter_mut` uses) once per
@@ -163,6 +165,8 @@ pub struct RunReport {
     pub step_seconds: f64,
     /// Wall time of the preparation (scenes, geometry, goal fields, episodes).
     pub setup: crate::episodes::SetupTimings,
+    /// VLM calls of all episodes in the folder, and how many failed.
+    pub vlm_calls: (u64, u64),
     /// Wall time per step set, when the run was profiled.
     pub profile: Option<ferret_systems::profile::StepProfile>,
     /// Problems reported and skipped.
@@ -255,7 +259,9 @@ fn run_in(
     )
     .map_err(|e| anyhow!("{e}"))?;
     app.insert_resource(service);
-    let previous = read_finished(&out.join(crate::results::EPISODES_FILE))?;
+    let _claim = crate::run_folder::claim(out, suite)?;
+    let results_path = out.join(crate::results::EPISODES_FILE);
+    let previous = drop_duplicates(&results_path, read_finished(&results_path)?)?;
     let done = finished_keys(&previous);
     let mut queue: VecDeque<Job> = episodes
         .iter()
@@ -350,7 +356,8 @@ fn run_in(
         "vlm_model": options.vlm.profile.model,
         "vlm_calls": summaries.values().map(|s| s.vlm_calls).sum::<u64>(),
         "vlm_failures": summaries.values().map(|s| s.vlm_failures).sum::<u64>(),
-        "vlm_latency_s": summaries.values().map(|s| s.vlm_latency_s).sum::<f64>(),
+        // An empty float sum is −0.0; + 0.0 makes it 0.
+        "vlm_latency_s": summaries.values().map(|s| s.vlm_latency_s).sum::<f64>() + 0.0,
         "vlm_tokens_in": summaries.values().map(|s| s.vlm_tokens.0).sum::<u64>(),
         "vlm_tokens_out": summaries.values().map(|s| s.vlm_tokens.1).sum::<u64>(),
         "vlm_cache_hits_this_run": cache_hits,
@@ -369,6 +376,10 @@ fn run_in(
         agent_steps,
         step_seconds,
         setup,
+        vlm_calls: (
+            summaries.values().map(|s| s.vlm_calls).sum(),
+            summaries.values().map(|s| s.vlm_failures).sum(),
+        ),
         profile: app
             .world()
             .get_resource::<ferret_systems::profile::StepProfile>()

@@ -95,6 +95,16 @@ pub fn load_scene_arg(name: &str) -> Result<ferret_scenes::Scene> {
 /// `ferret scenes render`.
 pub fn render(args: &RenderArgs) -> Result<()> {
     let scene = load_scene_arg(&args.scene)?;
+    let (lo, hi) = scene.bounds_xz();
+    let side_px = (hi - lo).max_element() * args.scale;
+    if side_px > render::MAX_PICTURE_PX as f32 {
+        anyhow::bail!(
+            "--scale {}: the picture of {} would be {side_px:.0} px wide, more than {} px",
+            args.scale,
+            args.scene,
+            render::MAX_PICTURE_PX
+        );
+    }
     let geometry =
         SceneGeometry::build_for_validation(&scene, CompileOptions::default(), Default::default());
     render::write_top_down_png(&scene, &geometry, args.scale, &args.out)

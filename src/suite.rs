@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Result, anyhow};
 use ferret_components::episode::TaskConfig;
 use ferret_components::sensors::CameraRig;
 use ferret_components::strategy::StrategyRegistry;
@@ -53,13 +53,34 @@ impl StrategySpec {
 }
 
 /// A camera preset by name (`fast`, `habitat`) or written out.
-#[derive(Deserialize, Clone, Debug, PartialEq)]
-#[serde(untagged)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum SensorSpec {
     /// A preset in `config/sensors/`.
     Preset(String),
     /// An explicit rig.
     Rig(CameraRig),
+}
+
+/// A string is a preset, anything else a rig read field by field (so a bad field is named,
+/// which an untagged enum cannot do).
+impl<'de> Deserialize<'de> for SensorSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Spec;
+        impl<'de> serde::de::Visitor<'de> for Spec {
+            type Value = SensorSpec;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a preset name or a camera rig")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<SensorSpec, E> {
+                Ok(SensorSpec::Preset(v.to_string()))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<SensorSpec, A::Error> {
+                let rig = CameraRig::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
+                Ok(SensorSpec::Rig(rig))
+            }
+        }
+        d.deserialize_any(Spec)
+    }
 }
 
 /// A suite.
@@ -101,6 +122,13 @@ pub struct Suite {
     pub source: Option<(PathBuf, String)>,
 }
 
+/// Scenes a suite may generate or list.
+pub const MAX_SCENES: u64 = 100_000;
+/// Episodes a suite may sample per scene.
+pub const MAX_EPISODES_PER_SCENE: u32 = 10_000;
+/// Episodes alive in the world at once.
+pub const MAX_LIVE_EPISODES: usize = 100_000;
+
 /// Suites shipped inside the binary.
 pub const EMBEDDED_SUITES: [(&str, &str); 2] = [
     ("default", include_str!("../config/suites/default.ron")),
@@ -126,40 +154,77 @@ impl Suite {
             let mut suite: Suite = parse_ron(text, &origin)?;
             suite.base_dir = PathBuf::from(".");
             suite.source = Some((origin, text.to_string()));
-            return suite.checked();
+            suite.check()?;
+            return Ok(suite);
         }
         let path = Path::new(name_or_path);
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("{}: cannot read suite", path.display()))?;
+        let text = ferret_scenes::io::read_text(path)?;
         let mut suite: Suite = parse_ron(&text, path)?;
         suite.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         suite.source = Some((path.to_path_buf(), text));
-        suite.checked()
+        suite.check()?;
+        Ok(suite)
     }
 
-    fn checked(self) -> Result<Suite> {
+    /// Where the suite came from, for errors: its file, else its name.
+    fn origin(&self) -> String {
+        match &self.source {
+            Some((path, _)) => path.display().to_string(),
+            None => format!("suite {}", self.name),
+        }
+    }
+
+    /// Checks what a field alone cannot: at least one strategy and no label twice, the live
+    /// episodes, the scene and episode counts within their limits, a camera whose depth range
+    /// is ordered.
+    pub fn check(&self) -> Result<()> {
         if self.strategies.is_empty() {
             return Err(anyhow!(
-                "suite {}: strategies: at least one is needed",
-                self.name
+                "{}: strategies: at least one is needed",
+                self.origin()
             ));
         }
-        if self.max_live_episodes == 0 {
+        if !(1..=MAX_LIVE_EPISODES).contains(&self.max_live_episodes) {
             return Err(anyhow!(
-                "suite {}: max_live_episodes must be at least 1",
-                self.name
+                "{}: max_live_episodes: {} is out of range: must be at least 1 and at most {MAX_LIVE_EPISODES}",
+                self.origin(),
+                self.max_live_episodes
+            ));
+        }
+        if let SceneSource::Generated { count, .. } = self.scenes
+            && !(1..=MAX_SCENES).contains(&count)
+        {
+            return Err(anyhow!(
+                "{}: scenes: Generated(count: {count}) is out of range: must be at least 1 and at most {MAX_SCENES}",
+                self.origin()
+            ));
+        }
+        if self.episodes_per_scene > MAX_EPISODES_PER_SCENE {
+            return Err(anyhow!(
+                "{}: episodes_per_scene: {} is out of range: at most {MAX_EPISODES_PER_SCENE}",
+                self.origin(),
+                self.episodes_per_scene
+            ));
+        }
+        let rig = self.camera()?;
+        if rig.min_depth_m >= rig.max_depth_m {
+            return Err(anyhow!(
+                "{}: sensor: min_depth_m ({}) must be below max_depth_m ({})",
+                self.origin(),
+                rig.min_depth_m,
+                rig.max_depth_m
             ));
         }
         let mut labels: Vec<&str> = self.strategies.iter().map(StrategySpec::label).collect();
         labels.sort();
         if let Some(w) = labels.windows(2).find(|w| w[0] == w[1]) {
             return Err(anyhow!(
-                "suite {}: strategies: label `{}` is used twice; give variants a `label`",
-                self.name,
+                "{}: strategies: label `{}` is used twice; give variants a `label`",
+                self.origin(),
                 w[0]
             ));
         }
-        Ok(self)
+        Ok(())
     }
 
     /// Checks every strategy's name and parameters against the registry: an unknown name, or

@@ -86,7 +86,11 @@ fn a_rerun_resumes_and_a_torn_line_is_not_lost_work() {
         &lines[3][..lines[3].len() / 2]
     );
     std::fs::write(part.join("episodes.jsonl"), torn).unwrap();
+    // The killed run left its suite's hash and its lock (its process is gone).
+    std::fs::copy(full.join("suite.hash"), part.join("suite.hash")).unwrap();
+    std::fs::write(part.join("run.lock"), "4194303").unwrap();
     let report = run_suite(&suite, &part, &RunOptions::default(), |_| {}).unwrap();
+    assert!(!part.join("run.lock").exists(), "the lock goes with the run");
     assert_eq!(report.resumed, 3, "three complete lines were kept");
     assert_eq!(report.finished_now, 5, "only the missing episodes ran");
     assert_eq!(sorted_lines(&part.join("episodes.jsonl")), reference);
@@ -102,6 +106,35 @@ fn a_rerun_resumes_and_a_torn_line_is_not_lost_work() {
             .unwrap()
             > 0.99
     );
+}
+
+#[test]
+fn a_results_folder_belongs_to_one_suite_and_one_run_at_a_time() {
+    ferret::runner::init_thread_pools(None);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let suite = Suite::load("smoke").unwrap();
+    run_suite(&suite, &out, &RunOptions::default(), |_| {}).unwrap();
+    // Another seed, or another strategy selection, is another suite: refused, saying what to do.
+    let mut other = suite.clone();
+    other.seed = 8;
+    let e = run_suite(&other, &out, &RunOptions::default(), |_| {}).unwrap_err();
+    assert!(format!("{e:#}").contains("another suite"), "{e:#}");
+    let mut fewer = suite.clone();
+    fewer.strategies.truncate(1);
+    assert!(run_suite(&fewer, &out, &RunOptions::default(), |_| {}).is_err());
+    // A live run's lock (this process) stops a second writer.
+    std::fs::write(out.join("run.lock"), std::process::id().to_string()).unwrap();
+    let e = run_suite(&suite, &out, &RunOptions::default(), |_| {}).unwrap_err();
+    assert!(format!("{e:#}").contains("another run"), "{e:#}");
+    std::fs::remove_file(out.join("run.lock")).unwrap();
+    // Lines written twice (two runs at once, before the lock) are dropped on resume.
+    let path = out.join("episodes.jsonl");
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, format!("{text}{text}")).unwrap();
+    let again = run_suite(&suite, &out, &RunOptions::default(), |_| {}).unwrap();
+    assert_eq!((again.resumed, again.finished_now), (8, 0));
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), text);
 }
 
 #[test]

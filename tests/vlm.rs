@@ -522,3 +522,92 @@ fn fbe_verify_keeps_exploring_when_the_model_says_no() {
         );
     }
 }
+
+/// Spawns one ViewScore request per target and steps until every one has its reply (≤ 20 s).
+fn ask_and_wait(app: &mut App, targets: &[Category]) -> Vec<VlmReply> {
+    let requests: Vec<Entity> = targets
+        .iter()
+        .map(|&target| {
+            let agent = app.world_mut().spawn(Measures::default()).id();
+            let query = ViewScore {
+                target,
+                view: tiny_view(),
+            };
+            let request = VlmRequest {
+                agent,
+                query: query.into(),
+                issued_at_step: 0,
+                seed: 1,
+            };
+            app.world_mut().spawn(request).id()
+        })
+        .collect();
+    let started = Instant::now();
+    loop {
+        app.world_mut().run_schedule(Step);
+        let replies: Vec<VlmReply> = requests
+            .iter()
+            .filter_map(|r| app.world().get::<VlmReply>(*r).cloned())
+            .collect();
+        if replies.len() == requests.len() {
+            return replies;
+        }
+        assert!(started.elapsed() < Duration::from_secs(20), "requests lost");
+    }
+}
+
+#[test]
+fn a_panicking_backend_fails_its_request_and_a_dead_server_is_given_up() {
+    struct Panics;
+    impl VlmBackend for Panics {
+        fn name(&self) -> &str {
+            "panics"
+        }
+        fn model(&self) -> &str {
+            "m"
+        }
+        fn blocking(&self) -> bool {
+            true
+        }
+        fn key_extra(&self, _: &VlmRequest) -> Vec<u8> {
+            Vec::new()
+        }
+        fn call(
+            &self,
+            _: &VlmRequest,
+            _: &ferret::systems::vlm::prompts::Prompt,
+        ) -> Result<ferret::systems::vlm::RawReply, String> {
+            panic!("boom")
+        }
+    }
+    let mut app = App::new();
+    app.add_plugins((StepPlugin, VlmPlugin));
+    app.insert_resource(VlmService::with_backend(Arc::new(Panics), 1, None, None));
+    // Two requests on one worker: the first panic must not take the second with it.
+    let replies = ask_and_wait(&mut app, &[Category::Bed, Category::Sofa]);
+    for r in &replies {
+        let e = r.error.as_deref().unwrap_or_default();
+        assert!(e.contains("panicked") && e.contains("boom"), "{e}");
+    }
+
+    // Nothing listens on port 9: every call fails; after two in a row the rest fail at once.
+    let profile = VlmProfile {
+        circuit_breaker_failures: 2,
+        retries: 0,
+        ..openai_profile("http://127.0.0.1:9/v1")
+    };
+    let mut app = App::new();
+    app.add_plugins((StepPlugin, VlmPlugin));
+    app.insert_resource(VlmService::new(&profile, None, None).unwrap());
+    let first = ask_and_wait(&mut app, &[Category::Bed, Category::Sofa]);
+    assert!(first.iter().all(|r| r.answer.is_none()));
+    let later = ask_and_wait(
+        &mut app,
+        &[Category::Chair, Category::Plant, Category::Toilet],
+    );
+    for r in &later {
+        let e = r.error.as_deref().unwrap_or_default();
+        assert!(e.contains("given up"), "{e}");
+    }
+    assert_eq!(app.world().resource::<VlmService>().backend_calls, 2);
+}

@@ -2,6 +2,7 @@
 
 use bevy_ecs::prelude::*;
 use ferret_scenes::Category;
+use ferret_scenes::limits;
 use glam::Vec3;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -14,12 +15,14 @@ pub enum SuccessRule {
     /// Geodesic distance to the nearest view point < radius (m): Habitat's default.
     ViewPoints {
         /// Radius (m), 0.1 by default.
+        #[serde(deserialize_with = "limits::length_m")]
         radius: f32,
     },
     /// XZ distance to the nearest target footprint ≤ radius (m), no visibility test
     /// (Stubborn, Chain-of-Search).
     ObjectDistance {
         /// Radius (m), 1.0 by default.
+        #[serde(deserialize_with = "limits::length_m")]
         radius: f32,
     },
 }
@@ -39,23 +42,31 @@ impl SuccessRule {
 #[serde(default, deny_unknown_fields)]
 pub struct TaskConfig {
     /// Actions per episode, STOP included (Habitat: 500).
+    #[serde(deserialize_with = "limits::steps")]
     pub step_limit: u32,
     /// Success test at STOP.
     pub success: SuccessRule,
     /// Forward step (m).
+    #[serde(deserialize_with = "limits::length_m")]
     pub forward_m: f32,
     /// Turn step (degrees).
+    #[serde(deserialize_with = "limits::angle_deg")]
     pub turn_deg: f32,
     /// Tilt step (degrees).
+    #[serde(deserialize_with = "limits::angle_deg")]
     pub tilt_deg: f32,
     /// GT-exploration threshold: share of the GT semantic frame on target instances (Stubborn: 0.8 %).
+    #[serde(deserialize_with = "limits::share")]
     pub gt_explored_fraction: f32,
     /// Resolution of the GT semantic probe that measures it, (width, height). Our choice:
     /// 80 × 60, a 4× coarser lattice over Habitat's 79° frame; the share is resolution-free.
+    #[serde(deserialize_with = "limits::image_size")]
     pub gt_probe: (u32, u32),
     /// Plateau: no displacement beyond `plateau_radius_m` within this many steps (Stubborn).
+    #[serde(deserialize_with = "limits::steps")]
     pub plateau_steps: u32,
     /// Plateau radius (m).
+    #[serde(deserialize_with = "limits::length_m")]
     pub plateau_radius_m: f32,
 }
 

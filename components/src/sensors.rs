@@ -1,6 +1,7 @@
 //! Camera rigs and frame buffers (docs/TASK.md §1, §1.1).
 
 use bevy_ecs::prelude::*;
+use ferret_scenes::limits;
 use serde::{Deserialize, Serialize};
 
 /// A pinhole camera on the agent's body axis.
@@ -8,16 +9,22 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields)]
 pub struct CameraRig {
     /// Image width (px).
+    #[serde(deserialize_with = "limits::image_px")]
     pub width: u32,
     /// Image height (px).
+    #[serde(deserialize_with = "limits::image_px")]
     pub height: u32,
     /// Horizontal field of view (degrees).
+    #[serde(deserialize_with = "limits::fov_deg")]
     pub hfov_deg: f32,
     /// Height above the base point (m).
+    #[serde(deserialize_with = "limits::length_m")]
     pub height_m: f32,
-    /// Depth readings below this read this (m).
+    /// Depth readings below this read this (m; below `max_depth_m`, checked with the suite).
+    #[serde(deserialize_with = "limits::length_or_zero_m")]
     pub min_depth_m: f32,
     /// Depth readings above this read this (m).
+    #[serde(deserialize_with = "limits::length_m")]
     pub max_depth_m: f32,
 }
 

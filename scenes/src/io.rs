@@ -9,12 +9,12 @@ use crate::validate::{SceneProblem, check_model};
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
     /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (not a `source`: it is part of this line, not printed again after it).
+        error: std::io::Error,
     },
     /// The RON text does not parse into a scene.
     #[error("{path}:{line}:{column}: {field}: {message}")]
@@ -94,12 +94,35 @@ pub fn parse_scene(text: &str, path: &Path) -> Result<Scene, SceneError> {
     Ok(scene)
 }
 
+/// The largest text file ferret reads (bytes): far above any scene or suite, and a stop for
+/// `/dev/zero` and the like.
+pub const MAX_FILE_BYTES: u64 = 256 << 20;
+
+/// Reads a text file of at most [`MAX_FILE_BYTES`].
+pub fn read_text(path: &Path) -> Result<String, SceneError> {
+    use std::io::Read;
+    let io = |error| SceneError::Io {
+        path: path.to_owned(),
+        error,
+    };
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .map_err(io)?
+        .take(MAX_FILE_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(io)?;
+    if text.len() as u64 > MAX_FILE_BYTES {
+        return Err(io(std::io::Error::other(format!(
+            "larger than {} MB; not a scene",
+            MAX_FILE_BYTES >> 20
+        ))));
+    }
+    Ok(text)
+}
+
 /// Reads and checks a scene RON file.
 pub fn load_scene(path: &Path) -> Result<Scene, SceneError> {
-    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
+    let text = read_text(path)?;
     parse_scene(&text, path)
 }
 
@@ -120,9 +143,9 @@ pub fn save_scene(scene: &Scene, path: &Path) -> Result<(), SceneError> {
     let tmp = path.with_extension("ron.tmp");
     std::fs::write(&tmp, text.as_bytes())
         .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|source| SceneError::Io {
+        .map_err(|error| SceneError::Io {
             path: path.to_owned(),
-            source,
+            error,
         })
 }
 

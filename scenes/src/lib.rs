@@ -11,6 +11,7 @@ pub mod geodesic;
 pub mod geometry;
 pub mod goals;
 pub mod io;
+pub mod limits;
 pub mod model;
 pub mod navgrid;
 pub mod raycast;

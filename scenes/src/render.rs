@@ -11,6 +11,9 @@ use crate::geometry::SceneGeometry;
 use crate::model::{Category, RoomType, Scene};
 use crate::solid::{Surface, rectilinear_rectangles};
 
+/// The widest top-down picture drawn (px a side).
+pub const MAX_PICTURE_PX: u32 = 16_384;
+
 /// Tint of a room type (sRGB).
 pub fn room_colour(t: RoomType) -> [u8; 3] {
     match t {

@@ -25,8 +25,97 @@ fn problem(field: impl Into<String>, message: impl Into<String>) -> SceneProblem
     }
 }
 
-/// Checks the model's rules: frame, storeys, polygons, walls, openings, unique ids.
+/// Checks every number of the model: finite, inside the scene limits (`limits`), sizes positive
+/// — before anything is sized from them (the navigability grid, view-point lattices, images).
+pub fn check_numbers(scene: &Scene) -> Result<(), SceneProblem> {
+    use crate::limits::{MAX_OBJECT_HALF_M, MAX_SCENE_COORD_M};
+    let coord = |field: String, x: f32| {
+        if !x.is_finite() {
+            return Err(problem(field, format!("{x} is not a finite number")));
+        }
+        if x.abs() > MAX_SCENE_COORD_M {
+            return Err(problem(
+                field,
+                format!(
+                    "{x} m is outside ±{MAX_SCENE_COORD_M} m (scenes are in metres: a scene in millimetres reads 1000× too large)"
+                ),
+            ));
+        }
+        Ok(())
+    };
+    let size = |field: String, x: f32, max: f32| {
+        if !(x.is_finite() && x > 0.0 && x <= max) {
+            return Err(problem(
+                field,
+                format!("{x} m is out of range: must be above 0 and at most {max} m"),
+            ));
+        }
+        Ok(())
+    };
+    for (i, s) in scene.storeys.iter().enumerate() {
+        coord(format!("storeys[{i}].floor_height"), s.floor_height)?;
+        size(
+            format!("storeys[{i}].ceiling_height"),
+            s.ceiling_height,
+            100.0,
+        )?;
+    }
+    for (i, r) in scene.rooms.iter().enumerate() {
+        for (k, p) in r.polygon.iter().enumerate() {
+            coord(format!("rooms[{i}].polygon[{k}].x"), p.x)?;
+            coord(format!("rooms[{i}].polygon[{k}].y"), p.y)?;
+        }
+    }
+    for (i, w) in scene.walls.iter().enumerate() {
+        for (end, p) in [("start", w.start), ("end", w.end)] {
+            coord(format!("walls[{i}].{end}.x"), p.x)?;
+            coord(format!("walls[{i}].{end}.y"), p.y)?;
+        }
+        size(format!("walls[{i}].height"), w.height, 100.0)?;
+        size(format!("walls[{i}].thickness"), w.thickness, 10.0)?;
+        for (k, o) in w.openings.iter().enumerate() {
+            let f = format!("walls[{i}].openings[{k}]");
+            for (name, x) in [
+                ("offset", o.offset),
+                ("width", o.width),
+                ("sill", o.sill),
+                ("height", o.height),
+            ] {
+                coord(format!("{f}.{name}"), x)?;
+            }
+        }
+    }
+    for (i, o) in scene.objects.iter().enumerate() {
+        let f = format!("objects[{i}].bounds");
+        for (k, x) in o.bounds.centre.to_array().into_iter().enumerate() {
+            coord(format!("{f}.centre[{k}]"), x)?;
+        }
+        for (k, x) in o.bounds.half_extents.to_array().into_iter().enumerate() {
+            size(format!("{f}.half_extents[{k}]"), x, MAX_OBJECT_HALF_M)?;
+        }
+        if !o.bounds.yaw.is_finite() {
+            return Err(problem(
+                format!("{f}.yaw"),
+                format!("{} is not a finite number", o.bounds.yaw),
+            ));
+        }
+        for (j, p) in o.parts.iter().enumerate() {
+            let f = format!("objects[{i}].parts[{j}]");
+            for (k, x) in p.centre.to_array().into_iter().enumerate() {
+                coord(format!("{f}.centre[{k}]"), x)?;
+            }
+            for (k, x) in p.half_extents.to_array().into_iter().enumerate() {
+                size(format!("{f}.half_extents[{k}]"), x, MAX_OBJECT_HALF_M)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Checks the model's rules: its numbers ([`check_numbers`]), frame, storeys, polygons, walls,
+/// openings, unique ids.
 pub fn check_model(scene: &Scene) -> Result<(), SceneProblem> {
+    check_numbers(scene)?;
     if scene.frame != Frame::default() {
         return Err(problem(
             "frame",

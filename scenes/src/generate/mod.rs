@@ -24,14 +24,17 @@ use specs::{RoomSpec, room_specs};
 #[serde(default, deny_unknown_fields)]
 pub struct HouseConfig {
     /// Probability an object stays in the room its type was drawn for (docs/SCENES.md §2.5).
+    #[serde(deserialize_with = "crate::limits::probability")]
     pub semantic_regularity: f32,
     /// Exempt toilet, sink, bathtub, shower, oven and fireplace from the regularity shuffle.
     pub pin_fixtures: bool,
     /// Also sample the four single-room specs.
     pub include_single_room_specs: bool,
-    /// Constrained-growth candidates per floor plan (ProcTHOR: 100).
+    /// Constrained-growth candidates per floor plan (ProcTHOR: 100), 1 to 10 000.
+    #[serde(deserialize_with = "crate::limits::candidates")]
     pub floorplan_candidates: usize,
-    /// Houses tried before giving up on one seed.
+    /// Houses tried before giving up on one seed, 1 to 10 000.
+    #[serde(deserialize_with = "crate::limits::attempts")]
     pub max_attempts: u32,
     /// The agent body validation checks reachability for.
     pub body: AgentBody,

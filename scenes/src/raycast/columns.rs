@@ -30,9 +30,9 @@ const PAD_M: f32 = 1e-4;
 /// to the reference (in units of `s`, ≈ m; plus a relative part for far hits).
 const MARGIN_ABS: f32 = 4e-4;
 const MARGIN_REL: f32 = 1e-5;
-/// A chosen hit whose padded interval inside the box is shorter than this is a graze (the
-/// reference's world-box pre-test may round it away): the reference decides.
-const GRAZE_S: f32 = 1e-3;
+/// A chosen hit whose exact stretch inside the box is shorter than this (m) is a graze: the
+/// reference's world-box pre-test may round it away, so the reference decides.
+const GRAZE_M: f32 = 1e-3;
 /// Corners closer to the camera plane than this (m) make a box span every column.
 const NEAR_PLANE_M: f32 = 1e-3;
 
@@ -195,7 +195,7 @@ impl RayCaster {
         let hit = |sp: &Span| span_hit(sp, slope, inv);
         // The nearest padded hit, and the nearest of the others seen on the way.
         let (mut best, mut second) = (f32::INFINITY, f32::INFINITY);
-        let (mut best_at, mut best_len) = (usize::MAX, 0.0);
+        let mut best_at = usize::MAX;
         let mut stop = spans.len();
         for (i, sp) in spans.iter().enumerate() {
             // Later spans start no nearer than this one's key.
@@ -203,20 +203,23 @@ impl RayCaster {
                 stop = i;
                 break;
             }
-            if let Some((lo, hi)) = hit(sp) {
+            if let Some((lo, _)) = hit(sp) {
                 if lo < best {
                     second = best;
-                    (best, best_at, best_len) = (lo, i, hi - lo);
+                    (best, best_at) = (lo, i);
                 } else {
                     second = second.min(lo);
                 }
             }
         }
-        if best_at == usize::MAX || best_len < GRAZE_S {
+        if best_at == usize::MAX {
             return None;
         }
         let chosen = spans[best_at].prim;
-        let t = self.prims[chosen as usize].cast(eye, dir, max_m)?;
+        let (t, out) = self.prims[chosen as usize].cast_through(eye, dir, max_m)?;
+        if out - t < GRAZE_M {
+            return None;
+        }
         // No other box may come within the margin of the exact hit.
         let s = t * recip;
         let bound = s + MARGIN_ABS + MARGIN_REL * s;
@@ -248,7 +251,7 @@ impl RayCaster {
     ) -> [Option<(u32, f32)>; LANES] {
         let inv = f32x8::new(std::array::from_fn(|l| rows[l].1));
         let (zero, inf) = (f32x8::splat(0.0), f32x8::splat(f32::INFINITY));
-        let (mut best, mut second, mut best_len) = (inf, inf, zero);
+        let (mut best, mut second) = (inf, inf);
         let mut best_at = f32x8::splat(-1.0);
         let mut stop = spans.len();
         for (i, sp) in spans.iter().enumerate() {
@@ -265,15 +268,14 @@ impl RayCaster {
             let lo = lo.max(zero);
             let better = valid & lo.simd_lt(best);
             second = better.select(best, valid.select(second.min(lo), second));
-            best_len = better.select(hi - lo, best_len);
             best_at = better.select(f32x8::splat(i as f32), best_at);
             best = better.select(lo, best);
         }
-        let (best_at, best_len) = (best_at.to_array(), best_len.to_array());
+        let best_at = best_at.to_array();
         let (second, recip) = (second.to_array(), rays.recip.to_array());
         let mut chosen = [u32::MAX; LANES];
         for l in 0..LANES {
-            if best_at[l] >= 0.0 && best_len[l] >= GRAZE_S {
+            if best_at[l] >= 0.0 {
                 chosen[l] = spans[best_at[l] as usize].prim;
             }
         }
@@ -288,14 +290,18 @@ impl RayCaster {
             None => {
                 for l in 0..LANES {
                     if chosen[l] != u32::MAX {
-                        exact[l] = self.prims[chosen[l] as usize].cast(eye, rays.dirs[l], max_m);
+                        let p = &self.prims[chosen[l] as usize];
+                        exact[l] = p.cast_through(eye, rays.dirs[l], max_m);
                     }
                 }
             }
         }
         let mut out = [None; LANES];
         'lanes: for l in 0..LANES {
-            let Some(t) = exact[l] else { continue };
+            let Some((t, leave)) = exact[l] else { continue };
+            if leave - t < GRAZE_M {
+                continue;
+            }
             // No other box may come within the margin of the exact hit.
             let s = t * recip[l];
             let bound = s + MARGIN_ABS + MARGIN_REL * s;
@@ -418,10 +424,15 @@ fn span_hit(sp: &Span, slope: f32, inv: f32) -> Option<(f32, f32)> {
 }
 
 impl Prim {
-    /// [`Prim::cast`] of eight rays from one origin, lane by lane the same `f32`; `None` when
+    /// [`Prim::cast_through`] of eight rays from one origin, lane by lane the same `f32`s; `None` when
     /// a lane's local direction has a zero or non-finite inverse component (the scalar path
     /// takes those).
-    fn cast8(&self, origin: Vec3, rays: &Packet, max_m: f32) -> Option<[Option<f32>; LANES]> {
+    fn cast8(
+        &self,
+        origin: Vec3,
+        rays: &Packet,
+        max_m: f32,
+    ) -> Option<[Option<(f32, f32)>; LANES]> {
         // `local_ray`, with the origin's part done once.
         let d = origin - self.centre;
         let o = [
@@ -446,11 +457,12 @@ impl Prim {
             tmin = tmin.max(swap.select(far, near));
             tmax = tmax.min(swap.select(near, far));
         }
-        let (hit, tmin) = (tmin.simd_le(tmax).to_bitmask(), tmin.to_array());
+        let hit = tmin.simd_le(tmax).to_bitmask();
+        let (tmin, tmax) = (tmin.to_array(), tmax.to_array());
         let mut out = [None; LANES];
         for l in 0..LANES {
             if hit >> l & 1 == 1 {
-                out[l] = Some(tmin[l]);
+                out[l] = Some((tmin[l], tmax[l]));
             }
         }
         Some(out)

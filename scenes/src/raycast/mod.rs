@@ -106,6 +106,12 @@ impl Prim {
     /// produce the same `f32` for the same ray and box.
     #[inline]
     fn cast(&self, origin: Vec3, dir: Vec3, max_m: f32) -> Option<f32> {
+        self.cast_through(origin, dir, max_m).map(|(t, _)| t)
+    }
+
+    /// [`Prim::cast`] with where the ray leaves the box (or `max_m`): `(enter, leave)` (m).
+    #[inline]
+    fn cast_through(&self, origin: Vec3, dir: Vec3, max_m: f32) -> Option<(f32, f32)> {
         let ray = self.local_ray(origin, dir);
         let (o, d) = (ray.origin, ray.dir);
         let (lo, hi) = (self.local.mins, self.local.maxs);
@@ -133,7 +139,7 @@ impl Prim {
                 }
             }
         }
-        Some(tmin)
+        Some((tmin, tmax))
     }
 
     fn normal_to_world(&self, n: Vec3) -> Vec3 {

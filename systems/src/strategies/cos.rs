@@ -88,7 +88,8 @@ pub struct ChainOfSearch {
     pub fusion: Fusion,
     /// Cost map exponent k (eq. 5; our choice 1).
     pub k: f32,
-    /// Frontier radius r (m; our choice 0.5).
+    /// Frontier radius r (m; our choice 0.5; at most 10).
+    #[serde(deserialize_with = "ferret_scenes::limits::map_radius_m")]
     pub radius_m: f32,
     /// Steps between verifications while the candidate stays in view.
     pub verify_every: u32,

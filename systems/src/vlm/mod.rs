@@ -111,10 +111,45 @@ pub struct VlmService {
     done_tx: Mutex<Sender<Done>>,
     in_flight: usize,
     save_images: Option<PathBuf>,
+    breaker: Breaker,
     /// Requests answered from the cache.
     pub cache_hits: u64,
     /// Requests that reached the backend.
     pub backend_calls: u64,
+}
+
+/// Gives up on a backend that failed this many calls in a row (0: never), and says so.
+#[derive(Debug, Default)]
+struct Breaker {
+    after: u32,
+    in_a_row: u32,
+    open: bool,
+    warned: u32,
+}
+
+/// Failures printed on stderr before the rest go to the debug log.
+const WARN_FIRST_FAILURES: u32 = 3;
+
+impl Breaker {
+    /// Books a reply from the backend (not the cache).
+    fn book(&mut self, kind: &str, error: Option<&String>) {
+        let Some(error) = error else {
+            self.in_a_row = 0;
+            return;
+        };
+        self.in_a_row += 1;
+        if self.warned < WARN_FIRST_FAILURES {
+            self.warned += 1;
+            eprintln!("warning: VLM {kind}: {error}");
+        }
+        if self.after > 0 && self.in_a_row >= self.after && !self.open {
+            self.open = true;
+            eprintln!(
+                "warning: VLM: {} calls in a row failed; no more calls this run, every question now fails at once (`circuit_breaker_failures` in the profile)",
+                self.in_a_row
+            );
+        }
+    }
 }
 
 /// A request already dispatched, waiting for its reply.
@@ -138,12 +173,10 @@ impl VlmService {
                 ));
             }
         };
-        Ok(VlmService::with_backend(
-            backend,
-            profile.max_concurrency,
-            cache,
-            save_images,
-        ))
+        let mut service =
+            VlmService::with_backend(backend, profile.max_concurrency, cache, save_images);
+        service.breaker.after = profile.circuit_breaker_failures;
+        Ok(service)
     }
 
     /// A service around any backend; blocking backends get `workers` threads.
@@ -166,7 +199,7 @@ impl VlmService {
                             Err(_) => return,
                         };
                         let Ok(job) = job else { return };
-                        let raw = backend.call(&job.request, &job.prompt);
+                        let raw = call_caught(backend.as_ref(), &job.request, &job.prompt);
                         let reply = check(&job.request, &raw);
                         let keep = raw.ok().map(|r| (job.key, r));
                         if out.send((job.entity, reply, keep)).is_err() {
@@ -186,6 +219,7 @@ impl VlmService {
             done_tx: Mutex::new(done_tx),
             in_flight: 0,
             save_images,
+            breaker: Breaker::default(),
             cache_hits: 0,
             backend_calls: 0,
         }
@@ -195,6 +229,26 @@ impl VlmService {
     pub fn backend_name(&self) -> &str {
         self.backend.name()
     }
+}
+
+/// Calls the backend; a panic in it is a failed call for this request, not a dead worker (a
+/// dead worker would leave its request in flight for ever).
+fn call_caught(
+    backend: &dyn VlmBackend,
+    request: &VlmRequest,
+    prompt: &Prompt,
+) -> Result<RawReply, String> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        backend.call(request, prompt)
+    }))
+    .unwrap_or_else(|panic| {
+        let what = panic
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| panic.downcast_ref::<String>().cloned())
+            .unwrap_or_default();
+        Err(format!("the VLM backend panicked: {what}"))
+    })
 }
 
 /// Checks a backend's raw answer against the query's schema and parses it into a reply.
@@ -255,6 +309,15 @@ pub fn dispatch_vlm_requests(
             send_done(&service, (entity, reply, None));
             continue;
         }
+        if service.breaker.open {
+            let given_up = format!(
+                "the VLM backend was given up after {} failed calls in a row",
+                service.breaker.after
+            );
+            let reply = check(request, &Err(given_up));
+            send_done(&service, (entity, reply, None));
+            continue;
+        }
         service.backend_calls += 1;
         match &service.jobs {
             Some(jobs) => {
@@ -273,7 +336,7 @@ pub fn dispatch_vlm_requests(
                 send_done(&service, (entity, reply, None));
             }
             None => {
-                let raw = service.backend.call(request, &prompt);
+                let raw = call_caught(service.backend.as_ref(), request, &prompt);
                 let reply = check(request, &raw);
                 let keep = raw.ok().map(|r| (key, r));
                 send_done(&service, (entity, reply, keep));
@@ -338,6 +401,11 @@ pub fn collect_vlm_replies(
             m.vlm.latency_s += reply.latency_s;
             m.vlm.tokens_in += reply.tokens_in as u64;
             m.vlm.tokens_out += reply.tokens_out as u64;
+        }
+        if !reply.cached {
+            service
+                .breaker
+                .book(protocol::kind(&request.query), reply.error.as_ref());
         }
         if let Some(e) = &reply.error {
             tracing::debug!("VLM {}: {e}", protocol::kind(&request.query));

@@ -14,6 +14,9 @@ use super::prompts::Prompt;
 use super::protocol;
 use super::{RawReply, VlmBackend};
 
+/// The longest wait between two attempts (s): the doubling stops here.
+const MAX_BACKOFF_S: f64 = 60.0;
+
 /// The HTTP backend.
 pub struct OpenAiVlm {
     profile: VlmProfile,
@@ -127,7 +130,7 @@ impl VlmBackend for OpenAiVlm {
                 Ok(v) => break v,
                 Err((true, e)) if attempt < self.profile.retries => {
                     tracing::debug!("VLM retry {} after {e}", attempt + 1);
-                    std::thread::sleep(Duration::from_secs_f64(backoff.max(0.0)));
+                    std::thread::sleep(Duration::from_secs_f64(backoff.clamp(0.0, MAX_BACKOFF_S)));
                     backoff *= 2.0;
                     attempt += 1;
                 }

@@ -1,0 +1,177 @@
+//! The limits loaded numbers are held to (docs/ARCHITECTURE.md "Limits"), as serde
+//! `deserialize_with` readers: a value out of range is refused while it is read, so the error is
+//! the parser's one line `file:line:column: field: message`.
+//!
+//! The limits are generous for any real house, camera or server; they exist so that no number
+//! can ask for a runaway allocation, an endless loop or a panic further on.
+
+use std::fmt::Display;
+
+use serde::{Deserialize, Deserializer, de::Error};
+
+/// Camera width or height (px).
+pub const MAX_IMAGE_PX: u32 = 4096;
+/// Any time in a profile or config (s).
+pub const MAX_SECONDS: f64 = 3600.0;
+/// Requests in flight at once (VLM worker threads).
+pub const MAX_WORKERS: usize = 256;
+/// Retries of one call.
+pub const MAX_RETRIES: u32 = 20;
+/// A length in a task or camera (m).
+pub const MAX_LENGTH_M: f32 = 100.0;
+/// Any scene coordinate, from the origin (m): a 200 m square holds any real house.
+pub const MAX_SCENE_COORD_M: f32 = 100.0;
+/// An object's half extent (m).
+pub const MAX_OBJECT_HALF_M: f32 = 10.0;
+
+/// Reads a `T` and checks `lo ≤ x ≤ hi` (`lo < x` when `open_low`); NaN is refused.
+fn within<'de, D, T>(d: D, lo: T, hi: T, open_low: bool, unit: &str) -> Result<T, D::Error>
+where
+    D: Deserializer<'de>,
+    T: Deserialize<'de> + PartialOrd + Display + Copy,
+{
+    let x = T::deserialize(d)?;
+    let low_ok = if open_low { x > lo } else { x >= lo };
+    if low_ok && x <= hi {
+        return Ok(x);
+    }
+    let low = if open_low { "above" } else { "at least" };
+    Err(D::Error::custom(format!(
+        "{x} is out of range: must be {low} {lo} and at most {hi}{unit}"
+    )))
+}
+
+/// A time in seconds, `0 < x ≤ MAX_SECONDS`.
+pub fn seconds<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    within(d, 0.0, MAX_SECONDS, true, " s")
+}
+
+/// A time in seconds that may be zero, `0 ≤ x ≤ MAX_SECONDS`.
+pub fn seconds_or_zero<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    within(d, 0.0, MAX_SECONDS, false, " s")
+}
+
+/// A probability, `0 ≤ p ≤ 1`.
+pub fn probability<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 1.0, false, "")
+}
+
+/// A share that must be above zero, `0 < p ≤ 1`.
+pub fn share<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 1.0, true, "")
+}
+
+/// A standard deviation or any other non-negative scale, `0 ≤ x ≤ 10`.
+pub fn spread<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 10.0, false, "")
+}
+
+/// Worker threads / requests in flight, `1 ≤ n ≤ MAX_WORKERS`.
+pub fn workers<'de, D: Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
+    within(d, 1, MAX_WORKERS, false, "")
+}
+
+/// Retries, `0 ≤ n ≤ MAX_RETRIES`.
+pub fn retries<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+    within(d, 0, MAX_RETRIES, false, "")
+}
+
+/// An image side, `1 ≤ n ≤ MAX_IMAGE_PX` (px).
+pub fn image_px<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+    within(d, 1, MAX_IMAGE_PX, false, " px")
+}
+
+/// A horizontal field of view, `0 < x < 180` (degrees; 179.9 at most).
+pub fn fov_deg<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 179.9, true, "°")
+}
+
+/// A positive length, `0 < x ≤ MAX_LENGTH_M` (m).
+pub fn length_m<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, MAX_LENGTH_M, true, " m")
+}
+
+/// A length that may be zero, `0 ≤ x ≤ MAX_LENGTH_M` (m).
+pub fn length_or_zero_m<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, MAX_LENGTH_M, false, " m")
+}
+
+/// A positive angle, `0 < x ≤ 180` (degrees).
+pub fn angle_deg<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 180.0, true, "°")
+}
+
+/// A positive count of steps, `1 ≤ n ≤ 100 000`.
+pub fn steps<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+    within(d, 1, 100_000, false, " steps")
+}
+
+/// Candidates of a search, `1 ≤ n ≤ 10 000`.
+pub fn candidates<'de, D: Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
+    within(d, 1, 10_000, false, "")
+}
+
+/// Attempts before giving up, `1 ≤ n ≤ 10 000`.
+pub fn attempts<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+    within(d, 1, 10_000, false, "")
+}
+
+/// A radius on an agent's map, `0 < x ≤ 10` (m): every cell within it is read per candidate.
+pub fn map_radius_m<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 10.0, true, " m")
+}
+
+/// Attempts that may be zero (never), `0 ≤ n ≤ 10 000`.
+pub fn attempts_or_zero<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+    within(d, 0, 10_000, false, "")
+}
+
+/// A sampling temperature, `0 ≤ x ≤ 2`.
+pub fn temperature<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 2.0, false, "")
+}
+
+/// A token count, `0 ≤ n ≤ 1 000 000`.
+pub fn tokens<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+    within(d, 0, 1_000_000, false, "")
+}
+
+/// A `(width, height)` image size, each side `1 ≤ n ≤ MAX_IMAGE_PX` (px).
+pub fn image_size<'de, D: Deserializer<'de>>(d: D) -> Result<(u32, u32), D::Error> {
+    let (w, h) = <(u32, u32)>::deserialize(d)?;
+    for x in [w, h] {
+        if !(1..=MAX_IMAGE_PX).contains(&x) {
+            return Err(D::Error::custom(format!(
+                "({w}, {h}): each side must be at least 1 and at most {MAX_IMAGE_PX} px"
+            )));
+        }
+    }
+    Ok((w, h))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Deserialize, Debug)]
+    struct T {
+        #[serde(deserialize_with = "seconds")]
+        t: f64,
+        #[serde(deserialize_with = "fov_deg")]
+        fov: f32,
+    }
+
+    #[test]
+    fn out_of_range_and_nan_are_refused_where_they_are_read() {
+        assert!(ron::from_str::<T>("(t: 2.5, fov: 79)").is_ok());
+        for bad in [
+            "(t: 1e30, fov: 79)",
+            "(t: 0, fov: 79)",
+            "(t: 1, fov: 180)",
+            "(t: 1, fov: NaN)",
+        ] {
+            let e = ron::from_str::<T>(bad).unwrap_err().to_string();
+            assert!(e.contains("out of range"), "{bad}: {e}");
+        }
+    }
+}

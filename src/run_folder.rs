@@ -1,0 +1,125 @@
+//! A results folder belongs to one suite and one run at a time: `suite.hash` records what the
+//! results are of (the resolved suite and its selected strategies), `run.lock` which process
+//! is writing them.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, anyhow};
+
+use crate::suite::Suite;
+
+/// File holding the hash of the suite a folder's results are of.
+pub const HASH_FILE: &str = "suite.hash";
+/// File present while a run writes the folder, holding its process id.
+pub const LOCK_FILE: &str = "run.lock";
+
+/// The results' identity of a suite: what decides its episodes and their results (name, seed,
+/// scenes, house generator, episodes, categories, strategies with their parameters, task,
+/// camera), not how it is run (live episodes, renderer, threads). FNV-1a 64 of their text.
+pub fn suite_hash(suite: &Suite) -> String {
+    let text = format!(
+        "{:?}|{}|{:?}|{:?}|{}|{:?}|{:?}|{:?}|{:?}",
+        suite.name,
+        suite.seed,
+        suite.scenes,
+        suite.house,
+        suite.episodes_per_scene,
+        suite.goal_categories(),
+        suite.strategies,
+        suite.task,
+        suite.camera().ok(),
+    );
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// The claim of a run on a folder: released (the lock file removed) when dropped.
+#[derive(Debug)]
+pub struct RunClaim {
+    lock: PathBuf,
+}
+
+impl Drop for RunClaim {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.lock);
+    }
+}
+
+/// Whether a process with this id is alive (Linux `/proc`; elsewhere every lock counts as live).
+fn alive(pid: u32) -> bool {
+    if !Path::new("/proc/self").exists() {
+        return true;
+    }
+    Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// Claims `dir` for a run of `suite`: refuses a folder another live run is writing, and one
+/// holding results of another suite or strategy selection; takes over a stale lock.
+pub fn claim(dir: &Path, suite: &Suite) -> Result<RunClaim> {
+    std::fs::create_dir_all(dir).map_err(|e| anyhow!("{}: cannot create ({e})", dir.display()))?;
+    let lock = dir.join(LOCK_FILE);
+    for _ in 0..2 {
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&lock)
+        {
+            Ok(mut f) => {
+                let _ = write!(f, "{}", std::process::id());
+                let claim = RunClaim { lock };
+                check_hash(dir, suite)?;
+                return Ok(claim);
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let pid = std::fs::read_to_string(&lock)
+                    .ok()
+                    .and_then(|t| t.trim().parse::<u32>().ok());
+                match pid {
+                    Some(pid) if alive(pid) => {
+                        return Err(anyhow!(
+                            "{}: another run (process {pid}) is writing this folder; wait for it or use another --out",
+                            dir.display()
+                        ));
+                    }
+                    // A killed run's lock: take it over.
+                    _ => {
+                        tracing::warn!(
+                            "{}: removing the stale lock of a run that is gone",
+                            lock.display()
+                        );
+                        let _ = std::fs::remove_file(&lock);
+                    }
+                }
+            }
+            Err(e) => return Err(anyhow!("{}: cannot create ({e})", lock.display())),
+        }
+    }
+    Err(anyhow!("{}: cannot take the lock", lock.display()))
+}
+
+/// Records the suite's hash in a new folder; refuses a folder whose results are of another.
+fn check_hash(dir: &Path, suite: &Suite) -> Result<()> {
+    let path = dir.join(HASH_FILE);
+    let hash = suite_hash(suite);
+    let has_results = dir.join(crate::results::EPISODES_FILE).exists();
+    match std::fs::read_to_string(&path) {
+        Ok(old) if old.trim() == hash => Ok(()),
+        Ok(old) => Err(anyhow!(
+            "{}: holds results of another suite or strategy selection (hash {} here, {hash} for suite `{}`); use another --out, or delete the folder to start over",
+            dir.display(),
+            old.trim(),
+            suite.name
+        )),
+        Err(_) if has_results => Err(anyhow!(
+            "{}: holds results of an unknown suite (no {HASH_FILE}); use another --out, or delete the folder to start over",
+            dir.display()
+        )),
+        Err(_) => std::fs::write(&path, format!("{hash}\n"))
+            .map_err(|e| anyhow!("{}: cannot write ({e})", path.display())),
+    }
+}
