@@ -163,7 +163,8 @@ mod tests {
 
     #[test]
     fn out_of_range_and_nan_are_refused_where_they_are_read() {
-        assert!(ron::from_str::<T>("(t: 2.5, fov: 79)").is_ok());
+        let ok = ron::from_str::<T>("(t: 2.5, fov: 79)").unwrap();
+        assert_eq!((ok.t, ok.fov), (2.5, 79.0));
         for bad in [
             "(t: 1e30, fov: 79)",
             "(t: 0, fov: 79)",

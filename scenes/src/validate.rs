@@ -44,7 +44,7 @@ pub fn check_numbers(scene: &Scene) -> Result<(), SceneProblem> {
         Ok(())
     };
     let size = |field: String, x: f32, max: f32| {
-        if !(x.is_finite() && x > 0.0 && x <= max) {
+        if !x.is_finite() || x <= 0.0 || x > max {
             return Err(problem(
                 field,
                 format!("{x} m is out of range: must be above 0 and at most {max} m"),
