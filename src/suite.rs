@@ -74,8 +74,12 @@ impl<'de> Deserialize<'de> for SensorSpec {
             fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<SensorSpec, E> {
                 Ok(SensorSpec::Preset(v.to_string()))
             }
-            fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<SensorSpec, A::Error> {
-                let rig = CameraRig::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> Result<SensorSpec, A::Error> {
+                let rig =
+                    CameraRig::deserialize(serde::de::value::MapAccessDeserializer::new(map))?;
                 Ok(SensorSpec::Rig(rig))
             }
         }

@@ -90,7 +90,10 @@ fn a_rerun_resumes_and_a_torn_line_is_not_lost_work() {
     std::fs::copy(full.join("suite.hash"), part.join("suite.hash")).unwrap();
     std::fs::write(part.join("run.lock"), "4194303").unwrap();
     let report = run_suite(&suite, &part, &RunOptions::default(), |_| {}).unwrap();
-    assert!(!part.join("run.lock").exists(), "the lock goes with the run");
+    assert!(
+        !part.join("run.lock").exists(),
+        "the lock goes with the run"
+    );
     assert_eq!(report.resumed, 3, "three complete lines were kept");
     assert_eq!(report.finished_now, 5, "only the missing episodes ran");
     assert_eq!(sorted_lines(&part.join("episodes.jsonl")), reference);

@@ -126,6 +126,16 @@ pub fn attempts_or_zero<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error
     within(d, 0, 10_000, false, "")
 }
 
+/// A body size, `0 < x ≤ 5` (m): the navigability grid is eroded by it.
+pub fn body_m<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 5.0, true, " m")
+}
+
+/// A step height, `0 ≤ x ≤ 5` (m).
+pub fn step_m<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 5.0, false, " m")
+}
+
 /// A sampling temperature, `0 ≤ x ≤ 2`.
 pub fn temperature<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
     within(d, 0.0, 2.0, false, "")

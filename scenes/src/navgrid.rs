@@ -13,10 +13,13 @@ pub const NAV_CELL_M: f32 = 0.05;
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
 pub struct AgentBody {
     /// Cylinder radius (m).
+    #[serde(deserialize_with = "crate::limits::body_m")]
     pub radius_m: f32,
     /// Cylinder height (m).
+    #[serde(deserialize_with = "crate::limits::body_m")]
     pub height_m: f32,
     /// Obstacles lower than this above the floor are stepped over (m); habitat-sim's max climb.
+    #[serde(deserialize_with = "crate::limits::step_m")]
     pub max_step_m: f32,
 }
 
