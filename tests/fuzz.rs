@@ -176,49 +176,45 @@ fn mutate(text: &str, rng: &mut ChaCha8Rng) -> String {
     t
 }
 
-/// Loads a mutant the way the CLI would; the result does not matter, only that there is one.
-fn load(kind: Kind, text: &str, dir: &Path) {
+/// Loads a mutant the way the CLI would; whether it was accepted (the answer itself does not
+/// matter, only that there is one).
+fn load(kind: Kind, text: &str, dir: &Path) -> bool {
     let path = dir.join("mutant.ron");
     match kind {
         Kind::Scene => {
-            if let Ok(scene) = parse_scene(text, &path) {
-                let g = SceneGeometry::build_for_validation(
-                    &scene,
-                    CompileOptions::default(),
-                    Default::default(),
-                );
-                let _ = validate_house(&scene, &g);
-            }
+            let Ok(scene) = parse_scene(text, &path) else {
+                return false;
+            };
+            let g = SceneGeometry::build_for_validation(
+                &scene,
+                CompileOptions::default(),
+                Default::default(),
+            );
+            validate_house(&scene, &g).is_ok()
         }
         Kind::Suite => {
             std::fs::write(&path, text).unwrap();
-            if let Ok(suite) = ferret::suite::Suite::load(path.to_str().unwrap()) {
-                let _ = suite.camera();
-            }
+            ferret::suite::Suite::load(path.to_str().unwrap()).is_ok_and(|s| s.camera().is_ok())
         }
         Kind::House => {
-            if let Ok(config) = parse_ron::<HouseConfig>(text, &path) {
-                let _ = ferret::scenes::generate::generate_house(&config, 1, 0);
-            }
+            let Ok(config) = parse_ron::<HouseConfig>(text, &path) else {
+                return false;
+            };
+            ferret::scenes::generate::generate_house(&config, 1, 0).is_ok()
         }
-        Kind::Detector => {
-            let _ = parse_ron::<DetectorProfile>(text, &path);
-        }
-        Kind::Vlm => {
-            if let Ok(p) = parse_ron::<VlmProfile>(text, &path) {
-                let _ = ferret::systems::vlm::VlmService::new(&p, None, None);
-            }
-        }
+        Kind::Detector => parse_ron::<DetectorProfile>(text, &path).is_ok(),
+        Kind::Vlm => parse_ron::<VlmProfile>(text, &path)
+            .is_ok_and(|p| ferret::systems::vlm::VlmService::new(&p, None, None).is_ok()),
     }
 }
 
-/// Runs `cases` mutants from `seed`; returns (cases, panics, slow cases) with the first
-/// failures' descriptions.
+/// Runs `cases` mutants from `seed`; returns how many were accepted and the failures.
 fn campaign(cases: usize, seed: u64) -> (usize, Vec<String>) {
     let seeds = seeds();
     let dir = tempfile::tempdir().unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut failures = Vec::new();
+    let mut accepted = 0;
     std::panic::set_hook(Box::new(|_| {}));
     for case in 0..cases {
         let (kind, text) = &seeds[rng.random_range(0..seeds.len())];
@@ -229,6 +225,7 @@ fn campaign(cases: usize, seed: u64) -> (usize, Vec<String>) {
         let started = Instant::now();
         let result = std::panic::catch_unwind(|| load(*kind, &mutant, dir.path()));
         let took = started.elapsed();
+        accepted += matches!(result, Ok(true)) as usize;
         if std::env::var("FERRET_FUZZ_VERBOSE").is_ok() && took > Duration::from_millis(500) {
             eprintln!("case {case} ({kind:?}) took {took:?}");
         }
@@ -239,19 +236,20 @@ fn campaign(cases: usize, seed: u64) -> (usize, Vec<String>) {
         }
     }
     let _ = std::panic::take_hook();
-    (cases, failures)
+    (accepted, failures)
 }
 
 #[test]
 fn three_hundred_mutants_load_or_fail_cleanly() {
-    let (n, failures) = campaign(300, 17);
-    assert_eq!(n, 300);
+    let (accepted, failures) = campaign(300, 17);
     assert!(
         failures.is_empty(),
-        "{} of {n}:\n{}",
+        "{} of 300:\n{}",
         failures.len(),
         failures.join("\n---\n")
     );
+    // Mutants that load too are part of the test: a run of parse errors alone would prove little.
+    assert!(accepted >= 20, "only {accepted} of 300 loaded");
 }
 
 #[test]
@@ -266,9 +264,9 @@ fn fuzz_campaign() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(2026);
     let started = Instant::now();
-    let (n, failures) = campaign(cases, seed);
+    let (accepted, failures) = campaign(cases, seed);
     println!(
-        "fuzz: {n} mutants from seed {seed} in {:.0} s: {} failures",
+        "fuzz: {cases} mutants from seed {seed} in {:.0} s: {accepted} accepted, {} failures",
         started.elapsed().as_secs_f64(),
         failures.len()
     );
