@@ -6,37 +6,16 @@ use anyhow::Result;
 use glam::Vec3;
 use rayon::prelude::*;
 
+use ferret_components::sensors::CameraRig;
 use ferret_scenes::SceneGeometry;
 use ferret_scenes::generate::{HouseConfig, generate_house};
 use ferret_scenes::solid::CompileOptions;
 
-/// Renders one depth frame (W × H, HFOV in degrees) with the simulator's renderer; returns
-/// how many pixels have a return (so the work cannot be optimised away).
-pub fn cast_frame(
-    geometry: &SceneGeometry,
-    eye: Vec3,
-    yaw: f32,
-    width: usize,
-    height: usize,
-    hfov_deg: f32,
-) -> usize {
-    let rig = ferret_components::sensors::CameraRig {
-        width: width as u32,
-        height: height as u32,
-        hfov_deg,
-        ..ferret_components::sensors::CameraRig::HABITAT
-    };
-    let mut depth = vec![0.0f32; width * height];
-    ferret_systems::sense::render_frame(
-        &geometry.rays,
-        &rig,
-        eye,
-        yaw,
-        0.0,
-        Some(&mut depth),
-        None,
-        None,
-    );
+/// Renders one level depth frame of `rig` with the simulator's renderer; returns how many
+/// pixels have a return (so the work cannot be optimised away).
+pub fn cast_frame(rays: &ferret_scenes::RayCaster, rig: &CameraRig, eye: Vec3, yaw: f32) -> usize {
+    let mut depth = vec![0.0f32; rig.pixels()];
+    ferret_systems::sense::render_frame(rays, rig, eye, yaw, 0.0, Some(&mut depth), None, None);
     depth.iter().filter(|&&d| d > 0.0).count()
 }
 
@@ -81,7 +60,15 @@ pub fn scenes(houses: u64, threads: Option<usize>) -> Result<()> {
         for (w, h) in [(160usize, 120usize), (640, 480)] {
             let poses = camera_poses(&geometry, if w == 160 { 2000 } else { 200 });
             let t = Instant::now();
-            let hits: usize = poses.par_iter().map(|&(eye, yaw)| cast_frame(&geometry, eye, yaw, w, h, 79.0)).sum();
+            let rig = CameraRig {
+                width: w as u32,
+                height: h as u32,
+                ..CameraRig::HABITAT
+            };
+            let hits: usize = poses
+                .par_iter()
+                .map(|&(eye, yaw)| cast_frame(&geometry.rays, &rig, eye, yaw))
+                .sum();
             let secs = t.elapsed().as_secs_f64();
             let rays = (poses.len() * w * h) as f64;
             println!(

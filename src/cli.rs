@@ -99,10 +99,10 @@ pub struct RunArgs {
     #[arg(long, value_parser = clap::value_parser!(u32).range(0..=crate::suite::MAX_EPISODES_PER_SCENE as i64))]
     pub episodes_per_scene: Option<u32>,
     /// Episodes alive at once, 1 to 100 000.
-    #[arg(long, value_parser = parse_parallel)]
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=crate::suite::MAX_LIVE_EPISODES as u64))]
     pub parallel: Option<usize>,
     /// Worker threads, 1 to 256.
-    #[arg(long, value_parser = parse_threads)]
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=ferret_scenes::limits::MAX_WORKERS as u64))]
     pub threads: Option<usize>,
     /// Suite seed.
     #[arg(long)]
@@ -410,24 +410,6 @@ fn parse_scale(text: &str) -> Result<f32, String> {
             "`{text}` is not a scale above 0 and at most 200 px per m"
         )),
     }
-}
-
-/// Reads a count in `1..=max`.
-fn parse_count(text: &str, max: usize) -> Result<usize, String> {
-    match text.parse::<usize>() {
-        Ok(n) if (1..=max).contains(&n) => Ok(n),
-        _ => Err(format!("`{text}` is not a whole number from 1 to {max}")),
-    }
-}
-
-/// Reads `--parallel`.
-fn parse_parallel(text: &str) -> Result<usize, String> {
-    parse_count(text, crate::suite::MAX_LIVE_EPISODES)
-}
-
-/// Reads `--threads`.
-fn parse_threads(text: &str) -> Result<usize, String> {
-    parse_count(text, ferret_scenes::limits::MAX_WORKERS)
 }
 
 /// Reads a `--renderer` value by its serde name.

@@ -210,11 +210,7 @@ pub fn bench(houses: u64, frames: usize, threads: Option<usize>) -> Result<()> {
             let t = Instant::now();
             let hits: usize = poses
                 .par_iter()
-                .map(|&(eye, yaw)| {
-                    let mut depth = vec![0.0f32; rig.pixels()];
-                    render_frame(&rays, &rig, eye, yaw, 0.0, Some(&mut depth), None, None);
-                    depth.iter().filter(|&&d| d > 0.0).count()
-                })
+                .map(|&(eye, yaw)| crate::bench::cast_frame(&rays, &rig, eye, yaw))
                 .sum();
             let secs = t.elapsed().as_secs_f64();
             let rays_n = (poses.len() * rig.pixels()) as f64;

@@ -416,6 +416,35 @@ fn oracle_and_random_on_the_default_suite_bound_the_chain() {
 
 /// Runs `strategy` with the `ground_truth` detector on three sofa/bed episodes of the
 /// two-room flat; returns the folder (kept alive), the suite and the results.
+#[test]
+fn a_suite_gives_the_same_results_with_the_reference_renderer() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut outputs = Vec::new();
+    for renderer in ["columns", "reference"] {
+        let out = dir.path().join(renderer);
+        let status = ferret()
+            .args(["run", "smoke", "--strategies", "random,fbe,vlfm"])
+            .args(["--renderer", renderer, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            status.status.success(),
+            "{}",
+            String::from_utf8_lossy(&status.stderr)
+        );
+        outputs.push(sorted_lines(&out.join("episodes.jsonl")));
+    }
+    assert_eq!(outputs[0].len(), 12, "4 episodes × random, fbe, vlfm");
+    assert_eq!(outputs[0], outputs[1]);
+    let bad = ferret()
+        .args(["run", "smoke", "--renderer", "gpu"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains("columns"), "{err}");
+}
+
 fn two_room_ground_truth(strategy: &str) -> (tempfile::TempDir, Suite, Vec<EpisodeResult>) {
     ferret::runner::init_thread_pools(None);
     let dir = tempfile::tempdir().unwrap();

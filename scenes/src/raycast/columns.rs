@@ -61,6 +61,8 @@ struct Scratch {
     starts: Vec<u32>,
     /// Candidates of every column, column after column, nearest first: `(distance, prim)`.
     cells: Vec<(f32, u32)>,
+    /// Per column, where the next candidate goes in `cells` while they are listed.
+    fill: Vec<u32>,
     /// The current column's spans that reach down to eye level or below, and those that reach
     /// up to it or above, nearest candidate first (candidates it misses left out): a row
     /// looking down can only hit the first, one looking up only the second.
@@ -192,7 +194,6 @@ impl RayCaster {
         (eye, dir, recip): (Vec3, Vec3, f32),
         max_m: f32,
     ) -> Option<(u32, f32)> {
-        let hit = |sp: &Span| span_hit(sp, slope, inv);
         // The nearest padded hit, and the nearest of the others seen on the way.
         let (mut best, mut second) = (f32::INFINITY, f32::INFINITY);
         let mut best_at = usize::MAX;
@@ -203,7 +204,7 @@ impl RayCaster {
                 stop = i;
                 break;
             }
-            if let Some((lo, _)) = hit(sp) {
+            if let Some((lo, _)) = span_hit(sp, slope, inv) {
                 if lo < best {
                     second = best;
                     (best, best_at) = (lo, i);
@@ -216,25 +217,9 @@ impl RayCaster {
             return None;
         }
         let chosen = spans[best_at].prim;
-        let (t, out) = self.prims[chosen as usize].cast_through(eye, dir, max_m)?;
-        if out - t < GRAZE_M {
-            return None;
-        }
-        // No other box may come within the margin of the exact hit.
-        let s = t * recip;
-        let bound = s + MARGIN_ABS + MARGIN_REL * s;
-        if second <= bound {
-            return None;
-        }
-        for sp in &spans[stop..] {
-            if sp.key > bound {
-                break;
-            }
-            if hit(sp).is_some_and(|(lo, _)| lo <= bound) {
-                return None;
-            }
-        }
-        Some((chosen, t))
+        let through = self.prims[chosen as usize].cast_through(eye, dir, max_m)?;
+        let rest = &spans[stop..];
+        certain(through, recip, second, rest, (slope, inv)).then_some((chosen, through.0))
     }
 
     /// [`RayCaster::resolve_row`] for eight rows at once, all looking up (`up`) or all down
@@ -297,27 +282,12 @@ impl RayCaster {
             }
         }
         let mut out = [None; LANES];
-        'lanes: for l in 0..LANES {
-            let Some((t, leave)) = exact[l] else { continue };
-            if leave - t < GRAZE_M {
-                continue;
+        for l in 0..LANES {
+            if let Some(through) = exact[l]
+                && certain(through, recip[l], second[l], &spans[stop..], rows[l])
+            {
+                out[l] = Some((chosen[l], through.0));
             }
-            // No other box may come within the margin of the exact hit.
-            let s = t * recip[l];
-            let bound = s + MARGIN_ABS + MARGIN_REL * s;
-            if second[l] <= bound {
-                continue;
-            }
-            let (slope, inv) = rows[l];
-            for sp in &spans[stop..] {
-                if sp.key > bound {
-                    break;
-                }
-                if span_hit(sp, slope, inv).is_some_and(|(lo, _)| lo <= bound) {
-                    continue 'lanes;
-                }
-            }
-            out[l] = Some((chosen[l], t));
         }
         out
     }
@@ -333,6 +303,7 @@ impl RayCaster {
             ranges,
             starts,
             cells,
+            fill,
             ..
         } = scratch;
         order.clear();
@@ -362,7 +333,8 @@ impl RayCaster {
         }
         cells.clear();
         cells.resize(starts[w] as usize, (0.0, 0));
-        let mut fill: Vec<u32> = starts[..w].to_vec();
+        fill.clear();
+        fill.extend_from_slice(&starts[..w]);
         for (&(d, prim), &(lo, hi)) in order.iter().zip(ranges.iter()) {
             for u in lo as usize..=hi as usize {
                 cells[fill[u] as usize] = (d, prim);
@@ -404,6 +376,29 @@ impl Packet {
             dirs: std::array::from_fn(|l| Vec3::new(xs[l], ys[l], zs[l])),
         }
     }
+}
+
+/// Whether the chosen box's exact hit `(enter, leave)` (m along the unit ray; `recip` converts
+/// to `s`) is certainly the reference's: not a graze, and no other span — the nearest of those
+/// already walked is `second`, `rest` are the ones not walked yet — comes within the margin.
+#[inline]
+fn certain(
+    (t, leave): (f32, f32),
+    recip: f32,
+    second: f32,
+    rest: &[Span],
+    (slope, inv): (f32, f32),
+) -> bool {
+    if leave - t < GRAZE_M {
+        return false;
+    }
+    let s = t * recip;
+    let bound = s + MARGIN_ABS + MARGIN_REL * s;
+    second > bound
+        && !rest
+            .iter()
+            .take_while(|sp| sp.key <= bound)
+            .any(|sp| span_hit(sp, slope, inv).is_some_and(|(lo, _)| lo <= bound))
 }
 
 /// Where a row's line (slope `slope`, inverse `inv`, 0 when level) is inside a span's

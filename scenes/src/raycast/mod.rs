@@ -195,11 +195,6 @@ impl RayCaster {
         self
     }
 
-    /// How this caster casts frames.
-    pub fn renderer(&self) -> Renderer {
-        self.renderer
-    }
-
     /// Casts every pixel's primary ray of a frame, within `max_m` (m), and calls
     /// `pixel(k, dir, hit)` once per pixel: its row-major index, its unit direction (world) and
     /// the box and distance hit (m along `dir`), as [`RayCaster::cast_distance`] gives them.

@@ -62,6 +62,7 @@ pub fn render_frame(
     rays.cast_frame(
         &camera,
         FAR_M,
+        // Inlined into the caster's loops: as a call per pixel it was a sixth of a frame.
         #[inline(always)]
         |k, dir, hit| {
             if let Some(d) = depth.as_deref_mut() {

@@ -172,7 +172,6 @@ pub fn choose_l3mvn(scored: &[(Cell, f32)]) -> Option<Cell> {
 #[query_data(mutable)]
 pub struct DecideL3mvnQuery {
     entity: Entity,
-    unused_1: &'static L3mvn,
     state: &'static mut L3mvnState,
     slot: &'static mut Asking<ObjectRelevance>,
     episode: &'static Episode,
@@ -189,11 +188,10 @@ pub struct DecideL3mvnQuery {
 /// At the first step the relevance of every map category to each goal label is asked (the
 /// agent turns while the answers are out); then the target's largest mapped component, else
 /// a frontier by L3MVN's rule (Decide).
-pub fn decide_l3mvn(mut agents: Query<DecideL3mvnQuery, Stepping>) {
+pub fn decide_l3mvn(mut agents: Query<DecideL3mvnQuery, (With<L3mvn>, Stepping)>) {
     agents.par_iter_mut().for_each(
         |DecideL3mvnQueryItem {
              entity,
-             unused_1: _,
              mut state,
              mut slot,
              episode,
