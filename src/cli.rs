@@ -69,6 +69,9 @@ pub enum ScenesCommand {
     Validate {
         /// Scene RON file.
         scene: PathBuf,
+        /// Objects inside each other or inside walls are errors, not warnings.
+        #[arg(long)]
+        deny_warnings: bool,
     },
     /// Write the navigability grid as PNG (one pixel per 5 cm cell) with a JSON sidecar.
     Navmap {
@@ -325,7 +328,10 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Scenes(ScenesCommand::Generate(args)) => crate::scenes_cmd::generate(&args),
         Command::Scenes(ScenesCommand::Render(args)) => crate::scenes_cmd::render(&args),
-        Command::Scenes(ScenesCommand::Validate { scene }) => crate::scenes_cmd::validate(&scene),
+        Command::Scenes(ScenesCommand::Validate {
+            scene,
+            deny_warnings,
+        }) => crate::scenes_cmd::validate(&scene, deny_warnings),
         Command::Bench(BenchCommand::Scenes { houses, threads }) => {
             crate::bench::scenes(houses, threads)
         }

@@ -137,11 +137,15 @@ fn spawn_job(
     ));
     if let Err(message) = spawn(&mut agent, &job.strategy.params) {
         agent.despawn();
-        return Err(StrategyError::Params {
+        let error = StrategyError::Params {
             name: job.strategy.name.clone(),
             message,
-        }
-        .to_string());
+        };
+        return Err(format!(
+            "episode {} ({}): {error}; not run",
+            job.episode.key.id(),
+            job.strategy.label()
+        ));
     }
     if render_frames {
         let rig = agent.world().resource::<SuiteCamera>().0;

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use ferret_scenes::generate::{GenerateError, GeneratedHouse, HouseConfig, generate_house};
 use ferret_scenes::solid::CompileOptions;
-use ferret_scenes::validate::validate_house;
+use ferret_scenes::validate::{placement_warnings, validate_house};
 use ferret_scenes::{SceneGeometry, assets, load_scene, render, save_scene};
 
 use crate::cli::{GenerateArgs, RenderArgs};
@@ -113,18 +113,31 @@ pub fn render(args: &RenderArgs) -> Result<()> {
     Ok(())
 }
 
-/// `ferret scenes validate`.
-pub fn validate(path: &Path) -> Result<()> {
+/// `ferret scenes validate`: the model's rules and reachability are errors; objects inside
+/// each other or inside walls are warnings (errors with `deny_warnings`).
+pub fn validate(path: &Path, deny_warnings: bool) -> Result<()> {
     let scene = load_scene(path)?;
     let geometry =
         SceneGeometry::build_for_validation(&scene, CompileOptions::default(), Default::default());
     validate_house(&scene, &geometry).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let warnings = placement_warnings(&scene);
+    if deny_warnings && let Some(first) = warnings.first() {
+        anyhow::bail!(
+            "{}: {first} ({} placement warnings, --deny-warnings)",
+            path.display(),
+            warnings.len()
+        );
+    }
+    for w in &warnings {
+        eprintln!("warning: {}: {w}", path.display());
+    }
     println!(
-        "{}: valid ({} rooms, {} objects, {:.1} m² navigable in the largest component)",
+        "{}: valid ({} rooms, {} objects, {:.1} m² navigable in the largest component; {} placement warnings)",
         path.display(),
         scene.rooms.len(),
         scene.objects.len(),
-        geometry.nav.component_area_m2(1)
+        geometry.nav.component_area_m2(1),
+        warnings.len()
     );
     Ok(())
 }

@@ -373,9 +373,9 @@ mod params_check {
         fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
             let mut check = None;
             while let Some(key) = map.next_key::<String>()? {
-                match (key.as_str(), check) {
+                match (key.as_str(), &check) {
                     ("name", _) => check = self.0.params_check(&map.next_value::<String>()?),
-                    ("params", Some(check)) => map.next_value_seed(ParamsSeed(check))?,
+                    ("params", Some(check)) => map.next_value_seed(ParamsSeed(check.clone()))?,
                     _ => map.next_value::<IgnoredAny>().map(drop)?,
                 }
             }

@@ -11,28 +11,48 @@ fn data(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// Runs ferret with `args` (killed after 60 s) and returns (exit code, stderr).
+/// Runs ferret with `args` in a fresh folder (killed after 60 s) and returns (exit code,
+/// stderr).
 fn ferret(args: &[&str]) -> (Option<i32>, String) {
-    let out = tempfile::tempdir().unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_ferret"))
+    let dir = tempfile::tempdir().unwrap();
+    let (code, _, err) = ferret_in(dir.path(), args);
+    (code, err)
+}
+
+/// Runs ferret with `args` in `dir` (killed after 60 s) and returns (exit code, stdout, stderr).
+fn ferret_in(dir: &std::path::Path, args: &[&str]) -> (Option<i32>, String, String) {
+    let child = Command::new(env!("CARGO_BIN_EXE_ferret"))
         .args(args)
-        .current_dir(out.path())
-        .stdout(Stdio::null())
+        .current_dir(dir)
+        .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    wait_at_most_60_s(child, args)
+}
+
+fn wait_at_most_60_s(
+    mut child: std::process::Child,
+    args: &[&str],
+) -> (Option<i32>, String, String) {
+    use std::io::Read;
+    // Read the pipes on threads so a chatty child cannot block on a full pipe.
+    let mut stdout = child.stdout.take().unwrap();
+    let mut stderr = child.stderr.take().unwrap();
+    let out = std::thread::spawn(move || {
+        let mut s = String::new();
+        stdout.read_to_string(&mut s).unwrap();
+        s
+    });
+    let err = std::thread::spawn(move || {
+        let mut s = String::new();
+        stderr.read_to_string(&mut s).unwrap();
+        s
+    });
     let started = Instant::now();
     loop {
         if let Some(status) = child.try_wait().unwrap() {
-            let mut err = String::new();
-            use std::io::Read;
-            child
-                .stderr
-                .take()
-                .unwrap()
-                .read_to_string(&mut err)
-                .unwrap();
-            return (status.code(), err);
+            return (status.code(), out.join().unwrap(), err.join().unwrap());
         }
         if started.elapsed() > Duration::from_secs(60) {
             child.kill().unwrap();
@@ -185,4 +205,212 @@ fn command_line_counts_and_repeated_strategies_are_refused() {
         ],
         &["random", "twice"],
     );
+}
+
+#[test]
+fn strategy_parameters_out_of_range_or_naming_a_missing_file_fail_the_run_before_any_episode() {
+    let cases = [
+        (
+            "fbe",
+            "(reselect_every: 0)",
+            "strategies[0].params.reselect_every",
+        ),
+        (
+            "fbe",
+            "(min_distance_cells: -1.0)",
+            "params.min_distance_cells",
+        ),
+        ("hule_nav", "(alpha: NaN)", "params.alpha"),
+        ("hule_nav", "(radius_cells: 1e9)", "params.radius_cells"),
+        ("hule_nav", "(lambda: 0.0)", "params.lambda"),
+        ("topv_nav", "(map_cells: 10)", "params.map_cells"),
+        (
+            "topv_nav",
+            "(detection_confidence: 1.5)",
+            "params.detection_confidence",
+        ),
+        (
+            "topv_nav",
+            "(dbscan_min_points: 0)",
+            "params.dbscan_min_points",
+        ),
+        ("topv_nav", "(sigma_cells: inf)", "params.sigma_cells"),
+        ("stubborn", "(global_every: 0)", "params.global_every"),
+        (
+            "stubborn",
+            "(identification: \"classifier\", model: Some(\"missing.ron\"))",
+            "missing.ron",
+        ),
+        ("chain_of_search", "(k: 1e30)", "params.k"),
+        (
+            "chain_of_search",
+            "(verify_every: 0)",
+            "params.verify_every",
+        ),
+        (
+            "l3mvn",
+            "(reselect_every: 4294967295)",
+            "params.reselect_every",
+        ),
+        (
+            "vlfm",
+            "(initial_turns: 4294967295)",
+            "params.initial_turns",
+        ),
+        ("vlfm", "(detector: \"yolo\")", "unknown variant `yolo`"),
+        (
+            "oracle",
+            "(face_tolerance_deg: 0.0)",
+            "params.face_tolerance_deg",
+        ),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    for (k, (name, params, fragment)) in cases.iter().enumerate() {
+        let suite = dir.path().join(format!("params{k}.ron"));
+        let text = format!(
+            "(\n  name: \"params{k}\",\n  seed: 7,\n  scenes: Generated(count: 1, seed: 7),\n  episodes_per_scene: 1,\n  strategies: [(name: \"{name}\", params: {params})],\n  task: (step_limit: 20),\n  sensor: \"fast\",\n  max_live_episodes: 2,\n)"
+        );
+        std::fs::write(&suite, text).unwrap();
+        let out = dir.path().join(format!("out{k}"));
+        refused(
+            &[
+                "run",
+                suite.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            &[&format!("params{k}.ron:6:"), fragment],
+        );
+        assert!(!out.join("episodes.jsonl").exists(), "{name} {params}");
+    }
+}
+
+#[test]
+fn objects_inside_each_other_or_inside_walls_are_warnings_and_errors_when_denied() {
+    let dir = tempfile::tempdir().unwrap();
+    for (file, says) in [
+        (
+            "obj_overlap.ron",
+            "chair_60 and objects[1] (chair_6) are inside each other: 100 %",
+        ),
+        (
+            "obj_in_wall.ron",
+            "of chair_6's solid volume is inside walls[3]",
+        ),
+    ] {
+        let path = data(file);
+        let path = path.to_str().unwrap();
+        let (code, out, err) = ferret_in(dir.path(), &["scenes", "validate", path]);
+        assert_eq!(code, Some(0), "{err}");
+        assert!(out.contains("1 placement warnings"), "{out}");
+        assert!(err.starts_with("warning: ") && err.contains(says), "{err}");
+        refused(
+            &["scenes", "validate", path, "--deny-warnings"],
+            &[file, "objects[0]", says],
+        );
+    }
+    let apartment =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes/assets/two_room_apartment.ron");
+    let (code, out, err) = ferret_in(
+        dir.path(),
+        &[
+            "scenes",
+            "validate",
+            "--deny-warnings",
+            apartment.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert!(out.contains("0 placement warnings"), "{out}");
+}
+
+#[test]
+fn a_dead_vlm_server_is_warned_about_given_up_and_the_run_finishes() {
+    let dir = tempfile::tempdir().unwrap();
+    // Nothing listens on port 9; the profile retries 3 times with a 1 s backoff.
+    let (code, out, err) = ferret_in(
+        dir.path(),
+        &[
+            "run",
+            "smoke",
+            "--strategies",
+            "vlfm",
+            "--vlm",
+            "openai",
+            "--vlm-base-url",
+            "http://127.0.0.1:9/v1",
+            "--out",
+            "d",
+        ],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.starts_with("warning: VLM "), "{err}");
+    assert!(err.contains("no more calls this run"), "{err}");
+    // Three errors printed, then silence: not one line per call.
+    assert!(
+        err.lines()
+            .filter(|l| l.starts_with("warning: VLM "))
+            .count()
+            <= 4,
+        "{err}"
+    );
+    let run_line = out.lines().last().unwrap_or_default();
+    assert!(
+        run_line.contains("4 episodes run now") && run_line.contains("failed"),
+        "{out}"
+    );
+    let calls: Vec<&str> = run_line
+        .split(';')
+        .filter(|p| p.contains("VLM calls"))
+        .collect();
+    assert!(
+        !calls.is_empty() && !calls[0].contains(" 0 failed"),
+        "{run_line}"
+    );
+}
+
+#[test]
+fn another_suite_or_a_second_run_into_one_folder_never_mixes_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, _, err) = ferret_in(dir.path(), &["run", "smoke", "--out", "d"]);
+    assert_eq!(code, Some(0), "{err}");
+    let first = std::fs::read_to_string(dir.path().join("d/episodes.jsonl")).unwrap();
+    let other = data("other_seed8.ron");
+    let (code, _, err) = ferret_in(dir.path(), &["run", other.to_str().unwrap(), "--out", "d"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("another suite") && err.contains("use another --out"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("d/episodes.jsonl")).unwrap(),
+        first
+    );
+
+    // Two runs started together into one new folder: one writes, the other is refused or
+    // finds the work done; no episode is written twice.
+    let start = || {
+        Command::new(env!("CARGO_BIN_EXE_ferret"))
+            .args(["run", "smoke", "--out", "both"])
+            .current_dir(dir.path())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (a, b) = (start(), start());
+    let ends = [wait_at_most_60_s(a, &["a"]), wait_at_most_60_s(b, &["b"])];
+    for (code, _, err) in &ends {
+        assert!(
+            *code == Some(0) || (*code == Some(2) && err.contains("another run")),
+            "{err}"
+        );
+    }
+    assert!(ends.iter().any(|(code, _, _)| *code == Some(0)));
+    let both = std::fs::read_to_string(dir.path().join("both/episodes.jsonl")).unwrap();
+    let mut lines: Vec<&str> = both.lines().collect();
+    assert_eq!(lines.len(), 8, "{both}");
+    lines.sort();
+    lines.dedup();
+    assert_eq!(lines.len(), 8);
 }

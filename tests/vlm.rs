@@ -572,17 +572,27 @@ fn a_panicking_backend_fails_its_request_and_a_dead_server_is_given_up() {
         fn key_extra(&self, _: &VlmRequest) -> Vec<u8> {
             Vec::new()
         }
-        fn call(
+        fn attempt(
             &self,
             _: &VlmRequest,
             _: &ferret::systems::vlm::prompts::Prompt,
-        ) -> Result<ferret::systems::vlm::RawReply, String> {
+        ) -> Result<ferret::systems::vlm::RawReply, ferret::systems::vlm::calling::AttemptError>
+        {
             panic!("boom")
         }
     }
     let mut app = App::new();
     app.add_plugins((StepPlugin, VlmPlugin));
-    app.insert_resource(VlmService::with_backend(Arc::new(Panics), 1, None, None));
+    let one_worker = VlmProfile {
+        max_concurrency: 1,
+        ..VlmProfile::default()
+    };
+    app.insert_resource(VlmService::with_backend(
+        Arc::new(Panics),
+        &one_worker,
+        None,
+        None,
+    ));
     // Two requests on one worker: the first panic must not take the second with it.
     let replies = ask_and_wait(&mut app, &[Category::Bed, Category::Sofa]);
     for r in &replies {

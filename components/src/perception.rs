@@ -3,15 +3,17 @@
 use std::sync::Arc;
 
 use bevy_ecs::prelude::*;
-use ferret_scenes::{Category, InstanceId};
+use ferret_scenes::{Category, InstanceId, limits};
 use serde::{Deserialize, Serialize};
 
 /// A Beta distribution's parameters.
 #[derive(Deserialize, Clone, Copy, Debug, PartialEq)]
 pub struct BetaParams {
     /// α.
+    #[serde(deserialize_with = "limits::beta_shape")]
     pub alpha: f32,
     /// β.
+    #[serde(deserialize_with = "limits::beta_shape")]
     pub beta: f32,
 }
 
@@ -23,6 +25,7 @@ pub struct Confusion {
     /// Reported category.
     pub to: Category,
     /// Probability.
+    #[serde(deserialize_with = "limits::probability")]
     pub p: f32,
 }
 
@@ -35,16 +38,22 @@ pub struct DetectorProfile {
     /// Categories it reports.
     pub classes: Vec<Category>,
     /// Detection probability at `near_m` and closer.
+    #[serde(deserialize_with = "limits::probability")]
     pub p_near: f32,
     /// Detection probability at `far_m` and beyond.
+    #[serde(deserialize_with = "limits::probability")]
     pub p_far: f32,
     /// Near distance (m).
+    #[serde(deserialize_with = "limits::length_or_zero_m")]
     pub near_m: f32,
     /// Far distance (m).
+    #[serde(deserialize_with = "limits::length_m")]
     pub far_m: f32,
     /// Instances covering less of the frame than this are never detected.
+    #[serde(deserialize_with = "limits::probability")]
     pub min_area_fraction: f32,
     /// From this share of the frame on, area no longer lowers the probability (0 = never).
+    #[serde(deserialize_with = "limits::probability")]
     pub full_area_fraction: f32,
     /// Confidence of true detections; `None` = always 1.
     pub true_confidence: Option<BetaParams>,
@@ -53,6 +62,7 @@ pub struct DetectorProfile {
     /// Confusion table.
     pub confusions: Vec<Confusion>,
     /// Expected background false positives per frame.
+    #[serde(deserialize_with = "limits::per_frame")]
     pub false_positives_per_frame: f32,
 }
 

@@ -33,9 +33,13 @@ pub type SpawnFn =
     Arc<dyn Fn(&mut EntityWorldMut<'_>, &ron::Value) -> Result<(), String> + Send + Sync>;
 
 /// Reads a strategy's parameters through its own type from any deserializer (a suite file as
-/// it is parsed, or a RON value), for the error alone.
-pub type ParamsCheck =
-    fn(&mut dyn erased_serde::Deserializer<'_>) -> Result<(), erased_serde::Error>;
+/// it is parsed, or a RON value) and checks what serde cannot (files they name), for the
+/// error alone.
+pub type ParamsCheck = Arc<
+    dyn Fn(&mut dyn erased_serde::Deserializer<'_>) -> Result<(), erased_serde::Error>
+        + Send
+        + Sync,
+>;
 
 /// A registered strategy: how it spawns, and how its parameters are checked when it has a
 /// parameter type.
@@ -52,24 +56,26 @@ pub struct StrategyRegistry {
 }
 
 /// The check of parameter type `P`: `()` stands for the defaults, anything else must read as
-/// a `P`.
-fn check_as<P: serde::de::DeserializeOwned>(
+/// a `P`; then `valid` judges the value.
+fn check_as<P: serde::de::DeserializeOwned + Default>(
     de: &mut dyn erased_serde::Deserializer<'_>,
+    valid: &(dyn Fn(&P) -> Result<(), String> + Send + Sync),
 ) -> Result<(), erased_serde::Error> {
     struct UnitOr<P>(std::marker::PhantomData<P>);
-    impl<'de, P: serde::de::DeserializeOwned> serde::de::Visitor<'de> for UnitOr<P> {
-        type Value = ();
+    impl<'de, P: serde::de::DeserializeOwned + Default> serde::de::Visitor<'de> for UnitOr<P> {
+        type Value = P;
         fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
             f.write_str("the strategy's parameters, or () for its defaults")
         }
-        fn visit_unit<E: serde::de::Error>(self) -> Result<(), E> {
-            Ok(())
+        fn visit_unit<E: serde::de::Error>(self) -> Result<P, E> {
+            Ok(P::default())
         }
-        fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<(), A::Error> {
-            P::deserialize(serde::de::value::MapAccessDeserializer::new(map)).map(drop)
+        fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<P, A::Error> {
+            P::deserialize(serde::de::value::MapAccessDeserializer::new(map))
         }
     }
-    serde::Deserializer::deserialize_any(de, UnitOr::<P>(std::marker::PhantomData))
+    let params = serde::Deserializer::deserialize_any(de, UnitOr::<P>(std::marker::PhantomData))?;
+    valid(&params).map_err(<erased_serde::Error as serde::de::Error>::custom)
 }
 
 impl StrategyRegistry {
@@ -99,16 +105,31 @@ impl StrategyRegistry {
     ) where
         P: serde::de::DeserializeOwned + Default + 'static,
     {
+        self.register_params_checked(name, |_: &P| Ok(()), spawn);
+    }
+
+    /// As [`Self::register_params`], with a check of the read value that runs when a suite
+    /// loads, before any episode: for what serde cannot judge, such as a file the parameters
+    /// name.
+    pub fn register_params_checked<P>(
+        &mut self,
+        name: &str,
+        valid: impl Fn(&P) -> Result<(), String> + Send + Sync + 'static,
+        spawn: impl Fn(&mut EntityWorldMut<'_>, P) -> Result<(), String> + Send + Sync + 'static,
+    ) where
+        P: serde::de::DeserializeOwned + Default + 'static,
+    {
+        let valid = Arc::new(valid);
         let entry = Entry {
             spawn: Arc::new(move |agent, params| spawn(agent, parse_params::<P>(params)?)),
-            check: Some(check_as::<P>),
+            check: Some(Arc::new(move |de| check_as::<P>(de, valid.as_ref()))),
         };
         self.entries.insert(name.to_string(), entry);
     }
 
     /// The parameter check of `name`, when it registered a parameter type.
     pub fn params_check(&self, name: &str) -> Option<ParamsCheck> {
-        self.entries.get(name).and_then(|e| e.check)
+        self.entries.get(name).and_then(|e| e.check.clone())
     }
 
     /// Names of every registered strategy, sorted.

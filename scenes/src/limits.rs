@@ -23,6 +23,12 @@ pub const MAX_LENGTH_M: f32 = 100.0;
 pub const MAX_SCENE_COORD_M: f32 = 100.0;
 /// An object's half extent (m).
 pub const MAX_OBJECT_HALF_M: f32 = 10.0;
+/// A distance or radius on an agent's map (cells; 1,000 cells = 50 m at 5 cm).
+pub const MAX_MAP_CELLS: f32 = 1000.0;
+/// A side of a map window a strategy draws or keeps (cells).
+pub const MAX_MAP_SIDE_CELLS: i32 = 2000;
+/// A count of steps.
+pub const MAX_STEPS: u32 = 100_000;
 
 /// Reads a `T` and checks `lo ≤ x ≤ hi` (`lo < x` when `open_low`); NaN is refused.
 fn within<'de, D, T>(d: D, lo: T, hi: T, open_low: bool, unit: &str) -> Result<T, D::Error>
@@ -101,14 +107,59 @@ pub fn angle_deg<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
     within(d, 0.0, 180.0, true, "°")
 }
 
-/// A positive count of steps, `1 ≤ n ≤ 100 000`.
+/// A positive count of steps, `1 ≤ n ≤ MAX_STEPS`.
 pub fn steps<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
-    within(d, 1, 100_000, false, " steps")
+    within(d, 1, MAX_STEPS, false, " steps")
 }
 
-/// Candidates of a search, `1 ≤ n ≤ 10 000`.
-pub fn candidates<'de, D: Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
+/// A count of steps that may be zero, `0 ≤ n ≤ MAX_STEPS`.
+pub fn steps_or_zero<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+    within(d, 0, MAX_STEPS, false, " steps")
+}
+
+/// A count of candidates or points, `1 ≤ n ≤ 10 000`.
+pub fn count<'de, D: Deserializer<'de>>(d: D) -> Result<usize, D::Error> {
     within(d, 1, 10_000, false, "")
+}
+
+/// A positive distance on an agent's map, `0 < x ≤ MAX_MAP_CELLS` (cells).
+pub fn cells<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, MAX_MAP_CELLS, true, " cells")
+}
+
+/// A distance on an agent's map that may be zero, `0 ≤ x ≤ MAX_MAP_CELLS` (cells).
+pub fn cells_or_zero<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, MAX_MAP_CELLS, false, " cells")
+}
+
+/// The side of a map window, `100 ≤ n ≤ MAX_MAP_SIDE_CELLS` (cells; 100 = 5 m at 5 cm).
+pub fn map_side_cells<'de, D: Deserializer<'de>>(d: D) -> Result<i32, D::Error> {
+    within(d, 100, MAX_MAP_SIDE_CELLS, false, " cells")
+}
+
+/// A weight of a score, `0 ≤ x ≤ 100`.
+pub fn weight<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 100.0, false, "")
+}
+
+/// A positive weight or saturation constant, `0 < x ≤ 1000`.
+pub fn positive_weight<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 1000.0, true, "")
+}
+
+/// An exponent, `0 ≤ x ≤ 10`.
+pub fn exponent<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 10.0, false, "")
+}
+
+/// A Beta distribution's shape parameter, `0 < x ≤ 1000`.
+pub fn beta_shape<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 1000.0, true, "")
+}
+
+/// Expected events per frame, `0 ≤ x ≤ 100`.
+pub fn per_frame<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    within(d, 0.0, 100.0, false, " per frame")
 }
 
 /// Attempts before giving up, `1 ≤ n ≤ 10 000`.

@@ -4,8 +4,10 @@
 use std::collections::HashSet;
 
 use crate::geometry::SceneGeometry;
-use crate::model::{Frame, InstanceId, Scene, polygon_area};
-use crate::solid::rectilinear_rectangles;
+use glam::Vec2;
+
+use crate::model::{Frame, InstanceId, Obb, Scene, polygon_area};
+use crate::solid::{CompileOptions, Surface, rectilinear_rectangles, solid_boxes};
 use crate::viewpoints::{ViewPointSettings, view_points};
 
 /// A broken rule of the scene model, naming the field.
@@ -228,6 +230,129 @@ pub fn check_model(scene: &Scene) -> Result<(), SceneProblem> {
     Ok(())
 }
 
+/// Shares of an object's solid volume inside another solid below this are touching, not
+/// overlapping (our choice: 1 % absorbs rounding in imported boxes and furniture standing
+/// flush against a wall).
+pub const OVERLAP_TOLERANCE: f32 = 0.01;
+
+/// Two objects' solids inside each other, or an object's solid inside a wall: legal geometry
+/// (rays and the navigability grid take the union), but in a hand-written or imported scene
+/// usually a mistake. `scenes validate` prints these as warnings.
+pub fn placement_warnings(scene: &Scene) -> Vec<SceneProblem> {
+    let solids = solid_boxes(scene, CompileOptions::default());
+    let index_of = |id: InstanceId| scene.objects.iter().position(|o| o.id == id);
+    let mut object_parts: Vec<Vec<Obb>> = vec![Vec::new(); scene.objects.len()];
+    let mut wall_parts: Vec<(InstanceId, Obb)> = Vec::new();
+    for s in &solids {
+        match s.surface {
+            Surface::Object(_) => {
+                if let Some(k) = index_of(s.id) {
+                    object_parts[k].push(s.obb);
+                }
+            }
+            Surface::Wall | Surface::Door | Surface::Window => wall_parts.push((s.id, s.obb)),
+            Surface::Floor(_) | Surface::Ceiling => {}
+        }
+    }
+    let volume = |parts: &[Obb]| {
+        parts
+            .iter()
+            .map(|p| 8.0 * p.half_extents.x * p.half_extents.y * p.half_extents.z)
+            .sum::<f32>()
+    };
+    let shared = |a: &[Obb], b: &[Obb]| {
+        a.iter()
+            .flat_map(|p| b.iter().map(move |q| intersection_volume_m3(p, q)))
+            .sum::<f32>()
+    };
+    let volumes: Vec<f32> = object_parts.iter().map(|p| volume(p)).collect();
+    let mut out = Vec::new();
+    for (i, a) in scene.objects.iter().enumerate() {
+        for (j, b) in scene.objects.iter().enumerate().skip(i + 1) {
+            let share = shared(&object_parts[i], &object_parts[j])
+                / volumes[i].min(volumes[j]).max(f32::MIN_POSITIVE);
+            if share > OVERLAP_TOLERANCE {
+                out.push(problem(
+                    format!("objects[{i}]"),
+                    format!(
+                        "{} and objects[{j}] ({}) are inside each other: {:.0} % of the smaller one's solid volume",
+                        a.name(),
+                        b.name(),
+                        100.0 * share.min(1.0)
+                    ),
+                ));
+            }
+        }
+        for (k, w) in scene.walls.iter().enumerate() {
+            let pieces: Vec<Obb> = wall_parts
+                .iter()
+                .filter(|(id, _)| *id == w.id)
+                .map(|(_, obb)| *obb)
+                .collect();
+            let share = shared(&object_parts[i], &pieces) / volumes[i].max(f32::MIN_POSITIVE);
+            if share > OVERLAP_TOLERANCE {
+                out.push(problem(
+                    format!("objects[{i}]"),
+                    format!(
+                        "{:.0} % of {}'s solid volume is inside walls[{k}]",
+                        100.0 * share.min(1.0),
+                        a.name()
+                    ),
+                ));
+            }
+        }
+    }
+    out
+}
+
+/// The volume two Y-aligned, yaw-rotated boxes share (m³): their Y overlap times the area of
+/// their footprints' intersection (one convex quad clipped by the other).
+pub fn intersection_volume_m3(a: &Obb, b: &Obb) -> f32 {
+    let ((a_lo, a_hi), (b_lo, b_hi)) = (a.y_range(), b.y_range());
+    let height = a_hi.min(b_hi) - a_lo.max(b_lo);
+    let ((a0, a1), (b0, b1)) = (a.aabb(), b.aabb());
+    if height <= 0.0 || a0.x >= b1.x || b0.x >= a1.x || a0.z >= b1.z || b0.z >= a1.z {
+        return 0.0;
+    }
+    height * convex_intersection_area(&a.footprint(), &b.footprint())
+}
+
+/// Area of the intersection of two convex quads (m²), by Sutherland–Hodgman clipping.
+fn convex_intersection_area(subject: &[Vec2; 4], clip: &[Vec2; 4]) -> f32 {
+    let orientation = signed_area(clip).signum();
+    let mut poly: Vec<Vec2> = subject.to_vec();
+    let mut next = Vec::with_capacity(8);
+    for e in 0..4 {
+        let (p, q) = (clip[e], clip[(e + 1) % 4]);
+        let inside = |x: Vec2| orientation * (q - p).perp_dot(x - p) >= 0.0;
+        next.clear();
+        for k in 0..poly.len() {
+            let (s, t) = (poly[k], poly[(k + 1) % poly.len()]);
+            let (s_in, t_in) = (inside(s), inside(t));
+            if s_in {
+                next.push(s);
+            }
+            if s_in != t_in {
+                let (ds, dt) = ((q - p).perp_dot(s - p), (q - p).perp_dot(t - p));
+                next.push(s + (t - s) * (ds / (ds - dt)));
+            }
+        }
+        std::mem::swap(&mut poly, &mut next);
+        if poly.len() < 3 {
+            return 0.0;
+        }
+    }
+    signed_area(&poly).abs()
+}
+
+/// Signed area of a polygon (m²; positive counter-clockwise in (x, z)).
+fn signed_area(poly: &[Vec2]) -> f32 {
+    let n = poly.len();
+    0.5 * (0..n)
+        .map(|k| poly[k].perp_dot(poly[(k + 1) % n]))
+        .sum::<f32>()
+}
+
 /// Why a generated house was rejected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ValidationFailure {
@@ -305,4 +430,45 @@ pub fn validate_house(scene: &Scene, geometry: &SceneGeometry) -> Result<(), Val
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+
+    fn obb(centre: Vec3, half: Vec3, yaw_deg: f32) -> Obb {
+        Obb {
+            centre,
+            half_extents: half,
+            yaw: yaw_deg.to_radians(),
+        }
+    }
+
+    #[test]
+    fn shared_volume_is_exact_for_boxes_and_zero_for_boxes_apart() {
+        let h = Vec3::splat(0.5);
+        let a = obb(Vec3::ZERO, h, 0.0);
+        let shifted = obb(Vec3::new(0.8, 0.0, 0.0), h, 0.0);
+        assert!((intersection_volume_m3(&a, &shifted) - 0.2).abs() < 1e-5);
+        assert_eq!(
+            intersection_volume_m3(&a, &obb(Vec3::new(1.01, 0.0, 0.0), h, 0.0)),
+            0.0
+        );
+        // Resting on top: touching in Y only.
+        assert_eq!(
+            intersection_volume_m3(&a, &obb(Vec3::new(0.0, 1.0, 0.0), h, 0.0)),
+            0.0
+        );
+        // A diamond beside a square: apart although their bounding squares overlap.
+        let diamond = obb(Vec3::new(1.15, 0.0, 1.15), h, 45.0);
+        assert_eq!(intersection_volume_m3(&a, &diamond), 0.0);
+        // The same square turned 45° about the same centre: an octagon of area 2(√2 − 1).
+        let turned = obb(Vec3::ZERO, h, 45.0);
+        let octagon = 2.0 * (2.0_f32.sqrt() - 1.0);
+        assert!((intersection_volume_m3(&a, &turned) - octagon).abs() < 1e-4);
+        assert!((intersection_volume_m3(&turned, &a) - octagon).abs() < 1e-4);
+        let small = obb(Vec3::new(0.1, 0.0, 0.0), Vec3::splat(0.2), 30.0);
+        assert!((intersection_volume_m3(&a, &small) - 0.064).abs() < 1e-5);
+    }
 }

@@ -31,7 +31,7 @@ pub struct HouseConfig {
     /// Also sample the four single-room specs.
     pub include_single_room_specs: bool,
     /// Constrained-growth candidates per floor plan (ProcTHOR: 100), 1 to 10 000.
-    #[serde(deserialize_with = "crate::limits::candidates")]
+    #[serde(deserialize_with = "crate::limits::count")]
     pub floorplan_candidates: usize,
     /// Houses tried before giving up on one seed, 1 to 10 000.
     #[serde(deserialize_with = "crate::limits::attempts")]

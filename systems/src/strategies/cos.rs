@@ -73,6 +73,7 @@ pub struct ChainOfSearch {
     #[serde(deserialize_with = "by_name")]
     pub detector: Detector,
     /// TURN_LEFTs at the start (12 = a full turn).
+    #[serde(deserialize_with = "ferret_scenes::limits::steps_or_zero")]
     pub initial_turns: u32,
     /// Confidence across the view.
     #[serde(deserialize_with = "by_name")]
@@ -87,11 +88,13 @@ pub struct ChainOfSearch {
     #[serde(deserialize_with = "by_name")]
     pub fusion: Fusion,
     /// Cost map exponent k (eq. 5; our choice 1).
+    #[serde(deserialize_with = "ferret_scenes::limits::exponent")]
     pub k: f32,
     /// Frontier radius r (m; our choice 0.5; at most 10).
     #[serde(deserialize_with = "ferret_scenes::limits::map_radius_m")]
     pub radius_m: f32,
     /// Steps between verifications while the candidate stays in view.
+    #[serde(deserialize_with = "ferret_scenes::limits::steps")]
     pub verify_every: u32,
 }
 

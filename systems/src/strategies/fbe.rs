@@ -37,8 +37,10 @@ pub struct Fbe {
     #[serde(deserialize_with = "by_name")]
     pub detector: Detector,
     /// Steps between frontier choices (SemExp's global step).
+    #[serde(deserialize_with = "ferret_scenes::limits::steps")]
     pub reselect_every: u32,
     /// Frontiers closer than this (cells) are skipped (docs/METHODS.md §1.4: 0.5 m).
+    #[serde(deserialize_with = "ferret_scenes::limits::cells_or_zero")]
     pub min_distance_cells: f32,
     /// Ask the VLM to verify the target before STOP (`fbe_verify`).
     pub verify: bool,

@@ -62,18 +62,25 @@ pub struct HuleNav {
     #[serde(deserialize_with = "by_name")]
     pub detector: Detector,
     /// Steps between long-term-goal choices.
+    #[serde(deserialize_with = "ferret_scenes::limits::steps")]
     pub reselect_every: u32,
     /// Eq. 7 weight of the trajectory value (α = 0.5).
+    #[serde(deserialize_with = "ferret_scenes::limits::weight")]
     pub alpha: f32,
     /// Eq. 7 weight of the object value (β = 0.3).
+    #[serde(deserialize_with = "ferret_scenes::limits::weight")]
     pub beta: f32,
     /// Eq. 7 weight of the distance penalty (γ = 0.1).
+    #[serde(deserialize_with = "ferret_scenes::limits::weight")]
     pub gamma: f32,
     /// Radius of object and trajectory influence, eqs. 1, 4, 5 (cells; r = 30).
+    #[serde(deserialize_with = "ferret_scenes::limits::cells")]
     pub radius_cells: f32,
     /// Trajectory saturation, eq. 5 (λ = 10).
+    #[serde(deserialize_with = "ferret_scenes::limits::positive_weight")]
     pub lambda: f32,
     /// Escape when the long-term goal has not changed for this many steps (our choice: 40).
+    #[serde(deserialize_with = "ferret_scenes::limits::steps")]
     pub escape_after: u32,
     /// Use the object value S_o.
     pub object_map: bool,

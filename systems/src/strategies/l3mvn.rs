@@ -43,6 +43,7 @@ pub struct L3mvn {
     #[serde(deserialize_with = "by_name")]
     pub detector: Detector,
     /// Steps between frontier choices (the global step).
+    #[serde(deserialize_with = "ferret_scenes::limits::steps")]
     pub reselect_every: u32,
 }
 

@@ -22,8 +22,10 @@ use crate::sense::wrap_angle;
 #[serde(default, deny_unknown_fields)]
 pub struct Oracle {
     /// Stop once the field is below this share of the success radius.
+    #[serde(deserialize_with = "ferret_scenes::limits::probability")]
     pub stop_margin: f32,
     /// Heading error tolerated when facing the object before STOP (degrees).
+    #[serde(deserialize_with = "ferret_scenes::limits::angle_deg")]
     pub face_tolerance_deg: f32,
 }
 

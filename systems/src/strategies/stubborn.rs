@@ -81,10 +81,13 @@ pub struct Stubborn {
     /// BFUntrap: brute-force untrap after 10 blocked forwards.
     pub untrap: bool,
     /// Steps between global decisions (Stubborn's `num_local_steps`, 25).
+    #[serde(deserialize_with = "ferret_scenes::limits::steps")]
     pub global_every: u32,
     /// Accept any candidate after this step (Stubborn: 200).
+    #[serde(deserialize_with = "ferret_scenes::limits::steps_or_zero")]
     pub accept_after: u32,
     /// Magnify a candidate's goal while the agent is further than this (cells; 100).
+    #[serde(deserialize_with = "ferret_scenes::limits::cells_or_zero")]
     pub magnify_beyond_cells: f32,
 }
 
@@ -144,6 +147,15 @@ pub struct StubbornState {
     pub judged: Vec<(ferret_components::stubborn::CandidateFeatures, Vec<Cell>)>,
 }
 
+/// The load-time check of Stubborn's parameters: a classifier file they name must load (which
+/// goal categories it covers is checked per episode).
+fn check_stubborn_params(stubborn: &Stubborn) -> Result<(), String> {
+    if stubborn.identification == Identification::Classifier {
+        load_classifier(stubborn.model.as_deref())?;
+    }
+    Ok(())
+}
+
 /// Registers `stubborn` and its systems.
 pub struct StubbornPlugin;
 
@@ -151,7 +163,7 @@ impl Plugin for StubbornPlugin {
     fn build(&self, app: &mut App) {
         app.world_mut()
             .resource_mut::<StrategyRegistry>()
-            .register_params::<Stubborn>("stubborn", |agent, stubborn| {
+            .register_params_checked::<Stubborn>("stubborn", check_stubborn_params, |agent, stubborn| {
                 let detector = DetectorModel(Arc::new(stubborn.detector.profile()));
                 let target = agent
                     .get::<Episode>()

@@ -49,23 +49,32 @@ pub struct TopvNav {
     #[serde(deserialize_with = "by_name")]
     pub detector: Detector,
     /// TURN_LEFTs at the start (12 = a full turn).
+    #[serde(deserialize_with = "ferret_scenes::limits::steps_or_zero")]
     pub initial_turns: u32,
     /// Detections reach the semantic layers (and so become the target) from this confidence
     /// (docs/METHODS.md §1.8: 0.4, GroundingDINO's default).
+    #[serde(deserialize_with = "ferret_scenes::limits::probability")]
     pub detection_confidence: f32,
     /// Steps after which a decision is taken again at the latest (our choice: 40).
+    #[serde(deserialize_with = "ferret_scenes::limits::steps")]
     pub decide_every: u32,
     /// Side of the full top-view map (cells; 800 = 40 m).
+    #[serde(deserialize_with = "ferret_scenes::limits::map_side_cells")]
     pub map_cells: i32,
     /// Object priority weight α of score = α·conf + (1 − α)·similarity (0.4).
+    #[serde(deserialize_with = "ferret_scenes::limits::probability")]
     pub object_alpha: f32,
     /// Objects are shown from this score (0.6).
+    #[serde(deserialize_with = "ferret_scenes::limits::probability")]
     pub object_threshold: f32,
     /// DBSCAN neighbourhood radius (cells; 7).
+    #[serde(deserialize_with = "ferret_scenes::limits::cells")]
     pub dbscan_eps: f32,
     /// DBSCAN core size, the point itself included (5).
+    #[serde(deserialize_with = "ferret_scenes::limits::count")]
     pub dbscan_min_points: usize,
     /// Position-score Gaussian σ (cells; 100).
+    #[serde(deserialize_with = "ferret_scenes::limits::cells")]
     pub sigma_cells: f32,
     /// Keep the paper's 1/(2πσ²) factor on the position score.
     pub literal_gaussian: bool,
@@ -151,9 +160,6 @@ impl Plugin for TopvNavPlugin {
         app.world_mut()
             .resource_mut::<StrategyRegistry>()
             .register_params::<TopvNav>("topv_nav", |agent, topv| {
-                if topv.map_cells < 100 || topv.dbscan_min_points == 0 {
-                    return Err("map_cells must be ≥ 100 and dbscan_min_points ≥ 1".into());
-                }
                 let mapping = MappingConfig {
                     semantic_confidence: topv.detection_confidence,
                     ..MappingConfig::default()

@@ -51,6 +51,7 @@ pub struct Vlfm {
     #[serde(deserialize_with = "by_name")]
     pub detector: Detector,
     /// TURN_LEFTs at the start (12 = a full turn).
+    #[serde(deserialize_with = "ferret_scenes::limits::steps_or_zero")]
     pub initial_turns: u32,
     /// Value-map fusion.
     #[serde(deserialize_with = "by_name")]

@@ -8,6 +8,7 @@
 //! systems then move the typed answer into the agent's `Asking` slot and despawn the request
 //! (`ReasonSet::Receive`).
 //!
+//! - [`calling`]: one question to a backend: attempts, backoff, the circuit breaker, the check.
 //! - [`simulated`]: the offline, deterministic backend (answers from what a request shows).
 //! - [`openai`]: OpenAI-compatible chat completions over HTTP.
 //! - [`cache`]: the content-addressed on-disk cache wrapping either.
@@ -18,6 +19,7 @@
 //! - [`topview`]: the top-view map picture with visual prompts (TopV-Nav) and its legend.
 
 pub mod cache;
+pub mod calling;
 pub mod openai;
 pub mod prompts;
 pub mod protocol;
@@ -40,6 +42,7 @@ use ferret_components::vlm::{VlmProfile, VlmReply, VlmRequest};
 use crate::schedule::{ReasonSet, Step};
 
 use cache::VlmCache;
+use calling::{AttemptError, Caller};
 use prompts::{Prompt, Prompts};
 
 /// Adds request dispatch and reply collection to Reason; inserts a simulated
@@ -85,8 +88,9 @@ pub trait VlmBackend: Send + Sync {
     fn blocking(&self) -> bool;
     /// Bytes beyond prompt and images that the answer depends on (the cache key includes them).
     fn key_extra(&self, request: &VlmRequest) -> Vec<u8>;
-    /// Asks the question; `Err` is a failure for good (after the backend's own retries).
-    fn call(&self, request: &VlmRequest, prompt: &Prompt) -> Result<RawReply, String>;
+    /// One attempt at the question; retries, backoff and the circuit breaker are the
+    /// service's ([`calling::Caller`]).
+    fn attempt(&self, request: &VlmRequest, prompt: &Prompt) -> Result<RawReply, AttemptError>;
 }
 
 /// A request handed to the worker threads.
@@ -103,7 +107,7 @@ type Done = (Entity, VlmReply, Option<(String, RawReply)>);
 /// The backend, its cache and its worker threads (a resource).
 #[derive(Resource)]
 pub struct VlmService {
-    backend: Arc<dyn VlmBackend>,
+    caller: Arc<Caller>,
     prompts: Prompts,
     cache: Option<VlmCache>,
     jobs: Option<Mutex<Sender<Job>>>,
@@ -111,42 +115,38 @@ pub struct VlmService {
     done_tx: Mutex<Sender<Done>>,
     in_flight: usize,
     save_images: Option<PathBuf>,
-    breaker: Breaker,
+    warnings: FailureWarnings,
     /// Requests answered from the cache.
     pub cache_hits: u64,
     /// Requests that reached the backend.
     pub backend_calls: u64,
 }
 
-/// Gives up on a backend that failed this many calls in a row (0: never), and says so.
+/// What the run says on stderr about failing calls: the first few errors, and once that the
+/// backend was given up.
 #[derive(Debug, Default)]
-struct Breaker {
-    after: u32,
-    in_a_row: u32,
-    open: bool,
-    warned: u32,
+struct FailureWarnings {
+    printed: u32,
+    given_up: bool,
 }
 
 /// Failures printed on stderr before the rest go to the debug log.
 const WARN_FIRST_FAILURES: u32 = 3;
 
-impl Breaker {
+impl FailureWarnings {
     /// Books a reply from the backend (not the cache).
-    fn book(&mut self, kind: &str, error: Option<&String>) {
-        let Some(error) = error else {
-            self.in_a_row = 0;
-            return;
-        };
-        self.in_a_row += 1;
-        if self.warned < WARN_FIRST_FAILURES {
-            self.warned += 1;
+    fn book(&mut self, kind: &str, error: Option<&String>, caller: &Caller) {
+        if let Some(error) = error
+            && self.printed < WARN_FIRST_FAILURES
+        {
+            self.printed += 1;
             eprintln!("warning: VLM {kind}: {error}");
         }
-        if self.after > 0 && self.in_a_row >= self.after && !self.open {
-            self.open = true;
+        if caller.breaker.is_open() && !self.given_up {
+            self.given_up = true;
             eprintln!(
-                "warning: VLM: {} calls in a row failed; no more calls this run, every question now fails at once (`circuit_breaker_failures` in the profile)",
-                self.in_a_row
+                "warning: VLM: {} attempts in a row failed; no more calls this run, every question now fails at once (`circuit_breaker_failures` in the profile)",
+                caller.breaker.after()
             );
         }
     }
@@ -173,25 +173,29 @@ impl VlmService {
                 ));
             }
         };
-        let mut service =
-            VlmService::with_backend(backend, profile.max_concurrency, cache, save_images);
-        service.breaker.after = profile.circuit_breaker_failures;
-        Ok(service)
+        Ok(VlmService::with_backend(
+            backend,
+            profile,
+            cache,
+            save_images,
+        ))
     }
 
-    /// A service around any backend; blocking backends get `workers` threads.
+    /// A service around any backend, with the profile's retries, circuit breaker and (for a
+    /// blocking backend) `max_concurrency` worker threads.
     pub fn with_backend(
         backend: Arc<dyn VlmBackend>,
-        workers: usize,
+        profile: &VlmProfile,
         cache: Option<PathBuf>,
         save_images: Option<PathBuf>,
     ) -> VlmService {
+        let caller = Arc::new(Caller::new(backend, profile));
         let (done_tx, done) = channel::<Done>();
-        let jobs = backend.blocking().then(|| {
+        let jobs = caller.backend.blocking().then(|| {
             let (tx, rx) = channel::<Job>();
             let rx = Arc::new(Mutex::new(rx));
-            for _ in 0..workers.max(1) {
-                let (rx, out, backend) = (rx.clone(), done_tx.clone(), backend.clone());
+            for _ in 0..profile.max_concurrency.max(1) {
+                let (rx, out, caller) = (rx.clone(), done_tx.clone(), caller.clone());
                 std::thread::spawn(move || {
                     loop {
                         let job = match rx.lock() {
@@ -199,9 +203,8 @@ impl VlmService {
                             Err(_) => return,
                         };
                         let Ok(job) = job else { return };
-                        let raw = call_caught(backend.as_ref(), &job.request, &job.prompt);
-                        let reply = check(&job.request, &raw);
-                        let keep = raw.ok().map(|r| (job.key, r));
+                        let (reply, raw) = caller.ask(&job.request, &job.prompt);
+                        let keep = raw.map(|r| (job.key, r));
                         if out.send((job.entity, reply, keep)).is_err() {
                             return;
                         }
@@ -211,7 +214,7 @@ impl VlmService {
             Mutex::new(tx)
         });
         VlmService {
-            backend,
+            caller,
             prompts: Prompts::embedded(),
             cache: cache.map(VlmCache::new),
             jobs,
@@ -219,7 +222,7 @@ impl VlmService {
             done_tx: Mutex::new(done_tx),
             in_flight: 0,
             save_images,
-            breaker: Breaker::default(),
+            warnings: FailureWarnings::default(),
             cache_hits: 0,
             backend_calls: 0,
         }
@@ -227,58 +230,7 @@ impl VlmService {
 
     /// The backend's name.
     pub fn backend_name(&self) -> &str {
-        self.backend.name()
-    }
-}
-
-/// Calls the backend; a panic in it is a failed call for this request, not a dead worker (a
-/// dead worker would leave its request in flight for ever).
-fn call_caught(
-    backend: &dyn VlmBackend,
-    request: &VlmRequest,
-    prompt: &Prompt,
-) -> Result<RawReply, String> {
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        backend.call(request, prompt)
-    }))
-    .unwrap_or_else(|panic| {
-        let what = panic
-            .downcast_ref::<&str>()
-            .map(|s| s.to_string())
-            .or_else(|| panic.downcast_ref::<String>().cloned())
-            .unwrap_or_default();
-        Err(format!("the VLM backend panicked: {what}"))
-    })
-}
-
-/// Checks a backend's raw answer against the query's schema and parses it into a reply.
-fn check(request: &VlmRequest, raw: &Result<RawReply, String>) -> VlmReply {
-    let failed = |error: String, r: Option<&RawReply>| VlmReply {
-        answer: None,
-        latency_s: r.map_or(0.0, |r| r.latency_s),
-        tokens_in: r.map_or(0, |r| r.tokens_in),
-        tokens_out: r.map_or(0, |r| r.tokens_out),
-        cached: false,
-        error: Some(error),
-    };
-    let raw = match raw {
-        Ok(r) => r,
-        Err(e) => return failed(e.clone(), None),
-    };
-    let value: serde_json::Value = match serde_json::from_str(raw.json.trim()) {
-        Ok(v) => v,
-        Err(e) => return failed(format!("invalid: answer is not JSON ({e})"), Some(raw)),
-    };
-    match protocol::parse_answer(&request.query, &value) {
-        Ok(answer) => VlmReply {
-            answer: Some(answer),
-            latency_s: raw.latency_s,
-            tokens_in: raw.tokens_in,
-            tokens_out: raw.tokens_out,
-            cached: false,
-            error: None,
-        },
-        Err(e) => failed(format!("invalid: {e}"), Some(raw)),
+        self.caller.backend.name()
     }
 }
 
@@ -301,20 +253,16 @@ pub fn dispatch_vlm_requests(
         if let Some(dir) = &service.save_images {
             views::save_request_images(dir, request, entity);
         }
-        let key = cache::key(service.backend.as_ref(), request, &prompt);
+        let key = cache::key(service.caller.backend.as_ref(), request, &prompt);
         if let Some(raw) = service.cache.as_ref().and_then(|c| c.get(&key)) {
             service.cache_hits += 1;
-            let mut reply = check(request, &Ok(raw));
+            let mut reply = calling::check(request, &Ok(raw));
             reply.cached = true;
             send_done(&service, (entity, reply, None));
             continue;
         }
-        if service.breaker.open {
-            let given_up = format!(
-                "the VLM backend was given up after {} failed calls in a row",
-                service.breaker.after
-            );
-            let reply = check(request, &Err(given_up));
+        if service.caller.breaker.is_open() {
+            let reply = calling::check(request, &Err(service.caller.breaker.given_up()));
             send_done(&service, (entity, reply, None));
             continue;
         }
@@ -332,13 +280,12 @@ pub fn dispatch_vlm_requests(
                     service.in_flight += 1;
                     continue;
                 }
-                let reply = check(request, &Err("VLM workers are gone".into()));
+                let reply = calling::check(request, &Err("VLM workers are gone".into()));
                 send_done(&service, (entity, reply, None));
             }
             None => {
-                let raw = call_caught(service.backend.as_ref(), request, &prompt);
-                let reply = check(request, &raw);
-                let keep = raw.ok().map(|r| (key, r));
+                let (reply, raw) = service.caller.ask(request, &prompt);
+                let keep = raw.map(|r| (key, r));
                 send_done(&service, (entity, reply, keep));
             }
         }
@@ -403,9 +350,10 @@ pub fn collect_vlm_replies(
             m.vlm.tokens_out += reply.tokens_out as u64;
         }
         if !reply.cached {
-            service
-                .breaker
-                .book(protocol::kind(&request.query), reply.error.as_ref());
+            let VlmService {
+                warnings, caller, ..
+            } = &mut *service;
+            warnings.book(protocol::kind(&request.query), reply.error.as_ref(), caller);
         }
         if let Some(e) = &reply.error {
             tracing::debug!("VLM {}: {e}", protocol::kind(&request.query));

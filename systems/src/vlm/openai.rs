@@ -1,7 +1,7 @@
 //! An OpenAI-compatible chat-completions backend (vLLM, llama.cpp server, Ollama, hosted APIs):
 //! images as base64 PNG data URLs, the answer asked for as JSON with the query's schema in
-//! `response_format` (`json_schema`), a per-request timeout and retries with exponential
-//! backoff on timeouts, 429 and 5xx. The API key is read from the environment variable the
+//! `response_format` (`json_schema`) and a per-request timeout; timeouts, refused connections,
+//! 429 and 5xx are retryable (the service retries, [`super::calling`]). The API key is read from the environment variable the
 //! profile names and goes only into the `Authorization` header.
 
 use std::time::{Duration, Instant};
@@ -10,12 +10,10 @@ use base64::Engine;
 use ferret_components::vlm::{VlmProfile, VlmRequest};
 use serde_json::{Value, json};
 
+use super::calling::AttemptError;
 use super::prompts::Prompt;
 use super::protocol;
 use super::{RawReply, VlmBackend};
-
-/// The longest wait between two attempts (s): the doubling stops here.
-const MAX_BACKOFF_S: f64 = 60.0;
 
 /// The HTTP backend.
 pub struct OpenAiVlm {
@@ -71,8 +69,9 @@ impl OpenAiVlm {
         })
     }
 
-    /// One POST; `Err((retryable, message))`.
-    fn post(&self, body: &str) -> Result<Value, (bool, String)> {
+    /// One POST.
+    fn post(&self, body: &str) -> Result<Value, AttemptError> {
+        let failed = |retryable, message| AttemptError { retryable, message };
         let url = format!(
             "{}/chat/completions",
             self.profile.base_url.trim_end_matches('/')
@@ -88,14 +87,14 @@ impl OpenAiVlm {
             Ok(resp) => {
                 let text = resp
                     .into_string()
-                    .map_err(|e| (true, format!("reading the response: {e}")))?;
+                    .map_err(|e| failed(true, format!("reading the response: {e}")))?;
                 serde_json::from_str(&text)
-                    .map_err(|e| (false, format!("invalid: the response is not JSON ({e})")))
+                    .map_err(|e| failed(false, format!("invalid: the response is not JSON ({e})")))
             }
             Err(ureq::Error::Status(code, _)) => {
-                Err((code == 429 || code >= 500, format!("HTTP {code}")))
+                Err(failed(code == 429 || code >= 500, format!("HTTP {code}")))
             }
-            Err(ureq::Error::Transport(t)) => Err((true, format!("transport: {t}"))),
+            Err(ureq::Error::Transport(t)) => Err(failed(true, format!("transport: {t}"))),
         }
     }
 }
@@ -120,28 +119,15 @@ impl VlmBackend for OpenAiVlm {
         out
     }
 
-    fn call(&self, request: &VlmRequest, prompt: &Prompt) -> Result<RawReply, String> {
+    fn attempt(&self, request: &VlmRequest, prompt: &Prompt) -> Result<RawReply, AttemptError> {
         let body = self.body(request, prompt).to_string();
         let started = Instant::now();
-        let mut backoff = self.profile.backoff_s;
-        let mut attempt = 0;
-        let response = loop {
-            match self.post(&body) {
-                Ok(v) => break v,
-                Err((true, e)) if attempt < self.profile.retries => {
-                    tracing::debug!("VLM retry {} after {e}", attempt + 1);
-                    std::thread::sleep(Duration::from_secs_f64(backoff.clamp(0.0, MAX_BACKOFF_S)));
-                    backoff *= 2.0;
-                    attempt += 1;
-                }
-                Err((_, e)) => {
-                    return Err(format!("{e} (after {} attempts)", attempt + 1));
-                }
-            }
-        };
+        let response = self.post(&body)?;
         let text = response["choices"][0]["message"]["content"]
             .as_str()
-            .ok_or("invalid: no choices[0].message.content in the response")?;
+            .ok_or_else(|| {
+                AttemptError::fatal("invalid: no choices[0].message.content in the response")
+            })?;
         Ok(RawReply {
             json: text.to_string(),
             latency_s: started.elapsed().as_secs_f64(),

@@ -16,6 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use sha2::{Digest, Sha256};
 
+use super::calling::AttemptError;
 use super::prompts::Prompt;
 use super::protocol;
 use super::{RawReply, VlmBackend};
@@ -277,10 +278,10 @@ impl VlmBackend for SimulatedVlm {
         out
     }
 
-    fn call(&self, request: &VlmRequest, _prompt: &Prompt) -> Result<RawReply, String> {
+    fn attempt(&self, request: &VlmRequest, _prompt: &Prompt) -> Result<RawReply, AttemptError> {
         let answer = self.answer_request(request);
         let json = protocol::answer_json(&request.query, answer)
-            .ok_or("simulated: an answer to another question")?;
+            .ok_or_else(|| AttemptError::fatal("simulated: an answer to another question"))?;
         let images = protocol::images(&request.query).len() as u32;
         Ok(RawReply {
             json: json.to_string(),
