@@ -303,7 +303,13 @@ fn the_openai_backend_answers_retries_and_fails_cleanly_without_losing_a_request
     let server = test_server(true, "yes");
     let mut app = App::new();
     app.add_plugins((StepPlugin, VlmPlugin));
-    app.insert_resource(VlmService::new(&openai_profile(&server.url), None, None).unwrap());
+    // This server fails some questions on purpose (HTTP 500, timeouts, bad JSON): the breaker
+    // would give it up.
+    let profile = VlmProfile {
+        circuit_breaker_failures: 0,
+        ..openai_profile(&server.url)
+    };
+    app.insert_resource(VlmService::new(&profile, None, None).unwrap());
     let targets = [
         Category::Chair,
         Category::Bed,
