@@ -447,7 +447,7 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
     println!("{}", report.table);
     let s = &report.setup;
     println!(
-        "{} episodes run now, {} resumed, {} agent-steps in {:.1} s: setup {:.1} s (scenes {:.1}, geometry {:.1}, goal fields {:.1}, episodes {:.1}), stepping {:.1} s; {} VLM calls, {} failed; results in {}",
+        "{} episodes run now, {} resumed, {} agent-steps in {:.1} s: setup {:.1} s (scenes {:.1}, geometry {:.1}, goal fields {:.1}, episodes {:.1}), stepping {:.1} s; {} VLM calls, {} failed;{} results in {}",
         report.finished_now,
         report.resumed,
         report.agent_steps,
@@ -460,6 +460,10 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
         report.step_seconds,
         report.vlm_calls.0,
         report.vlm_calls.1,
+        match report.problems.len() {
+            0 => String::new(),
+            n => format!(" {n} problems (warnings above, `problems` in summary.json);"),
+        },
         out.display()
     );
     if let Some(p) = &report.profile {

@@ -253,6 +253,14 @@ fn run_in(
     if options.profile {
         app.add_plugins(ferret_systems::profile::StepProfilePlugin);
     }
+    if episodes.is_empty() && !problems.is_empty() {
+        anyhow::bail!(
+            "{}: nothing to run: {} ({} problems)",
+            suite.origin(),
+            problems[0],
+            problems.len()
+        );
+    }
     for p in &problems {
         eprintln!("warning: {p}");
     }

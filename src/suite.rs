@@ -171,7 +171,7 @@ impl Suite {
     }
 
     /// Where the suite came from, for errors: its file, else its name.
-    fn origin(&self) -> String {
+    pub(crate) fn origin(&self) -> String {
         match &self.source {
             Some((path, _)) => path.display().to_string(),
             None => format!("suite {}", self.name),

@@ -135,6 +135,7 @@ fn suites_and_profiles_with_numbers_out_of_range_are_refused_at_load() {
         ("suite_step0.ron", "step_limit"),
         ("cos_radius_1e30.ron", "radius_m"),
         ("badparam.ron", "params"),
+        ("suite_files_millimetres.ron", "nothing to run: "),
     ];
     for (file, field) in suites {
         let path = data(file);

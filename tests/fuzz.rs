@@ -1,6 +1,7 @@
 //! Structured fuzzing of the loaders (issue 17): shipped and bad-input scene, suite,
 //! house-config, detector and VLM-profile files, mutated where their numbers and tokens are,
-//! through the loaders and — for scenes that load — `scenes validate`'s checks. A mutant must
+//! through the loaders (suites also through the strategies' parameter checks) and — for scenes
+//! that load — `scenes validate`'s checks. A mutant must
 //! give `Ok` or `Err`, never a panic, an allocation over the cap (the allocator below refuses
 //! it, which aborts the test binary: a failure, not a dead machine) or a case over 20 s.
 //!
@@ -20,7 +21,7 @@ use ferret::components::vlm::VlmProfile;
 use ferret::scenes::generate::HouseConfig;
 use ferret::scenes::io::{parse_ron, parse_scene};
 use ferret::scenes::solid::CompileOptions;
-use ferret::scenes::validate::validate_house;
+use ferret::scenes::validate::{placement_warnings, validate_house};
 use ferret::scenes::{SceneGeometry, assets};
 
 /// Live heap bytes above which an allocation is refused (the binary then aborts).
@@ -190,11 +191,14 @@ fn load(kind: Kind, text: &str, dir: &Path) -> bool {
                 CompileOptions::default(),
                 Default::default(),
             );
+            let _ = placement_warnings(&scene);
             validate_house(&scene, &g).is_ok()
         }
         Kind::Suite => {
             std::fs::write(&path, text).unwrap();
-            ferret::suite::Suite::load(path.to_str().unwrap()).is_ok_and(|s| s.camera().is_ok())
+            ferret::suite::Suite::load(path.to_str().unwrap()).is_ok_and(|s| {
+                s.camera().is_ok() && s.check_strategies(builtin_strategies()).is_ok()
+            })
         }
         Kind::House => {
             let Ok(config) = parse_ron::<HouseConfig>(text, &path) else {
@@ -206,6 +210,22 @@ fn load(kind: Kind, text: &str, dir: &Path) -> bool {
         Kind::Vlm => parse_ron::<VlmProfile>(text, &path)
             .is_ok_and(|p| ferret::systems::vlm::VlmService::new(&p, None, None).is_ok()),
     }
+}
+
+/// The built-in strategies' registry, whose parameter checks a suite's strategies go through.
+fn builtin_strategies() -> &'static ferret::components::strategy::StrategyRegistry {
+    static REGISTRY: std::sync::OnceLock<ferret::components::strategy::StrategyRegistry> =
+        std::sync::OnceLock::new();
+    REGISTRY.get_or_init(|| {
+        let mut app = bevy_app::App::empty();
+        app.add_plugins((
+            ferret::systems::SimPlugins,
+            ferret::systems::BuiltinStrategies,
+        ));
+        app.world()
+            .resource::<ferret::components::strategy::StrategyRegistry>()
+            .clone()
+    })
 }
 
 /// Runs `cases` mutants from `seed`; returns how many were accepted and the failures.
