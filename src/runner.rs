@@ -76,6 +76,14 @@ fn strategy_app(suite: &Suite, extra: impl FnOnce(&mut App)) -> Result<App> {
     Ok(app)
 }
 
+/// The registry of the built-in strategies (what a suite's strategies are checked against
+/// when no plugin adds more).
+pub fn builtin_registry() -> StrategyRegistry {
+    let mut app = App::empty();
+    app.add_plugins((SimPlugins, BuiltinStrategies));
+    app.world().resource::<StrategyRegistry>().clone()
+}
+
 /// One (episode, strategy) pair to run.
 #[derive(Clone, Debug)]
 struct Job {

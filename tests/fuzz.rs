@@ -216,16 +216,7 @@ fn load(kind: Kind, text: &str, dir: &Path) -> bool {
 fn builtin_strategies() -> &'static ferret::components::strategy::StrategyRegistry {
     static REGISTRY: std::sync::OnceLock<ferret::components::strategy::StrategyRegistry> =
         std::sync::OnceLock::new();
-    REGISTRY.get_or_init(|| {
-        let mut app = bevy_app::App::empty();
-        app.add_plugins((
-            ferret::systems::SimPlugins,
-            ferret::systems::BuiltinStrategies,
-        ));
-        app.world()
-            .resource::<ferret::components::strategy::StrategyRegistry>()
-            .clone()
-    })
+    REGISTRY.get_or_init(ferret::runner::builtin_registry)
 }
 
 /// Runs `cases` mutants from `seed`; returns how many were accepted and the failures.

@@ -207,16 +207,7 @@ fn a_typo_in_a_strategy_parameter_is_rejected_at_load_with_file_line_and_field()
     assert!(!out_dir.join("episodes.jsonl").exists());
 
     // A suite built in code (no file to point into) names the strategy and the field.
-    let registry = {
-        let mut app = bevy_app::App::empty();
-        app.add_plugins((
-            ferret::systems::SimPlugins,
-            ferret::systems::BuiltinStrategies,
-        ));
-        app.world()
-            .resource::<ferret::components::strategy::StrategyRegistry>()
-            .clone()
-    };
+    let registry = ferret::runner::builtin_registry();
     let mut loaded = Suite::load("smoke").unwrap();
     loaded.check_strategies(&registry).unwrap();
     loaded.strategies = vec![ferret::suite::StrategySpec {
