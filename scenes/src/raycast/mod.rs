@@ -142,6 +142,70 @@ impl Prim {
         Some((tmin, tmax))
     }
 
+    /// The local-frame normal parry's `cast_local_ray_and_get_normal` (solid) gives for a ray
+    /// that enters the box within `max_m`, written out like [`Prim::cast`]: the face of the
+    /// slab entered last, `−dir` where two slabs are entered at once (an edge), zero from
+    /// inside; `None` where parry finds no hit.
+    #[inline]
+    fn entry_normal_local(&self, ray: &Ray, max_m: f32) -> Option<Vec3> {
+        let (o, d) = (ray.origin, ray.dir);
+        let (lo, hi) = (self.local.mins, self.local.maxs);
+        let mut tmax = f32::MAX;
+        let mut tmin = -tmax;
+        let mut near_side = 0isize;
+        let mut near_diag = false;
+        for i in 0..3 {
+            if d[i] == 0.0 {
+                if o[i] < lo[i] || o[i] > hi[i] {
+                    return None;
+                }
+            } else {
+                let denom = 1.0 / d[i];
+                let (mut near, mut far) = ((lo[i] - o[i]) * denom, (hi[i] - o[i]) * denom);
+                let flip = near > far;
+                if flip {
+                    std::mem::swap(&mut near, &mut far);
+                }
+                if near > tmin {
+                    tmin = near;
+                    near_side = if flip {
+                        -(i as isize + 1)
+                    } else {
+                        i as isize + 1
+                    };
+                    near_diag = false;
+                } else if near == tmin {
+                    near_diag = true;
+                }
+                if far < tmax {
+                    tmax = far;
+                }
+                if tmax < 0.0 || tmin > tmax {
+                    return None;
+                }
+            }
+        }
+        let normal = if near_diag {
+            -d.normalize()
+        } else if near_side == 0 {
+            let inside = o.cmpge(lo).all() && o.cmple(hi).all();
+            return inside.then_some(Vec3::ZERO);
+        } else {
+            let mut n = Vec3::ZERO;
+            if near_side < 0 {
+                n[(-near_side - 1) as usize] = 1.0;
+            } else {
+                n[(near_side - 1) as usize] = -1.0;
+            }
+            n
+        };
+        if tmin < 0.0 {
+            Some(Vec3::ZERO)
+        } else {
+            (tmin <= max_m).then_some(normal)
+        }
+    }
+
     fn normal_to_world(&self, n: Vec3) -> Vec3 {
         Vec3::new(
             self.cos * n.x + self.sin * n.z,
@@ -245,12 +309,18 @@ impl RayCaster {
     }
 
     /// The normal (world frame) and surface of box `leaf` where the ray meets it at `toi`.
+    /// The column renderer takes it from the slab test written out, the reference from parry.
     pub fn surface_at(&self, leaf: u32, origin: Vec3, dir: Vec3, toi: f32) -> (Vec3, Surface) {
         let p = &self.prims[leaf as usize];
-        let hit =
-            p.local
-                .cast_local_ray_and_get_normal(&p.local_ray(origin, dir), toi + 1e-4, true);
-        (hit.map_or(-dir, |h| p.normal_to_world(h.normal)), p.surface)
+        let ray = p.local_ray(origin, dir);
+        let normal = match self.renderer {
+            Renderer::Columns => p.entry_normal_local(&ray, toi + 1e-4),
+            Renderer::Reference => p
+                .local
+                .cast_local_ray_and_get_normal(&ray, toi + 1e-4, true)
+                .map(|h| h.normal),
+        };
+        (normal.map_or(-dir, |n| p.normal_to_world(n)), p.surface)
     }
 
     /// The first surface hit from `origin` along the unit direction `dir`, within `max_m` (m).
@@ -376,5 +446,56 @@ mod tests {
             hits += parry.is_some() as u32;
         }
         assert!(hits > 2000, "{hits} hits");
+    }
+
+    #[test]
+    fn the_entry_normal_is_parrys_to_the_bit_at_faces_edges_corners_and_inside() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let (mut hits, mut edges, mut inside) = (0, 0, 0);
+        for _ in 0..20_000 {
+            let mut v = |a: f32| {
+                Vec3::new(
+                    rng.random_range(-a..a),
+                    rng.random_range(-a..a),
+                    rng.random_range(-a..a),
+                )
+            };
+            let half = v(2.0).abs() + 0.01;
+            let origin = v(4.0);
+            // Aim at the box's centre, a random point, a corner or an edge (ties of two slabs
+            // there), along an axis now and then (a slab skipped).
+            let corner = half * Vec3::new(1.0, -1.0, 1.0);
+            let edge = half * Vec3::new(1.0, 0.0, -1.0);
+            let aim = [Vec3::ZERO, v(2.0), corner, edge][rng.random_range(0..4)];
+            let mut dir = aim - origin;
+            if rng.random_bool(0.1) {
+                dir.y = 0.0;
+            }
+            if dir.length() < 1e-3 {
+                continue;
+            }
+            let b = wall(1, Vec3::ZERO, half, 0.0);
+            let rc = RayCaster::new(&[b]);
+            let p = &rc.prims[0];
+            let ray = Ray::new(origin, dir.normalize());
+            let max = rng.random_range(0.0..8.0);
+            let parry = p
+                .local
+                .cast_local_ray_and_get_normal(&ray, max, true)
+                .map(|h| h.normal.to_array().map(f32::to_bits));
+            let ours = p
+                .entry_normal_local(&ray, max)
+                .map(|n| n.to_array().map(f32::to_bits));
+            assert_eq!(ours, parry, "{ray:?} max {max}");
+            hits += parry.is_some() as u32;
+            let n = p.entry_normal_local(&ray, max).unwrap_or(Vec3::X);
+            edges += (n.abs().max_element() < 1.0 && n != Vec3::ZERO) as u32;
+            inside += (n == Vec3::ZERO) as u32;
+        }
+        assert!(
+            hits > 5000 && edges > 0 && inside > 100,
+            "{hits} {edges} {inside}"
+        );
     }
 }

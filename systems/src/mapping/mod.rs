@@ -264,13 +264,7 @@ pub fn project_frame(
                 .take_while(|dc| dr * dr + dc * dc <= k * k)
                 .last()
                 .unwrap_or(0);
-            let (r, lo, hi) = (at.r + dr, at.c - w, at.c + w);
-            for tc in lo.div_euclid(TILE)..=hi.div_euclid(TILE) {
-                let a = lo.max(tc * TILE) - tc * TILE;
-                let b = hi.min(tc * TILE + TILE - 1) - tc * TILE;
-                let bits = bit_run(a as u32, (b - a + 1) as u32);
-                changes.add_tile_row(r, tc, explored.mark_tile_row(r, tc, bits));
-            }
+            mark_explored_run(explored, changes, at.r + dr, at.c - w, at.c + w);
         }
     } else {
         fog_of_war(rig, depth, pose, config, frame, obstacle, explored, changes);
@@ -294,6 +288,7 @@ fn fog_of_war(
     changes: &mut MapChanges,
 ) {
     let stride = (rig.width / config.target_width.max(1)).max(1);
+    let mut last = None;
     visible_cells(
         rig,
         depth,
@@ -303,16 +298,32 @@ fn fog_of_war(
         frame,
         &obstacle.0,
         |cell| {
+            // The rays step half a cell: most cells come twice in a row.
+            if last == Some(cell) {
+                return;
+            }
+            last = Some(cell);
             for dr in -1..=1 {
-                for dc in -1..=1 {
-                    let c = Cell::new(cell.r + dr, cell.c + dc);
-                    if explored.mark(c) {
-                        changes.add(c);
-                    }
-                }
+                mark_explored_run(explored, changes, cell.r + dr, cell.c - 1, cell.c + 1);
             }
         },
     );
+}
+
+/// Marks cells `lo..=hi` of row `r` explored, a tile row at a time, and books the new ones.
+fn mark_explored_run(
+    explored: &mut ExploredMap,
+    changes: &mut MapChanges,
+    r: i32,
+    lo: i32,
+    hi: i32,
+) {
+    for tc in lo.div_euclid(TILE)..=hi.div_euclid(TILE) {
+        let a = lo.max(tc * TILE) - tc * TILE;
+        let b = hi.min(tc * TILE + TILE - 1) - tc * TILE;
+        let bits = bit_run(a as u32, (b - a + 1) as u32);
+        changes.add_tile_row(r, tc, explored.mark_tile_row(r, tc, bits));
+    }
 }
 
 /// Where a depth column's floor-plane ray ends.

@@ -98,7 +98,8 @@ struct Job {
     entity: Entity,
     request: VlmRequest,
     prompt: Prompt,
-    key: String,
+    /// Its cache key, when answers are cached.
+    key: Option<String>,
 }
 
 /// A finished job: the reply to insert and, when the model answered, what to cache.
@@ -204,7 +205,7 @@ impl VlmService {
                         };
                         let Ok(job) = job else { return };
                         let (reply, raw) = caller.ask(&job.request, &job.prompt);
-                        let keep = raw.map(|r| (job.key, r));
+                        let keep = job.key.zip(raw);
                         if out.send((job.entity, reply, keep)).is_err() {
                             return;
                         }
@@ -253,8 +254,17 @@ pub fn dispatch_vlm_requests(
         if let Some(dir) = &service.save_images {
             views::save_request_images(dir, request, entity);
         }
-        let key = cache::key(service.caller.backend.as_ref(), request, &prompt);
-        if let Some(raw) = service.cache.as_ref().and_then(|c| c.get(&key)) {
+        // The key hashes every picture: worked out only when there is a cache to ask.
+        let key = service
+            .cache
+            .as_ref()
+            .map(|_| cache::key(service.caller.backend.as_ref(), request, &prompt));
+        if let Some(raw) = service
+            .cache
+            .as_ref()
+            .zip(key.as_ref())
+            .and_then(|(c, k)| c.get(k))
+        {
             service.cache_hits += 1;
             let mut reply = calling::check(request, &Ok(raw));
             reply.cached = true;
@@ -285,7 +295,7 @@ pub fn dispatch_vlm_requests(
             }
             None => {
                 let (reply, raw) = service.caller.ask(request, &prompt);
-                let keep = raw.map(|r| (key, r));
+                let keep = key.zip(raw);
                 send_done(&service, (entity, reply, keep));
             }
         }
