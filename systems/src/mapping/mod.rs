@@ -346,7 +346,14 @@ pub fn view_cone_cells(
     obstacle: &TiledGrid<bool>,
 ) -> Vec<Cell> {
     let stride = (rig.width / mapping.target_width.max(1)).max(1);
-    let mut cells = Vec::new();
+    // The rays cross each cell many times and never leave the vision range around the agent's
+    // cell: one bit per cell of that square, read out row by row, replaces sorting them.
+    const HALF: i32 = VISION_CELLS as i32 + 2;
+    const SIDE: usize = 2 * HALF as usize + 1;
+    const WORDS: usize = SIDE.div_ceil(64);
+    let centre = frame.cell_of(pose.position);
+    let mut seen = vec![0u64; SIDE * WORDS];
+    let mut outside = Vec::new();
     visible_cells(
         rig,
         depth,
@@ -355,12 +362,37 @@ pub fn view_cone_cells(
         ColumnCut::Farthest,
         frame,
         obstacle,
-        |c| cells.push(c),
+        |c| {
+            let (i, j) = (c.r - centre.r + HALF, c.c - centre.c + HALF);
+            if (0..SIDE as i32).contains(&i) && (0..SIDE as i32).contains(&j) {
+                seen[i as usize * WORDS + j as usize / 64] |= 1 << (j % 64);
+            } else {
+                outside.push(c);
+            }
+        },
     );
-    cells.sort_unstable();
-    cells.dedup();
+    let mut cells = Vec::new();
+    for (k, &word) in seen.iter().enumerate() {
+        let mut bits = word;
+        while bits != 0 {
+            let j = (k % WORDS) as i32 * 64 + bits.trailing_zeros() as i32;
+            bits &= bits - 1;
+            cells.push(Cell::new(
+                centre.r - HALF + (k / WORDS) as i32,
+                centre.c - HALF + j,
+            ));
+        }
+    }
+    if !outside.is_empty() {
+        cells.extend(outside);
+        cells.sort_unstable();
+        cells.dedup();
+    }
     cells
 }
+
+/// How far a view's floor-plane rays reach when a column reads nothing (cells; 5 m).
+const VISION_CELLS: f32 = 100.0;
 
 /// Calls `f` for every cell crossed by one floor-plane ray per `stride`-th depth column, from
 /// the agent's cell out to the column's cut range (the vision range, 5 m, when it reads
@@ -378,7 +410,7 @@ pub fn visible_cells(
 ) {
     let f_px = rig.focal_px();
     let cx = 0.5 * rig.width as f32;
-    let vision_m = 100.0 * frame.cell_m;
+    let vision_m = VISION_CELLS * frame.cell_m;
     let at = frame.centre_xz(frame.cell_of(pose.position));
     for i in 0..rig.width / stride.max(1) {
         let u = i * stride + stride / 2;
@@ -577,6 +609,53 @@ mod tests {
                 .get(frame.cell_of(Vec3::new(0.8, 0.0, -2.0))),
             0
         );
+    }
+
+    #[test]
+    fn the_view_cone_is_every_crossed_cell_once_in_order() {
+        use rand::{Rng, SeedableRng};
+        let rig = CameraRig::FAST;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mapping = MappingConfig::default();
+        for _ in 0..20 {
+            // Depth from nothing (the full vision range) to near walls; obstacles here and there.
+            let depth: Vec<f32> = (0..rig.pixels())
+                .map(|_| [0.0, rng.random_range(0.2..6.0)][rng.random_range(0..2)])
+                .collect();
+            let pose = AgentPose {
+                position: Vec3::new(
+                    rng.random_range(-3.0..3.0),
+                    0.0,
+                    rng.random_range(-3.0..3.0),
+                ),
+                yaw: rng.random_range(-3.2..3.2),
+            };
+            let frame = GridFrame::centred_on(Vec3::ZERO, 480);
+            let mut obstacle = TiledGrid::new();
+            for _ in 0..200 {
+                obstacle.set(
+                    Cell::new(rng.random_range(160..320), rng.random_range(160..320)),
+                    true,
+                );
+            }
+            let mut crossed = Vec::new();
+            let stride = (rig.width / mapping.target_width.max(1)).max(1);
+            visible_cells(
+                &rig,
+                &depth,
+                &pose,
+                stride,
+                ColumnCut::Farthest,
+                &frame,
+                &obstacle,
+                |c| crossed.push(c),
+            );
+            crossed.sort_unstable();
+            crossed.dedup();
+            let cone = view_cone_cells(&rig, &depth, &pose, &mapping, &frame, &obstacle);
+            assert!(cone.len() > 100);
+            assert_eq!(cone, crossed);
+        }
     }
 
     #[test]
