@@ -264,6 +264,16 @@ fn strategy_parameters_out_of_range_or_naming_a_missing_file_fail_the_run_before
             "(face_tolerance_deg: 0.0)",
             "params.face_tolerance_deg",
         ),
+        (
+            "peanut",
+            "(dist_weight_temperature: -2.0)",
+            "params.dist_weight_temperature",
+        ),
+        (
+            "peanut_llm",
+            "(prediction: \"learned\")",
+            "unknown variant `learned`",
+        ),
     ];
     let dir = tempfile::tempdir().unwrap();
     for (k, (name, params, fragment)) in cases.iter().enumerate() {

@@ -413,6 +413,18 @@ fn verify_suite(dir: &Path) -> Suite {
     Suite::load(path.to_str().unwrap()).unwrap()
 }
 
+/// `verify_suite` with another strategy entry.
+fn suite_with(dir: &Path, strategy: &str) -> Suite {
+    let text = verify_suite(dir).source.unwrap().1;
+    let text = text.replace(
+        r#"(name: "fbe_verify", params: (detector: "ground_truth"))"#,
+        strategy,
+    );
+    let path = dir.join("with.ron");
+    std::fs::write(&path, text).unwrap();
+    Suite::load(path.to_str().unwrap()).unwrap()
+}
+
 fn results(path: &Path) -> Vec<EpisodeResult> {
     std::fs::read_to_string(path)
         .unwrap()
@@ -626,4 +638,43 @@ fn a_panicking_backend_fails_its_request_and_a_dead_server_is_given_up() {
         assert!(e.contains("given up"), "{e}");
     }
     assert_eq!(app.world().resource::<VlmService>().backend_calls, 2);
+}
+
+#[test]
+fn peanut_llm_validates_a_new_target_stops_on_yes_and_explores_on_no() {
+    ferret::runner::init_thread_pools(None);
+    let dir = tempfile::tempdir().unwrap();
+    let suite = suite_with(
+        dir.path(),
+        r#"(name: "peanut_llm", params: (detector: "ground_truth"))"#,
+    );
+    for (verdict, out) in [("yes", "yes"), ("no", "no")] {
+        let server = test_server(false, verdict);
+        let options = RunOptions {
+            vlm: VlmOptions {
+                profile: openai_profile(&server.url),
+                ..VlmOptions::default()
+            },
+            ..RunOptions::default()
+        };
+        run_suite(&suite, &dir.path().join(out), &options, |_| {}).unwrap();
+    }
+    let yes = results(&dir.path().join("yes/episodes.jsonl"));
+    let no = results(&dir.path().join("no/episodes.jsonl"));
+    assert_eq!((yes.len(), no.len()), (3, 3));
+    // Confirmed targets: asked once each and walked to.
+    for r in &yes {
+        assert!(
+            r.vlm_calls >= 1 && r.stop_called && r.success == 1.0,
+            "{r:?}"
+        );
+    }
+    // Rejected targets are cleared and never stopped at; seen again from elsewhere, they
+    // are asked about again.
+    for r in &no {
+        assert!(!r.stop_called && r.num_steps == 300, "{r:?}");
+    }
+    assert!(
+        no.iter().map(|r| r.vlm_calls).sum::<u32>() > yes.iter().map(|r| r.vlm_calls).sum::<u32>()
+    );
 }

@@ -80,6 +80,7 @@ impl Plugin for BuiltinStrategies {
             strategies::L3mvnPlugin,
             strategies::HuleNavPlugin,
             strategies::TopvNavPlugin,
+            strategies::PeanutPlugin,
         ));
     }
 }

@@ -1,5 +1,6 @@
-//! Cell sets: 8-connected components (an object instance on a semantic layer is one) and
-//! DBSCAN (TopV-Nav's key areas).
+//! Cell sets: 8-connected components (an object instance on a semantic layer is one), binary
+//! erosion and dilation by the 3 × 3 square (PEANUT's target-seen rule) and DBSCAN (TopV-Nav's
+//! key areas).
 
 use ferret_components::grid::{Cell, GridWindow, TiledGrid};
 
@@ -59,6 +60,35 @@ pub fn largest(components: Vec<Vec<Cell>>) -> Vec<Cell> {
 /// The largest 8-connected component of a layer's set cells in a window (the first of equals).
 pub fn largest_component(layer: &TiledGrid<u8>, window: &GridWindow) -> Vec<Cell> {
     largest(components(layer, window))
+}
+
+/// The cells of a sorted set whose 3 × 3 neighbourhood lies wholly in the set, `times` over
+/// (binary erosion by the 3 × 3 square); sorted.
+pub fn erode(mut cells: Vec<Cell>, times: u32) -> Vec<Cell> {
+    for _ in 0..times {
+        let inside = |c: Cell| {
+            (-1..=1).all(|dr| {
+                (-1..=1).all(|dc| cells.binary_search(&Cell::new(c.r + dr, c.c + dc)).is_ok())
+            })
+        };
+        cells = cells.iter().copied().filter(|&c| inside(c)).collect();
+    }
+    cells
+}
+
+/// The cells within the 3 × 3 square of a set's cells, `times` over (binary dilation); sorted.
+pub fn dilate(mut cells: Vec<Cell>, times: u32) -> Vec<Cell> {
+    for _ in 0..times {
+        cells = cells
+            .iter()
+            .flat_map(|c| {
+                (-1..=1).flat_map(move |dr| (-1..=1).map(move |dc| Cell::new(c.r + dr, c.c + dc)))
+            })
+            .collect();
+        cells.sort_unstable();
+        cells.dedup();
+    }
+    cells
 }
 
 /// DBSCAN over cells (Euclidean, `eps` cells; a core point has ≥ `min_points` neighbours, itself
@@ -180,5 +210,16 @@ pub(crate) mod tests {
         let singles = components_of(vec![Cell::new(9, 9), Cell::new(0, 9)]);
         assert_eq!(largest(singles), vec![Cell::new(0, 9)]);
         assert!(largest(Vec::new()).is_empty());
+    }
+
+    #[test]
+    fn erosion_peels_a_square_and_dilation_grows_it_back() {
+        let square = blob(Cell::new(0, 0), 9);
+        let eroded = erode(square.clone(), 3);
+        assert_eq!(eroded, blob(Cell::new(3, 3), 3));
+        assert_eq!(dilate(eroded, 3), square);
+        // A 5 × 5 square does not survive three erosions; a line none.
+        assert!(erode(blob(Cell::new(0, 0), 5), 3).is_empty());
+        assert!(erode(vec![Cell::new(0, 0), Cell::new(0, 1)], 1).is_empty());
     }
 }

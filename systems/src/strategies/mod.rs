@@ -2,13 +2,15 @@
 //! `fbe` (frontier-based exploration on the agent's own maps), `fbe_verify`, `stubborn` (Luo
 //! et al. 2022), `vlfm` (VLFM-like value-map exploration), `chain_of_search` and `l3mvn`
 //! (L3MVN-like frontier scoring by the objects near each frontier), `hule_nav` (HuLE-Nav's
-//! multi-dimensional semantic value map) and `topv_nav` (TopV-Nav's top-view map prompts).
+//! multi-dimensional semantic value map), `topv_nav` (TopV-Nav's top-view map prompts) and
+//! `peanut` / `peanut_llm` (PEANUT's predicted-target goals, with PEANUT-LLM's validation).
 
 mod cos;
 mod fbe;
 mod hule;
 mod l3mvn;
 mod oracle;
+mod peanut;
 mod random;
 mod stubborn;
 mod topv;
@@ -29,6 +31,10 @@ pub use l3mvn::{
     read_relevance_l3mvn,
 };
 pub use oracle::{Oracle, OraclePlugin, decide_oracle};
+pub use peanut::{
+    PEANUT_CLASSES, Peanut, PeanutPlugin, PeanutState, Prediction, Weighting, choose_goal,
+    decide_peanut, prior_prediction, read_peanut_verdict, resample, seen_target,
+};
 pub use random::{RandomPlugin, RandomWalker, decide_random};
 pub use stubborn::{
     Identification, Stubborn, StubbornClassifier, StubbornIdentifier, StubbornPlugin,

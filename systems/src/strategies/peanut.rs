@@ -1,0 +1,351 @@
+//! `peanut` (Zhai & Wang, "PEANUT: Predicting and Navigating to Unseen Targets", ICCV 2023;
+//! docs/METHODS.md §2.9): a prediction of where the unseen target is, over the map window, and
+//! a goal chosen by prediction × exp(−D/λ) with D the planner's distance, re-chosen every 10
+//! steps, at step 0 and within 75 cm of the goal; once the target is seen (PEANUT's rule: the
+//! target layer eroded three times and dilated once, tv excepted), go there and STOP.
+//! `peanut_llm` (PEANUT-LLM, ICROS 2025, §III) asks the VLM "do you see <target>?" with the
+//! detecting frame when the target first appears; a "no" clears those cells and exploration
+//! goes on.
+//!
+//! Prediction backends: `prior` (relevance-weighted Gaussians around observed objects). The
+//! learned model of the paper is not built yet (issue 18).
+
+mod goal;
+mod target;
+
+pub use goal::{Prediction, Weighting, choose_goal, prior_prediction, resample};
+pub use target::{read_peanut_verdict, seen_target};
+
+use bevy_app::{App, Plugin};
+use bevy_ecs::prelude::*;
+use bevy_ecs::query::QueryData;
+use ferret_components::agent::{CameraPitch, Odometry, Stepping};
+use ferret_components::episode::Episode;
+use ferret_components::grid::{Cell, GridFrame, GridWindow};
+use ferret_components::maps::{
+    ExploredMap, FrontierConfig, Frontiers, MappingConfig, SemanticMaps,
+};
+use ferret_components::objects::RejectedTargets;
+use ferret_components::perception::{Detections, Detector};
+use ferret_components::planning::{NavGoal, PlannerConfig};
+use ferret_components::priors::Priors;
+use ferret_components::scene_library::SceneLibrary;
+use ferret_components::sensors::CameraRig;
+use ferret_components::strategy::{StrategyRegistry, by_name};
+use ferret_components::vlm::VerifyTarget;
+use ferret_scenes::Category;
+use ferret_scenes::geodesic::Until;
+use glam::Vec2;
+use serde::{Deserialize, Serialize};
+
+use crate::kit::cells::components;
+use crate::kit::frontier_choice::{PlanView, spin_goal};
+use crate::kit::perception::insert_perception;
+use crate::kit::requests::{Asker, Asking};
+use crate::kit::target_check::{
+    TargetCheck, centre_of, target_box, target_check_components, verify_question,
+};
+use crate::planning::planner_components;
+use crate::schedule::{ReasonSet, Step, StepSet};
+
+/// The categories PEANUT maps (METHODS §2.9: its 10 semantic channels without "other").
+pub const PEANUT_CLASSES: [Category; 9] = [
+    Category::Chair,
+    Category::Sofa,
+    Category::Plant,
+    Category::Bed,
+    Category::Toilet,
+    Category::TvMonitor,
+    Category::Fireplace,
+    Category::Bathtub,
+    Category::Mirror,
+];
+
+/// Within this of the goal the agent re-chooses (m; PEANUT 75 cm).
+const GOAL_REACHED_M: f32 = 0.75;
+/// Cells within this of a reached goal count as explored (cells; PEANUT's disk(5)).
+const REACHED_DISK_CELLS: i32 = 5;
+/// A rejected target blocks re-detections near it while the agent is within this of where it
+/// asked (m; METHODS §2.9) …
+pub(crate) const REASK_AWAY_M: f32 = 1.0;
+/// … and for this many steps after (METHODS §2.9).
+const REASK_AFTER_STEPS: u32 = 10;
+
+/// PEANUT's parameters.
+#[derive(Component, Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct Peanut {
+    /// Detector profile.
+    #[serde(deserialize_with = "by_name")]
+    pub detector: Detector,
+    /// Where the prediction comes from.
+    #[serde(deserialize_with = "by_name")]
+    pub prediction: Prediction,
+    /// λ of w = exp(−D/λ) (cells; PEANUT 100 = 5 m); −1 = the prediction alone, 0 = the nearest
+    /// unexplored cell.
+    #[serde(deserialize_with = "temperature_cells")]
+    pub dist_weight_temperature: f32,
+    /// Steps between goal choices (PEANUT 10).
+    #[serde(deserialize_with = "ferret_scenes::limits::steps")]
+    pub reselect_every: u32,
+    /// Verify a newly seen target with the VLM (PEANUT-LLM; `peanut_llm`).
+    pub llm_validation: bool,
+}
+
+impl Default for Peanut {
+    fn default() -> Self {
+        Peanut {
+            detector: Detector::Noisy,
+            prediction: Prediction::Prior,
+            dist_weight_temperature: 100.0,
+            reselect_every: 10,
+            llm_validation: false,
+        }
+    }
+}
+
+/// `dist_weight_temperature`: −1, or 0 ≤ λ ≤ 1 000 cells.
+fn temperature_cells<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    let t = f32::deserialize(d)?;
+    if t == -1.0 || (0.0..=1000.0).contains(&t) {
+        return Ok(t);
+    }
+    Err(serde::de::Error::custom(format!(
+        "{t} is out of range: must be -1 (prediction only), 0 (nearest exploration) or a temperature up to 1000 cells"
+    )))
+}
+
+/// PEANUT's state between steps.
+#[derive(Component, Clone, Debug, Default, PartialEq)]
+pub struct PeanutState {
+    /// Relevance of each mapped category to the target (the prior's R(k)).
+    pub relevance: Vec<(Category, f32)>,
+    /// The exploration goal and the step it was chosen.
+    pub goal: Option<(Cell, u32)>,
+    /// Exploration goals reached (their disk(5) counts as explored).
+    pub reached: Vec<Cell>,
+    /// The weights of the last choice, over its window (kept when boxed in).
+    pub weights: Option<(GridWindow, Vec<f32>)>,
+    /// The target was seen at the last decision (found_goal).
+    pub found: bool,
+    /// Where the agent stood (world x, z) and the step, for each rejection in
+    /// `RejectedTargets` (same order).
+    pub rejections: Vec<(Vec2, u32)>,
+}
+
+/// Registers `peanut`, `peanut_llm` and their systems.
+pub struct PeanutPlugin;
+
+impl Plugin for PeanutPlugin {
+    fn build(&self, app: &mut App) {
+        let mut registry = app.world_mut().resource_mut::<StrategyRegistry>();
+        registry.register_params::<Peanut>("peanut", |agent, p| spawn_peanut(agent, p, false));
+        registry.register_params::<Peanut>("peanut_llm", |agent, p| spawn_peanut(agent, p, true));
+        app.add_systems(
+            Step,
+            (
+                read_peanut_verdict.in_set(ReasonSet::Read),
+                decide_peanut.in_set(StepSet::Decide),
+            ),
+        );
+    }
+}
+
+/// Inserts PEANUT's components; `llm` is the registered name's default for the validation.
+fn spawn_peanut(agent: &mut EntityWorldMut, mut peanut: Peanut, llm: bool) -> Result<(), String> {
+    peanut.llm_validation |= llm;
+    let target = agent
+        .get::<Episode>()
+        .ok_or("agent has no episode")?
+        .spec
+        .category;
+    // METHODS §1.1 PEANUT column: a 960-cell full map, Mask R-CNN's 0.95 threshold (the
+    // target's own 0.985 is not modelled).
+    let mapping = MappingConfig {
+        full_map_cells: 960,
+        semantic_confidence: 0.95,
+        ..MappingConfig::default()
+    };
+    insert_perception(
+        agent,
+        peanut.detector,
+        Some(&PEANUT_CLASSES),
+        mapping,
+        false,
+    )?;
+    agent.remove::<(Frontiers, FrontierConfig)>();
+    let priors = Priors::embedded();
+    let relevance = PEANUT_CLASSES
+        .iter()
+        .filter(|&&k| k != target)
+        .map(|&k| (k, priors.relevance(target, k)))
+        .collect();
+    let state = PeanutState {
+        relevance,
+        ..PeanutState::default()
+    };
+    agent.insert((peanut, state, target_check_components()));
+    // METHODS §2.9: window 480, obstacles disk(4), goal disk(8) (toilet 6), untrap after 4
+    // blocked forwards, visited free, one forward before STOP.
+    let planner = PlannerConfig {
+        window_cells: 480,
+        obstacle_disk: 4,
+        goal_disk: if target == Category::Toilet { 6 } else { 8 },
+        untrap_after: 4,
+        forward_before_stop: true,
+        ..PlannerConfig::default()
+    };
+    agent.insert(planner_components(planner));
+    Ok(())
+}
+
+/// What `decide_peanut` reads and writes.
+#[derive(QueryData)]
+#[query_data(mutable)]
+pub struct DecidePeanutQuery {
+    entity: Entity,
+    peanut: &'static Peanut,
+    state: &'static mut PeanutState,
+    check: &'static mut TargetCheck,
+    slot: &'static mut Asking<VerifyTarget>,
+    rejected: &'static RejectedTargets,
+    episode: &'static Episode,
+    odometry: &'static Odometry,
+    semantic: &'static SemanticMaps,
+    explored: &'static ExploredMap,
+    detections: &'static Detections,
+    camera: (&'static CameraRig, &'static CameraPitch),
+    goal: &'static mut NavGoal,
+    plan: PlanView,
+}
+
+/// Sets the planner's goal: the seen target (asking the VLM first under `llm_validation`),
+/// else the predicted goal when a choice is due.
+pub fn decide_peanut(library: Res<SceneLibrary>, mut agents: Query<DecidePeanutQuery, Stepping>) {
+    agents.par_iter_mut().for_each(|a| {
+        let DecidePeanutQueryItem {
+            entity,
+            peanut,
+            mut state,
+            mut check,
+            mut slot,
+            rejected,
+            episode,
+            odometry,
+            semantic,
+            explored,
+            detections,
+            camera,
+            mut goal,
+            plan,
+        } = a;
+        let (agent, window, frame) = (plan.agent(), plan.window(), &plan.frame.0);
+        let (target, steps) = (episode.spec.category, odometry.steps);
+        let at = Vec2::new(plan.pose.position.x, plan.pose.position.z);
+        // Rejections block re-detections only near where, and soon after, they were made.
+        let in_force: Vec<Vec2> = rejected
+            .0
+            .iter()
+            .zip(&state.rejections)
+            .filter(|(_, (pose, step))| {
+                pose.distance(at) < REASK_AWAY_M && steps < step + REASK_AFTER_STEPS
+            })
+            .map(|(c, _)| *c)
+            .collect();
+        let seen = seen_target(semantic, target, &window, frame, &in_force);
+        if !seen.is_empty() {
+            // found_goal 0 → 1: PEANUT-LLM asks about the detecting frame.
+            if peanut.llm_validation && !state.found && !check.confirmed && !slot.is_waiting() {
+                let scene = library.get(episode.spec.scene);
+                let (rig, pitch) = camera;
+                let region = target_box(detections, target, f32::MIN);
+                let question = verify_question(episode, scene, (rig, plan.pose, pitch), region);
+                let centre = centre_of(&seen, frame);
+                check.ask(
+                    &mut slot,
+                    Asker::new(entity, episode, steps),
+                    question,
+                    centre,
+                );
+            }
+            state.found = true;
+            goal.set(seen, !peanut.llm_validation || check.confirmed);
+            return;
+        }
+        state.found = false;
+        check.confirmed = false;
+        let near_goal = state
+            .goal
+            .is_some_and(|(g, _)| frame.centre_xz(g).distance(at) < GOAL_REACHED_M);
+        let due = match state.goal {
+            None => true,
+            Some((_, chosen)) => {
+                steps >= chosen + peanut.reselect_every
+                    || near_goal
+                    || plan.state.unreachable
+                    || plan.state.at_goal
+            }
+        };
+        if !due {
+            return;
+        }
+        if near_goal && let Some((g, _)) = state.goal {
+            state.reached.push(g);
+        }
+        let prediction = predict(peanut.prediction, &state, semantic, &window, frame);
+        let mut explored_or_reached = explored.0.dense(&window);
+        let k = REACHED_DISK_CELLS;
+        for &g in &state.reached {
+            for (dr, dc) in (-k..=k).flat_map(|dr| (-k..=k).map(move |dc| (dr, dc))) {
+                if dr * dr + dc * dc <= k * k
+                    && let Some(i) = window.index(Cell::new(g.r + dr, g.c + dc))
+                {
+                    explored_or_reached[i] = true;
+                }
+            }
+        }
+        let distance = plan.distances_from_agent(Until::Done);
+        let previous = state.weights.as_ref().map(|(w, v)| resample(w, v, &window));
+        let weighting = Weighting::of_temperature(peanut.dist_weight_temperature);
+        let (choice, weights) = choose_goal(
+            &prediction,
+            &explored_or_reached,
+            &distance,
+            weighting,
+            previous,
+        );
+        state.weights = weights.map(|w| (window, w));
+        // Nothing left to explore in reach: spin in place and wait for the map to grow.
+        let g = choice.map_or_else(|| spin_goal(agent, plan.config), |k| window.cell(k));
+        goal.set(vec![g], false);
+        state.goal = Some((g, steps));
+    });
+}
+
+/// The prediction of the target over `window` (row-major).
+fn predict(
+    backend: Prediction,
+    state: &PeanutState,
+    semantic: &SemanticMaps,
+    window: &GridWindow,
+    frame: &GridFrame,
+) -> Vec<f32> {
+    match backend {
+        Prediction::Prior => {
+            let mut objects = Vec::new();
+            for (k, layer) in semantic.classes.iter().zip(&semantic.layers) {
+                let Some(&(_, relevance)) = state.relevance.iter().find(|(c, _)| c == k) else {
+                    continue;
+                };
+                for object in components(layer, window) {
+                    let sum = object
+                        .iter()
+                        .fold(Vec2::ZERO, |s, c| s + Vec2::new(c.c as f32, c.r as f32));
+                    objects.push((sum / object.len() as f32, relevance));
+                }
+            }
+            let sigma_cells = goal::PRIOR_SIGMA_M / frame.cell_m;
+            prior_prediction(window, &objects, sigma_cells)
+        }
+    }
+}

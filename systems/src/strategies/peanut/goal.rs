@@ -1,0 +1,186 @@
+//! PEANUT's prediction backends and its goal choice (docs/METHODS.md §2.9): where unseen target
+//! cells probably are, weighted by the planner's distance.
+
+use ferret_components::grid::GridWindow;
+use glam::Vec2;
+use serde::{Deserialize, Serialize};
+
+/// Where PEANUT's prediction of unseen target cells comes from.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Prediction {
+    /// Relevance-weighted Gaussians around the objects observed so far (METHODS §2.9, our
+    /// design): σ(Σ_o R(k_o)·exp(−d²/(2σ²))), σ = 1.5 m.
+    #[default]
+    Prior,
+}
+
+/// σ of the prior's Gaussians around observed objects (m; METHODS §2.9).
+pub const PRIOR_SIGMA_M: f32 = 1.5;
+
+/// The prior's target probability over `window` (row-major): `objects` are the observed
+/// objects' centres in cell coordinates `(column, row)` with the relevance `R(k_o)` of their
+/// category to the target; `sigma_cells` the Gaussians' σ (cells). Each Gaussian is summed
+/// within 3σ of its object.
+pub fn prior_prediction(
+    window: &GridWindow,
+    objects: &[(Vec2, f32)],
+    sigma_cells: f32,
+) -> Vec<f32> {
+    let mut sum = vec![0.0f32; window.area()];
+    let reach = (3.0 * sigma_cells).ceil() as i32;
+    let inv = 1.0 / (2.0 * sigma_cells * sigma_cells);
+    let cols = window.cols as usize;
+    for &(at, relevance) in objects {
+        let (r0, c0) = (at.y.round() as i32 - reach, at.x.round() as i32 - reach);
+        for r in r0.max(window.r0)..(r0 + 2 * reach + 1).min(window.r0 + window.rows) {
+            for c in c0.max(window.c0)..(c0 + 2 * reach + 1).min(window.c0 + window.cols) {
+                let d2 = Vec2::new(c as f32, r as f32).distance_squared(at);
+                let k = (r - window.r0) as usize * cols + (c - window.c0) as usize;
+                sum[k] += relevance * (-d2 * inv).exp();
+            }
+        }
+    }
+    sum.iter().map(|&x| 1.0 / (1.0 + (-x).exp())).collect()
+}
+
+/// How the goal choice weighs the planner's distance D (PEANUT's `dist_weight_temperature`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Weighting {
+    /// w = exp(−D/λ), λ in cells (PEANUT: 100 = 5 m).
+    Temperature(f32),
+    /// w = 1 wherever reachable: the prediction alone (`dist_weight_temperature: -1`).
+    PredictionOnly,
+    /// The nearest reachable unexplored cell, the prediction ignored (`dist_weight_temperature:
+    /// 0`).
+    Nearest,
+}
+
+impl Weighting {
+    /// The weighting PEANUT's `dist_weight_temperature` (cells) names.
+    pub fn of_temperature(cells: f32) -> Weighting {
+        match cells {
+            t if t < 0.0 => Weighting::PredictionOnly,
+            0.0 => Weighting::Nearest,
+            t => Weighting::Temperature(t),
+        }
+    }
+}
+
+/// PEANUT keeps the previous weights when the current ones sum under this (boxed in).
+pub const MIN_WEIGHT_SUM: f32 = 10.0;
+
+/// PEANUT's goal over a window (all slices row-major over it): argmax of T·w with T the
+/// prediction zeroed where explored and w the distance weights (D in cells, +∞ unreachable);
+/// under [`Weighting::Temperature`] weights summing under [`MIN_WEIGHT_SUM`] are replaced by
+/// `previous` when given. Returns the chosen index (the lower of equals; `None` when every
+/// product is 0) and the weights used (none under [`Weighting::Nearest`]).
+pub fn choose_goal(
+    prediction: &[f32],
+    explored: &[bool],
+    distance: &[f32],
+    weighting: Weighting,
+    previous: Option<Vec<f32>>,
+) -> (Option<usize>, Option<Vec<f32>>) {
+    let open = |k: usize| !explored[k] && distance[k].is_finite();
+    if weighting == Weighting::Nearest {
+        let nearest = (0..distance.len())
+            .filter(|&k| open(k))
+            .min_by(|&a, &b| distance[a].total_cmp(&distance[b]).then(a.cmp(&b)));
+        return (nearest, None);
+    }
+    let mut weights: Vec<f32> = distance
+        .iter()
+        .map(|&d| match weighting {
+            _ if !d.is_finite() => 0.0,
+            Weighting::Temperature(t) => (-d / t).exp(),
+            _ => 1.0,
+        })
+        .collect();
+    if matches!(weighting, Weighting::Temperature(_))
+        && weights.iter().sum::<f32>() < MIN_WEIGHT_SUM
+        && let Some(previous) = previous
+    {
+        weights = previous;
+    }
+    let mut best: Option<(usize, f32)> = None;
+    for k in 0..prediction.len() {
+        let v = if explored[k] {
+            0.0
+        } else {
+            prediction[k] * weights[k]
+        };
+        if v > 0.0 && best.is_none_or(|(_, b)| v > b) {
+            best = Some((k, v));
+        }
+    }
+    (best.map(|(k, _)| k), Some(weights))
+}
+
+/// Values over `from` read into `to` (0 outside `from`).
+pub fn resample(from: &GridWindow, values: &[f32], to: &GridWindow) -> Vec<f32> {
+    (0..to.area())
+        .map(|k| from.index(to.cell(k)).map_or(0.0, |i| values[i]))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ferret_components::grid::Cell;
+
+    /// A 1 × 4 strip: predictions, distances (cells) and explored flags worked by hand.
+    fn strip() -> (Vec<f32>, Vec<bool>, Vec<f32>) {
+        (
+            vec![0.9, 0.5, 0.8, 0.6],
+            vec![true, false, false, false],
+            vec![0.0, 20.0, 150.0, f32::INFINITY],
+        )
+    }
+
+    #[test]
+    fn the_goal_is_worked_out_by_hand_for_each_weighting() {
+        let (pred, explored, dist) = strip();
+        // λ = 100 cells (5 m): 0.5·e^−0.2 = 0.409 beats 0.8·e^−1.5 = 0.179; cell 0 is explored,
+        // cell 3 unreachable. The weights sum under 10 with no previous ones: kept as they are.
+        let (goal, w) = choose_goal(&pred, &explored, &dist, Weighting::Temperature(100.0), None);
+        let w = w.unwrap();
+        assert_eq!(goal, Some(1));
+        assert!((w[2] - (-1.5f32).exp()).abs() < 1e-6 && w[3] == 0.0);
+        // Prediction only: the best reachable unexplored prediction, 0.8 at 7.5 m.
+        let (goal, _) = choose_goal(&pred, &explored, &dist, Weighting::PredictionOnly, None);
+        assert_eq!(goal, Some(2));
+        // Nearest exploration: the nearest reachable unexplored cell.
+        let (goal, _) = choose_goal(&pred, &explored, &dist, Weighting::Nearest, None);
+        assert_eq!(goal, Some(1));
+        // Boxed in (Σw < 10): the previous weights decide, 0.8·1 over 0.6·1 and 0.5·0.1.
+        let previous = vec![0.0, 0.1, 1.0, 1.0];
+        let (goal, w) = choose_goal(
+            &pred,
+            &explored,
+            &dist,
+            Weighting::Temperature(100.0),
+            Some(previous.clone()),
+        );
+        assert_eq!((goal, w), (Some(2), Some(previous)));
+        // Nothing open: no goal.
+        let (goal, _) = choose_goal(&pred, &[true; 4], &dist, Weighting::PredictionOnly, None);
+        assert_eq!(goal, None);
+        assert_eq!(Weighting::of_temperature(-1.0), Weighting::PredictionOnly);
+        assert_eq!(Weighting::of_temperature(0.0), Weighting::Nearest);
+    }
+
+    #[test]
+    fn the_prior_rises_near_relevant_objects_and_falls_near_others() {
+        let window = GridWindow::centred(Cell::new(0, 0), 200);
+        let sofa = (Vec2::new(-50.0, 0.0), 0.8);
+        let bathtub = (Vec2::new(50.0, 0.0), -0.6);
+        let p = prior_prediction(&window, &[sofa, bathtub], 30.0);
+        let at = |r: i32, c: i32| p[window.index(Cell::new(r, c)).unwrap()];
+        assert!((at(0, -50) - 1.0 / (1.0 + (-0.8f32).exp())).abs() < 1e-6);
+        assert!(at(0, -50) > at(0, -20) && at(0, -20) > 0.5);
+        assert!(at(0, 50) < 0.5);
+        // Beyond 3σ of both: σ(0).
+        assert_eq!(at(-99, 0), 0.5);
+    }
+}
