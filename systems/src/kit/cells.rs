@@ -1,6 +1,6 @@
 //! Cell sets: 8-connected components (an object instance on a semantic layer is one), binary
-//! erosion and dilation by the 3 × 3 square (PEANUT's target-seen rule) and DBSCAN (TopV-Nav's
-//! key areas).
+//! erosion and dilation by the cross (PEANUT's target-seen rule) and DBSCAN (TopV-Nav's key
+//! areas).
 
 use ferret_components::grid::{Cell, GridWindow, TiledGrid};
 
@@ -62,28 +62,30 @@ pub fn largest_component(layer: &TiledGrid<u8>, window: &GridWindow) -> Vec<Cell
     largest(components(layer, window))
 }
 
-/// The cells of a sorted set whose 3 × 3 neighbourhood lies wholly in the set, `times` over
-/// (binary erosion by the 3 × 3 square); sorted.
+/// A cell and its four edge neighbours: skimage's default footprint (connectivity 1), the one
+/// PEANUT's target-seen rule erodes and dilates with.
+const CROSS: [(i32, i32); 5] = [(0, 0), (-1, 0), (1, 0), (0, -1), (0, 1)];
+
+/// The cells of a sorted set whose cross (the cell and its four edge neighbours) lies wholly in
+/// the set, `times` over (binary erosion); sorted.
 pub fn erode(mut cells: Vec<Cell>, times: u32) -> Vec<Cell> {
     for _ in 0..times {
         let inside = |c: Cell| {
-            (-1..=1).all(|dr| {
-                (-1..=1).all(|dc| cells.binary_search(&Cell::new(c.r + dr, c.c + dc)).is_ok())
-            })
+            CROSS
+                .iter()
+                .all(|&(dr, dc)| cells.binary_search(&Cell::new(c.r + dr, c.c + dc)).is_ok())
         };
         cells = cells.iter().copied().filter(|&c| inside(c)).collect();
     }
     cells
 }
 
-/// The cells within the 3 × 3 square of a set's cells, `times` over (binary dilation); sorted.
+/// The cells within the cross of a set's cells, `times` over (binary dilation); sorted.
 pub fn dilate(mut cells: Vec<Cell>, times: u32) -> Vec<Cell> {
     for _ in 0..times {
         cells = cells
             .iter()
-            .flat_map(|c| {
-                (-1..=1).flat_map(move |dr| (-1..=1).map(move |dc| Cell::new(c.r + dr, c.c + dc)))
-            })
+            .flat_map(|c| CROSS.iter().map(move |&(dr, dc)| Cell::new(c.r + dr, c.c + dc)))
             .collect();
         cells.sort_unstable();
         cells.dedup();
@@ -213,13 +215,19 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn erosion_peels_a_square_and_dilation_grows_it_back() {
+    fn erosion_peels_a_square_and_dilation_grows_it_back_by_the_cross() {
         let square = blob(Cell::new(0, 0), 9);
         let eroded = erode(square.clone(), 3);
         assert_eq!(eroded, blob(Cell::new(3, 3), 3));
-        assert_eq!(dilate(eroded, 3), square);
-        // A 5 × 5 square does not survive three erosions; a line none.
-        assert!(erode(blob(Cell::new(0, 0), 5), 3).is_empty());
+        // Dilating by the cross rounds the corners: a 5 × 5 square without them.
+        let grown = dilate(eroded, 1);
+        assert_eq!(grown.len(), 21);
+        assert!(!grown.contains(&Cell::new(2, 2)) && grown.contains(&Cell::new(2, 3)));
+        // A 6 × 6 square does not survive three erosions; a line none; a plus leaves its centre.
+        assert!(erode(blob(Cell::new(0, 0), 6), 3).is_empty());
         assert!(erode(vec![Cell::new(0, 0), Cell::new(0, 1)], 1).is_empty());
+        let mut plus: Vec<Cell> = CROSS.iter().map(|&(r, c)| Cell::new(r, c)).collect();
+        plus.sort_unstable();
+        assert_eq!(erode(plus, 1), vec![Cell::new(0, 0)]);
     }
 }

@@ -17,9 +17,10 @@ use crate::kit::cells::{dilate, erode};
 use crate::kit::requests::Asking;
 use crate::kit::target_check::{TargetCheck, target_cells, target_goal};
 
-/// PEANUT's target-seen rule over the window: the target's cells away from rejections still
-/// in force, eroded three times and dilated once (not for tv, too thin), without cells that
-/// hold another category; the largest component.
+/// PEANUT's target-seen rule over the window (its `agent_state.update_goal_map`): the target's
+/// cells away from rejections still in force, eroded three times and dilated once by the cross
+/// (not for tv, too thin), without cells that hold another goal category; the largest
+/// component.
 pub fn seen_target(
     semantic: &SemanticMaps,
     target: Category,
@@ -31,12 +32,13 @@ pub fn seen_target(
     if target != Category::TvMonitor {
         cells = dilate(erode(cells, 3), 1);
     }
+    // agent_state.update_goal_map: cells that hold another goal category are not the target.
     cells.retain(|&c| {
         semantic
             .classes
             .iter()
             .zip(&semantic.layers)
-            .all(|(&k, layer)| k == target || layer.get(c) == 0)
+            .all(|(&k, layer)| k == target || k.goal_id().is_none() || layer.get(c) == 0)
     });
     target_goal(cells)
 }
@@ -116,16 +118,18 @@ mod tests {
                 maps.layers[k].set(c, 255);
             }
         };
-        // A 6 × 6 chair blob does not survive three erosions; a 9 × 9 one leaves 5 × 5.
+        // A 6 × 6 chair blob does not survive three erosions; a 9 × 9 one leaves 3 × 3, dilated
+        // by the cross to 21 cells.
         paint(&mut maps, 0, blob(Cell::new(100, 100), 6));
         assert!(seen_target(&maps, Category::Chair, &window, &frame, &[]).is_empty());
         paint(&mut maps, 0, blob(Cell::new(200, 200), 9));
         let seen = seen_target(&maps, Category::Chair, &window, &frame, &[]);
-        assert_eq!(seen, blob(Cell::new(202, 202), 5));
-        // Cells that also hold a bed are not the chair.
+        assert_eq!(seen.len(), 21);
+        assert!(seen.contains(&Cell::new(202, 204)) && !seen.contains(&Cell::new(202, 202)));
+        // Cells that also hold a bed (a goal category) are not the chair.
         paint(&mut maps, 2, vec![Cell::new(204, 204)]);
         let seen = seen_target(&maps, Category::Chair, &window, &frame, &[]);
-        assert_eq!(seen.len(), 24);
+        assert_eq!(seen.len(), 20);
         // A rejection in force near it hides it.
         let centre = frame.centre_xz(Cell::new(204, 204));
         assert!(seen_target(&maps, Category::Chair, &window, &frame, &[centre]).is_empty());
