@@ -85,7 +85,11 @@ pub fn dilate(mut cells: Vec<Cell>, times: u32) -> Vec<Cell> {
     for _ in 0..times {
         cells = cells
             .iter()
-            .flat_map(|c| CROSS.iter().map(move |&(dr, dc)| Cell::new(c.r + dr, c.c + dc)))
+            .flat_map(|c| {
+                CROSS
+                    .iter()
+                    .map(move |&(dr, dc)| Cell::new(c.r + dr, c.c + dc))
+            })
             .collect();
         cells.sort_unstable();
         cells.dedup();
