@@ -332,8 +332,8 @@ fn record_map_memory(
 
 /// `ferret bench maps`: wall time per agent-step of depth projection, frontiers, object
 /// instances (with Stubborn's evidence), planning (collision/visited marks and the local
-/// planner) and the strategy's decision, for `fbe` and `stubborn` on the default suite's
-/// episodes; "budget" is map + frontiers + plan (ISSUE 4 req. 11); and the map memory agents
+/// planner) and the strategy's decision, for `fbe`, `stubborn` and `peanut` (whose decision
+/// holds its prediction and goal choice) on the default suite's episodes; "budget" is map + frontiers + plan (ISSUE 4 req. 11); and the map memory agents
 /// end with.
 pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
     use crate::episodes::PreparedSuite;
@@ -350,7 +350,7 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
     println!(
         "strategy  episodes  agent-steps  map  frontiers  objects  plan  decide  budget  total  peak map MB (explored m²)  widest explored m² (MB)  marches/100 steps  repairs/100 steps"
     );
-    for strategy in ["fbe", "stubborn"] {
+    for strategy in ["fbe", "stubborn", "peanut"] {
         let mut suite = suite.clone();
         suite.strategies = vec![StrategySpec {
             name: strategy.into(),

@@ -268,7 +268,7 @@ pub enum BenchCommand {
         threads: Option<usize>,
     },
     /// Milliseconds per agent-step of the mapping, frontier, decision and planning phases of
-    /// `fbe` and `stubborn`, and the map memory their agents end with.
+    /// `fbe`, `stubborn` and `peanut`, and the map memory their agents end with.
     Maps {
         /// Worker threads (default: all cores).
         #[arg(long)]
