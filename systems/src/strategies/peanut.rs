@@ -122,6 +122,8 @@ pub struct PeanutState {
     pub relevance: Vec<(Category, f32)>,
     /// The exploration goal and the step it was chosen.
     pub goal: Option<(Cell, u32)>,
+    /// The goal before it (never chosen again straight away).
+    pub before: Option<Cell>,
     /// Exploration goals reached (their disk(5) counts as explored).
     pub reached: Vec<Cell>,
     /// The weights of the last choice, over its window (kept when boxed in).
@@ -277,14 +279,10 @@ pub fn decide_peanut(library: Res<SceneLibrary>, mut agents: Query<DecidePeanutQ
         let near_goal = state
             .goal
             .is_some_and(|(g, _)| frame.centre_xz(g).distance(at) < GOAL_REACHED_M);
+        // PEANUT's agent_state.update_state: every 10 steps, at step 0, within 75 cm.
         let due = match state.goal {
             None => true,
-            Some((_, chosen)) => {
-                steps >= chosen + peanut.reselect_every
-                    || near_goal
-                    || plan.state.unreachable
-                    || plan.state.at_goal
-            }
+            Some((_, chosen)) => steps >= chosen + peanut.reselect_every || near_goal,
         };
         if !due {
             return;
@@ -304,9 +302,21 @@ pub fn decide_peanut(library: Res<SceneLibrary>, mut agents: Query<DecidePeanutQ
                 }
             }
         }
-        let distance = plan.distances_from_agent(Until::Done);
-        let previous = state.weights.as_ref().map(|(w, v)| resample(w, v, &window));
         let weighting = Weighting::of_temperature(peanut.dist_weight_temperature);
+        // The distance field is the choice's main cost: not marched where it is not read, and
+        // for the nearest open cell only as far as that cell.
+        let distance = match weighting {
+            Weighting::Temperature(_) => plan.distances_from_agent(Until::Done),
+            Weighting::PredictionOnly => Vec::new(),
+            Weighting::Nearest => {
+                let targets: Vec<bool> = explored_or_reached.iter().map(|e| !e).collect();
+                plan.distances_from_agent(Until::Nearest {
+                    targets: &targets,
+                    min: 0.0,
+                })
+            }
+        };
+        let previous = state.weights.as_ref().map(|(w, v)| resample(w, v, &window));
         let (choice, weights) = choose_goal(
             &prediction,
             &explored_or_reached,
@@ -317,6 +327,12 @@ pub fn decide_peanut(library: Res<SceneLibrary>, mut agents: Query<DecidePeanutQ
         state.weights = weights.map(|w| (window, w));
         // Nothing left to explore in reach: spin in place and wait for the map to grow.
         let g = choice.map_or_else(|| spin_goal(agent, plan.config), |k| window.cell(k));
+        // PEANUT never goes back to the goal before the current one.
+        if Some(g) == state.before {
+            state.goal = state.goal.map(|(current, _)| (current, steps));
+            return;
+        }
+        state.before = state.goal.map(|(current, _)| current);
         goal.set(vec![g], false);
         state.goal = Some((g, steps));
     });

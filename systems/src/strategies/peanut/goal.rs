@@ -49,7 +49,8 @@ pub fn prior_prediction(
 pub enum Weighting {
     /// w = exp(−D/λ), λ in cells (PEANUT: 100 = 5 m).
     Temperature(f32),
-    /// w = 1 wherever reachable: the prediction alone (`dist_weight_temperature: -1`).
+    /// w = 1 everywhere, reachable or not: the prediction alone (`dist_weight_temperature:
+    /// -1`; PEANUT's `agent_state.update_global_goal`).
     PredictionOnly,
     /// The nearest reachable unexplored cell, the prediction ignored (`dist_weight_temperature:
     /// 0`).
@@ -71,8 +72,9 @@ impl Weighting {
 pub const MIN_WEIGHT_SUM: f32 = 10.0;
 
 /// PEANUT's goal over a window (all slices row-major over it): argmax of T·w with T the
-/// prediction zeroed where explored and w the distance weights (D in cells, +∞ unreachable);
-/// under [`Weighting::Temperature`] weights summing under [`MIN_WEIGHT_SUM`] are replaced by
+/// prediction zeroed where explored and w the distance weights (D in cells, +∞ unreachable;
+/// not read under [`Weighting::PredictionOnly`], where it may be empty); under
+/// [`Weighting::Temperature`] weights summing under [`MIN_WEIGHT_SUM`] are replaced by
 /// `previous` when given. Returns the chosen index (the lower of equals; `None` when every
 /// product is 0) and the weights used (none under [`Weighting::Nearest`]).
 pub fn choose_goal(
@@ -89,14 +91,10 @@ pub fn choose_goal(
             .min_by(|&a, &b| distance[a].total_cmp(&distance[b]).then(a.cmp(&b)));
         return (nearest, None);
     }
-    let mut weights: Vec<f32> = distance
-        .iter()
-        .map(|&d| match weighting {
-            _ if !d.is_finite() => 0.0,
-            Weighting::Temperature(t) => (-d / t).exp(),
-            _ => 1.0,
-        })
-        .collect();
+    let mut weights: Vec<f32> = match weighting {
+        Weighting::Temperature(t) => distance.iter().map(|&d| (-d / t).exp()).collect(),
+        _ => vec![1.0; prediction.len()],
+    };
     if matches!(weighting, Weighting::Temperature(_))
         && weights.iter().sum::<f32>() < MIN_WEIGHT_SUM
         && let Some(previous) = previous
@@ -147,9 +145,18 @@ mod tests {
         let w = w.unwrap();
         assert_eq!(goal, Some(1));
         assert!((w[2] - (-1.5f32).exp()).abs() < 1e-6 && w[3] == 0.0);
-        // Prediction only: the best reachable unexplored prediction, 0.8 at 7.5 m.
-        let (goal, _) = choose_goal(&pred, &explored, &dist, Weighting::PredictionOnly, None);
+        // Prediction only: the best unexplored prediction, 0.8 at 7.5 m; reachable or not.
+        let (goal, _) = choose_goal(&pred, &explored, &[], Weighting::PredictionOnly, None);
         assert_eq!(goal, Some(2));
+        let higher_behind_a_wall = vec![0.9, 0.5, 0.8, 0.95];
+        let (goal, _) = choose_goal(
+            &higher_behind_a_wall,
+            &explored,
+            &[],
+            Weighting::PredictionOnly,
+            None,
+        );
+        assert_eq!(goal, Some(3));
         // Nearest exploration: the nearest reachable unexplored cell.
         let (goal, _) = choose_goal(&pred, &explored, &dist, Weighting::Nearest, None);
         assert_eq!(goal, Some(1));
@@ -164,7 +171,7 @@ mod tests {
         );
         assert_eq!((goal, w), (Some(2), Some(previous)));
         // Nothing open: no goal.
-        let (goal, _) = choose_goal(&pred, &[true; 4], &dist, Weighting::PredictionOnly, None);
+        let (goal, _) = choose_goal(&pred, &[true; 4], &[], Weighting::PredictionOnly, None);
         assert_eq!(goal, None);
         assert_eq!(Weighting::of_temperature(-1.0), Weighting::PredictionOnly);
         assert_eq!(Weighting::of_temperature(0.0), Weighting::Nearest);
