@@ -413,19 +413,22 @@ mod tests {
         let n = hit.normal;
         assert!((n.x - n.z).abs() < 1e-4 && n.z > 0.0, "{n}");
     }
+    /// A point uniform in the cube [−a, a)³.
+    fn uniform(rng: &mut impl rand::Rng, a: f32) -> Vec3 {
+        Vec3::new(
+            rng.random_range(-a..a),
+            rng.random_range(-a..a),
+            rng.random_range(-a..a),
+        )
+    }
+
     #[test]
     fn the_slab_test_is_parrys_to_the_bit() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let mut hits = 0;
         for _ in 0..20_000 {
-            let mut v = |a: f32| {
-                Vec3::new(
-                    rng.random_range(-a..a),
-                    rng.random_range(-a..a),
-                    rng.random_range(-a..a),
-                )
-            };
+            let mut v = |a: f32| uniform(&mut rng, a);
             let (centre, half, origin) = (v(5.0), v(2.0).abs() + 0.01, v(6.0));
             // Mostly towards the box; axis-parallel directions too, where a slab is skipped.
             let mut dir = centre - origin + v(1.5);
@@ -454,13 +457,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
         let (mut hits, mut edges, mut inside) = (0, 0, 0);
         for _ in 0..20_000 {
-            let mut v = |a: f32| {
-                Vec3::new(
-                    rng.random_range(-a..a),
-                    rng.random_range(-a..a),
-                    rng.random_range(-a..a),
-                )
-            };
+            let mut v = |a: f32| uniform(&mut rng, a);
             let half = v(2.0).abs() + 0.01;
             let origin = v(4.0);
             // Aim at the box's centre, a random point, a corner or an edge (ties of two slabs
