@@ -1,6 +1,7 @@
 //! The VLM layer end to end: the simulated backend cannot see what a request does not show;
 //! the OpenAI-compatible backend against an in-process chat-completions server that answers
-//! well, slowly, with 500s, 429s or malformed JSON; the cache; `fbe_verify` runs on both.
+//! well, slowly, with 500s, 429s or malformed JSON; the cache; `fbe_verify` runs on both;
+//! `peanut_llm` validates a new target, rejects a planted false one and accepts the true one.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -677,4 +678,119 @@ fn peanut_llm_validates_a_new_target_stops_on_yes_and_explores_on_no() {
     assert!(
         no.iter().map(|r| r.vlm_calls).sum::<u32>() > yes.iter().map(|r| r.vlm_calls).sum::<u32>()
     );
+}
+
+/// What `peanut_llm_rejects_a_planted_detection_and_accepts_the_true_target` saw: per
+/// agent, whether a false target was planted and how many candidates it had rejected at the end.
+#[derive(Resource, Clone, Default)]
+struct Planted(Arc<Mutex<BTreeMap<Entity, (bool, usize)>>>);
+
+/// Plants, once per agent and while its view holds no target pixel, an 11 × 11-cell blob of
+/// the target on its map 2 m to its side: a detection with nothing there.
+fn plant_false_target(
+    planted: Res<Planted>,
+    library: Res<ferret::components::scene_library::SceneLibrary>,
+    mut agents: Query<(
+        Entity,
+        &ferret::components::episode::Episode,
+        &ferret::components::sensors::SemanticFrame,
+        &AgentPose,
+        &ferret::components::maps::MapFrame,
+        &mut ferret::components::maps::SemanticMaps,
+    )>,
+) {
+    let mut seen = planted.0.lock().unwrap();
+    for (entity, episode, frame, pose, map, mut semantic) in &mut agents {
+        if seen.contains_key(&entity) {
+            continue;
+        }
+        let target = episode.spec.category;
+        let scene = library.get(episode.spec.scene);
+        let in_view = frame
+            .0
+            .iter()
+            .any(|&id| scene.category_of.get(id as usize).copied().flatten() == Some(target));
+        if in_view || frame.0.is_empty() {
+            continue;
+        }
+        let k = semantic.classes.iter().position(|&c| c == target).unwrap();
+        let at = map.0.cell_of(pose.position);
+        for dr in 0..11 {
+            for dc in 0..11 {
+                let c = ferret::components::grid::Cell::new(at.r + dr - 5, at.c + 40 + dc - 5);
+                semantic.layers[k].set(c, 255);
+            }
+        }
+        seen.insert(entity, (true, 0));
+    }
+}
+
+/// Books how many candidates each planted agent rejected by the end of its episode.
+fn book_rejections(
+    planted: Res<Planted>,
+    ended: Query<
+        (Entity, &ferret::components::objects::RejectedTargets),
+        Added<ferret::components::episode::EpisodeEnded>,
+    >,
+) {
+    let mut seen = planted.0.lock().unwrap();
+    for (entity, rejected) in &ended {
+        if let Some(entry) = seen.get_mut(&entity) {
+            entry.1 = rejected.0.len();
+        }
+    }
+}
+
+#[test]
+fn peanut_llm_rejects_a_planted_detection_and_accepts_the_true_target() {
+    use ferret::systems::{MapSet, StepSet};
+    ferret::runner::init_thread_pools(None);
+    let dir = tempfile::tempdir().unwrap();
+    let suite = suite_with(
+        dir.path(),
+        r#"(name: "peanut_llm", params: (detector: "ground_truth"))"#,
+    );
+    // A verifier that is never wrong about what the view shows.
+    let options = RunOptions {
+        vlm: VlmOptions {
+            profile: VlmProfile {
+                verify_fnr: 0.0,
+                verify_fpr: 0.0,
+                ..VlmProfile::default()
+            },
+            ..VlmOptions::default()
+        },
+        ..RunOptions::default()
+    };
+    let planted = Planted::default();
+    let handle = planted.clone();
+    run_suite(&suite, &dir.path().join("out"), &options, move |app| {
+        app.insert_resource(handle);
+        app.add_systems(
+            Step,
+            (
+                plant_false_target
+                    .after(MapSet::Derive)
+                    .before(StepSet::Decide),
+                book_rejections
+                    .in_set(StepSet::Measure)
+                    .after(ferret::systems::measure::end_episodes),
+            ),
+        );
+    })
+    .unwrap();
+    let rs = results(&dir.path().join("out/episodes.jsonl"));
+    assert_eq!(rs.len(), 3);
+    let seen = planted.0.lock().unwrap().clone();
+    assert_eq!(seen.len(), 3, "a false target planted in every episode");
+    // The planted target was asked about and rejected; the true one was confirmed and reached.
+    for (planted, rejected) in seen.values() {
+        assert!(*planted && *rejected >= 1, "{seen:?}");
+    }
+    for r in &rs {
+        assert!(
+            r.vlm_calls >= 2 && r.stop_called && r.success == 1.0,
+            "{r:?}"
+        );
+    }
 }
