@@ -250,6 +250,13 @@ impl BitWindow {
         valid_bits(self.window.cols as usize, j)
     }
 
+    /// Sets the cell of row-major window index `k`.
+    pub fn set(&mut self, k: usize) {
+        let cols = self.window.cols as usize;
+        let (r, c) = (k / cols, k % cols);
+        self.words[r * self.stride + c / 64] |= 1 << (c % 64);
+    }
+
     /// Whether the cell at window row `r`, column `c` is set.
     pub fn get(&self, r: usize, c: usize) -> bool {
         self.words[r * self.stride + c / 64] >> (c % 64) & 1 == 1

@@ -1,7 +1,7 @@
 //! Rules a scene must keep: the model's own (ids, storeys, shapes) and, for houses, that an
 //! agent can reach every room and see every goal object from a reachable view point.
 
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 
 use crate::geometry::SceneGeometry;
 use glam::Vec2;
@@ -239,19 +239,28 @@ pub const OVERLAP_TOLERANCE: f32 = 0.01;
 /// (rays and the navigability grid take the union), but in a hand-written or imported scene
 /// usually a mistake. `scenes validate` prints these as warnings.
 pub fn placement_warnings(scene: &Scene) -> Vec<SceneProblem> {
-    let solids = solid_boxes(scene, CompileOptions::default());
-    let index_of = |id: InstanceId| scene.objects.iter().position(|o| o.id == id);
+    let object_index: HashMap<InstanceId, usize> = scene
+        .objects
+        .iter()
+        .enumerate()
+        .map(|(k, o)| (o.id, k))
+        .collect();
+    let wall_index: HashMap<InstanceId, usize> = scene
+        .walls
+        .iter()
+        .enumerate()
+        .map(|(k, w)| (w.id, k))
+        .collect();
     let mut object_parts: Vec<Vec<Obb>> = vec![Vec::new(); scene.objects.len()];
-    let mut wall_parts: Vec<(InstanceId, Obb)> = Vec::new();
-    for s in &solids {
-        match s.surface {
-            Surface::Object(_) => {
-                if let Some(k) = index_of(s.id) {
-                    object_parts[k].push(s.obb);
-                }
-            }
-            Surface::Wall | Surface::Door | Surface::Window => wall_parts.push((s.id, s.obb)),
-            Surface::Floor(_) | Surface::Ceiling => {}
+    let mut wall_parts: Vec<Vec<Obb>> = vec![Vec::new(); scene.walls.len()];
+    for s in solid_boxes(scene, CompileOptions::default()) {
+        let (parts, index) = match s.surface {
+            Surface::Object(_) => (&mut object_parts, &object_index),
+            Surface::Wall | Surface::Door | Surface::Window => (&mut wall_parts, &wall_index),
+            Surface::Floor(_) | Surface::Ceiling => continue,
+        };
+        if let Some(&k) = index.get(&s.id) {
+            parts[k].push(s.obb);
         }
     }
     let volume = |parts: &[Obb]| {
@@ -283,13 +292,8 @@ pub fn placement_warnings(scene: &Scene) -> Vec<SceneProblem> {
                 ));
             }
         }
-        for (k, w) in scene.walls.iter().enumerate() {
-            let pieces: Vec<Obb> = wall_parts
-                .iter()
-                .filter(|(id, _)| *id == w.id)
-                .map(|(_, obb)| *obb)
-                .collect();
-            let share = shared(&object_parts[i], &pieces) / volumes[i].max(f32::MIN_POSITIVE);
+        for (k, pieces) in wall_parts.iter().enumerate() {
+            let share = shared(&object_parts[i], pieces) / volumes[i].max(f32::MIN_POSITIVE);
             if share > OVERLAP_TOLERANCE {
                 out.push(problem(
                     format!("objects[{i}]"),

@@ -7,7 +7,7 @@ use bevy_ecs::prelude::*;
 use bevy_ecs::query::QueryData;
 use ferret_components::agent::Stepping;
 use ferret_components::agent::{AgentPose, CameraPitch};
-use ferret_components::grid::{Cell, GridFrame, TILE, TiledGrid, bit_run};
+use ferret_components::grid::{BitWindow, Cell, GridFrame, GridWindow, TILE, TiledGrid, bit_run};
 use ferret_components::maps::{
     ExploredMap, ExploredMode, FrontierConfig, Frontiers, MapChanges, MapFrame, MapScratch,
     MappingConfig, ObstacleMap, SemanticMaps, band_points, explored_points, obstacle_points,
@@ -347,12 +347,9 @@ pub fn view_cone_cells(
 ) -> Vec<Cell> {
     let stride = (rig.width / mapping.target_width.max(1)).max(1);
     // The rays cross each cell many times and never leave the vision range around the agent's
-    // cell: one bit per cell of that square, read out row by row, replaces sorting them.
-    const HALF: i32 = VISION_CELLS as i32 + 2;
-    const SIDE: usize = 2 * HALF as usize + 1;
-    const WORDS: usize = SIDE.div_ceil(64);
-    let centre = frame.cell_of(pose.position);
-    let mut seen = vec![0u64; SIDE * WORDS];
+    // cell: one bit per cell of that square, read out in row-major order, replaces sorting them.
+    let square = GridWindow::centred(frame.cell_of(pose.position), 2 * VISION_CELLS as i32 + 5);
+    let mut seen = BitWindow::new(square);
     let mut outside = Vec::new();
     visible_cells(
         rig,
@@ -362,27 +359,13 @@ pub fn view_cone_cells(
         ColumnCut::Farthest,
         frame,
         obstacle,
-        |c| {
-            let (i, j) = (c.r - centre.r + HALF, c.c - centre.c + HALF);
-            if (0..SIDE as i32).contains(&i) && (0..SIDE as i32).contains(&j) {
-                seen[i as usize * WORDS + j as usize / 64] |= 1 << (j % 64);
-            } else {
-                outside.push(c);
-            }
+        |c| match square.index(c) {
+            Some(k) => seen.set(k),
+            None => outside.push(c),
         },
     );
     let mut cells = Vec::new();
-    for (k, &word) in seen.iter().enumerate() {
-        let mut bits = word;
-        while bits != 0 {
-            let j = (k % WORDS) as i32 * 64 + bits.trailing_zeros() as i32;
-            bits &= bits - 1;
-            cells.push(Cell::new(
-                centre.r - HALF + (k / WORDS) as i32,
-                centre.c - HALF + j,
-            ));
-        }
-    }
+    seen.for_each_set(|k| cells.push(square.cell(k)));
     if !outside.is_empty() {
         cells.extend(outside);
         cells.sort_unstable();

@@ -290,7 +290,6 @@ pub fn decide_peanut(library: Res<SceneLibrary>, mut agents: Query<DecidePeanutQ
         if near_goal && let Some((g, _)) = state.goal {
             state.reached.push(g);
         }
-        let prediction = predict(peanut.prediction, &state, semantic, &window, frame);
         let mut explored_or_reached = explored.0.dense(&window);
         let k = REACHED_DISK_CELLS;
         for &g in &state.reached {
@@ -316,7 +315,11 @@ pub fn decide_peanut(library: Res<SceneLibrary>, mut agents: Query<DecidePeanutQ
                 })
             }
         };
-        let previous = state.weights.as_ref().map(|(w, v)| resample(w, v, &window));
+        let prediction = match weighting {
+            Weighting::Nearest => Vec::new(),
+            _ => predict(peanut.prediction, &state, semantic, &window, frame),
+        };
+        let previous = || state.weights.as_ref().map(|(w, v)| resample(w, v, &window));
         let (choice, weights) = choose_goal(
             &prediction,
             &explored_or_reached,

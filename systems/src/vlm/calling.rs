@@ -113,7 +113,7 @@ impl Caller {
         let mut attempt = 0;
         loop {
             if self.breaker.is_open() {
-                return (check(request, &Err(self.breaker.given_up())), None);
+                return (check(request, Err(&self.breaker.given_up())), None);
             }
             let waited = if attempt == 0 {
                 0.0
@@ -123,7 +123,7 @@ impl Caller {
             match attempt_caught(self.backend.as_ref(), request, prompt) {
                 Ok(mut raw) => {
                     raw.latency_s += waited;
-                    let reply = check(request, &Ok(raw.clone()));
+                    let reply = check(request, Ok(&raw));
                     match reply.answer {
                         Some(_) => self.breaker.answered(),
                         None => self.breaker.failed(),
@@ -142,7 +142,7 @@ impl Caller {
                         continue;
                     }
                     let error = format!("{} (after {} attempts)", e.message, attempt + 1);
-                    return (check(request, &Err(error)), None);
+                    return (check(request, Err(&error)), None);
                 }
             }
         }
@@ -172,7 +172,7 @@ fn attempt_caught(
 }
 
 /// Checks a backend's raw answer against the query's schema and parses it into a reply.
-pub fn check(request: &VlmRequest, raw: &Result<RawReply, String>) -> VlmReply {
+pub fn check(request: &VlmRequest, raw: Result<&RawReply, &str>) -> VlmReply {
     let failed = |error: String, r: Option<&RawReply>| VlmReply {
         answer: None,
         latency_s: r.map_or(0.0, |r| r.latency_s),
@@ -183,7 +183,7 @@ pub fn check(request: &VlmRequest, raw: &Result<RawReply, String>) -> VlmReply {
     };
     let raw = match raw {
         Ok(r) => r,
-        Err(e) => return failed(e.clone(), None),
+        Err(e) => return failed(e.to_string(), None),
     };
     let value: serde_json::Value = match serde_json::from_str(raw.json.trim()) {
         Ok(v) => v,

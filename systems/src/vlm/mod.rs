@@ -266,13 +266,13 @@ pub fn dispatch_vlm_requests(
             .and_then(|(c, k)| c.get(k))
         {
             service.cache_hits += 1;
-            let mut reply = calling::check(request, &Ok(raw));
+            let mut reply = calling::check(request, Ok(&raw));
             reply.cached = true;
             send_done(&service, (entity, reply, None));
             continue;
         }
         if service.caller.breaker.is_open() {
-            let reply = calling::check(request, &Err(service.caller.breaker.given_up()));
+            let reply = calling::check(request, Err(&service.caller.breaker.given_up()));
             send_done(&service, (entity, reply, None));
             continue;
         }
@@ -290,7 +290,7 @@ pub fn dispatch_vlm_requests(
                     service.in_flight += 1;
                     continue;
                 }
-                let reply = calling::check(request, &Err("VLM workers are gone".into()));
+                let reply = calling::check(request, Err("VLM workers are gone"));
                 send_done(&service, (entity, reply, None));
             }
             None => {

@@ -1,8 +1,9 @@
 //! An OpenAI-compatible chat-completions backend (vLLM, llama.cpp server, Ollama, hosted APIs):
 //! images as base64 PNG data URLs, the answer asked for as JSON with the query's schema in
 //! `response_format` (`json_schema`) and a per-request timeout; timeouts, refused connections,
-//! 429 and 5xx are retryable (the service retries, [`super::calling`]). The API key is read from the environment variable the
-//! profile names and goes only into the `Authorization` header.
+//! 429 and 5xx are retryable (the service retries, [`super::calling`]). The API key is read
+//! from the environment variable the profile names and goes only into the `Authorization`
+//! header.
 
 use std::time::{Duration, Instant};
 

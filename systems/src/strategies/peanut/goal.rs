@@ -72,47 +72,46 @@ impl Weighting {
 pub const MIN_WEIGHT_SUM: f32 = 10.0;
 
 /// PEANUT's goal over a window (all slices row-major over it): argmax of T·w with T the
-/// prediction zeroed where explored and w the distance weights (D in cells, +∞ unreachable;
-/// not read under [`Weighting::PredictionOnly`], where it may be empty); under
-/// [`Weighting::Temperature`] weights summing under [`MIN_WEIGHT_SUM`] are replaced by
-/// `previous` when given. Returns the chosen index (the lower of equals; `None` when every
-/// product is 0) and the weights used (none under [`Weighting::Nearest`]).
+/// prediction zeroed where explored and w the distance weights (D in cells, +∞ unreachable).
+/// Under [`Weighting::Temperature`] weights summing under [`MIN_WEIGHT_SUM`] are replaced by
+/// `previous()` when it gives some; [`Weighting::PredictionOnly`] reads no distance and
+/// [`Weighting::Nearest`] no prediction (either may be empty then). Returns the chosen index
+/// (the lower of equals; `None` when every product is 0) and the temperature weights used.
 pub fn choose_goal(
     prediction: &[f32],
     explored: &[bool],
     distance: &[f32],
     weighting: Weighting,
-    previous: Option<Vec<f32>>,
+    previous: impl FnOnce() -> Option<Vec<f32>>,
 ) -> (Option<usize>, Option<Vec<f32>>) {
-    let open = |k: usize| !explored[k] && distance[k].is_finite();
-    if weighting == Weighting::Nearest {
-        let nearest = (0..distance.len())
-            .filter(|&k| open(k))
-            .min_by(|&a, &b| distance[a].total_cmp(&distance[b]).then(a.cmp(&b)));
-        return (nearest, None);
-    }
-    let mut weights: Vec<f32> = match weighting {
-        Weighting::Temperature(t) => distance.iter().map(|&d| (-d / t).exp()).collect(),
-        _ => vec![1.0; prediction.len()],
+    let best = |value: &dyn Fn(usize) -> f32| {
+        let mut best: Option<(usize, f32)> = None;
+        for k in (0..explored.len()).filter(|&k| !explored[k]) {
+            let v = value(k);
+            if v > 0.0 && best.is_none_or(|(_, b)| v > b) {
+                best = Some((k, v));
+            }
+        }
+        best.map(|(k, _)| k)
     };
-    if matches!(weighting, Weighting::Temperature(_))
-        && weights.iter().sum::<f32>() < MIN_WEIGHT_SUM
-        && let Some(previous) = previous
-    {
-        weights = previous;
-    }
-    let mut best: Option<(usize, f32)> = None;
-    for k in 0..prediction.len() {
-        let v = if explored[k] {
-            0.0
-        } else {
-            prediction[k] * weights[k]
-        };
-        if v > 0.0 && best.is_none_or(|(_, b)| v > b) {
-            best = Some((k, v));
+    match weighting {
+        Weighting::Nearest => {
+            let nearest = (0..distance.len())
+                .filter(|&k| !explored[k] && distance[k].is_finite())
+                .min_by(|&a, &b| distance[a].total_cmp(&distance[b]).then(a.cmp(&b)));
+            (nearest, None)
+        }
+        Weighting::PredictionOnly => (best(&|k| prediction[k]), None),
+        Weighting::Temperature(t) => {
+            let mut weights: Vec<f32> = distance.iter().map(|&d| (-d / t).exp()).collect();
+            if weights.iter().sum::<f32>() < MIN_WEIGHT_SUM
+                && let Some(previous) = previous()
+            {
+                weights = previous;
+            }
+            (best(&|k| prediction[k] * weights[k]), Some(weights))
         }
     }
-    (best.map(|(k, _)| k), Some(weights))
 }
 
 /// Values over `from` read into `to` (0 outside `from`).
@@ -141,12 +140,18 @@ mod tests {
         let (pred, explored, dist) = strip();
         // λ = 100 cells (5 m): 0.5·e^−0.2 = 0.409 beats 0.8·e^−1.5 = 0.179; cell 0 is explored,
         // cell 3 unreachable. The weights sum under 10 with no previous ones: kept as they are.
-        let (goal, w) = choose_goal(&pred, &explored, &dist, Weighting::Temperature(100.0), None);
+        let (goal, w) = choose_goal(
+            &pred,
+            &explored,
+            &dist,
+            Weighting::Temperature(100.0),
+            || None,
+        );
         let w = w.unwrap();
         assert_eq!(goal, Some(1));
         assert!((w[2] - (-1.5f32).exp()).abs() < 1e-6 && w[3] == 0.0);
         // Prediction only: the best unexplored prediction, 0.8 at 7.5 m; reachable or not.
-        let (goal, _) = choose_goal(&pred, &explored, &[], Weighting::PredictionOnly, None);
+        let (goal, _) = choose_goal(&pred, &explored, &[], Weighting::PredictionOnly, || None);
         assert_eq!(goal, Some(2));
         let higher_behind_a_wall = vec![0.9, 0.5, 0.8, 0.95];
         let (goal, _) = choose_goal(
@@ -154,11 +159,11 @@ mod tests {
             &explored,
             &[],
             Weighting::PredictionOnly,
-            None,
+            || None,
         );
         assert_eq!(goal, Some(3));
-        // Nearest exploration: the nearest reachable unexplored cell.
-        let (goal, _) = choose_goal(&pred, &explored, &dist, Weighting::Nearest, None);
+        // Nearest exploration: the nearest reachable unexplored cell (no prediction read).
+        let (goal, _) = choose_goal(&[], &explored, &dist, Weighting::Nearest, || None);
         assert_eq!(goal, Some(1));
         // Boxed in (Σw < 10): the previous weights decide, 0.8·1 over 0.6·1 and 0.5·0.1.
         let previous = vec![0.0, 0.1, 1.0, 1.0];
@@ -167,11 +172,11 @@ mod tests {
             &explored,
             &dist,
             Weighting::Temperature(100.0),
-            Some(previous.clone()),
+            || Some(previous.clone()),
         );
         assert_eq!((goal, w), (Some(2), Some(previous)));
         // Nothing open: no goal.
-        let (goal, _) = choose_goal(&pred, &[true; 4], &[], Weighting::PredictionOnly, None);
+        let (goal, _) = choose_goal(&pred, &[true; 4], &[], Weighting::PredictionOnly, || None);
         assert_eq!(goal, None);
         assert_eq!(Weighting::of_temperature(-1.0), Weighting::PredictionOnly);
         assert_eq!(Weighting::of_temperature(0.0), Weighting::Nearest);
