@@ -2,7 +2,6 @@
 //! results are of (the resolved suite and its selected strategies), `run.lock` which process
 //! is writing them.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Result, anyhow};
@@ -60,39 +59,49 @@ fn alive(pid: u32) -> bool {
 
 /// Claims `dir` for a run of `suite`: refuses a folder another live run is writing, and one
 /// holding results of another suite or strategy selection; takes over a stale lock.
+///
+/// The lock appears with its process id already in it (a written file hard-linked into
+/// place), so a second run starting at the same moment never reads an empty lock and takes
+/// it for a dead run's.
 pub fn claim(dir: &Path, suite: &Suite) -> Result<RunClaim> {
     std::fs::create_dir_all(dir).map_err(|e| anyhow!("{}: cannot create ({e})", dir.display()))?;
     let lock = dir.join(LOCK_FILE);
+    let pid = std::process::id();
+    let mine = dir.join(format!("{LOCK_FILE}.{pid}"));
+    std::fs::write(&mine, pid.to_string())
+        .map_err(|e| anyhow!("{}: cannot write ({e})", mine.display()))?;
+    let linked = take_lock(dir, &mine, &lock);
+    let _ = std::fs::remove_file(&mine);
+    linked?;
+    let claim = RunClaim { lock };
+    check_hash(dir, suite)?;
+    Ok(claim)
+}
+
+/// Links `mine` (a file holding this process's id) to `lock`, taking over a dead run's lock.
+fn take_lock(dir: &Path, mine: &Path, lock: &Path) -> Result<()> {
     for _ in 0..2 {
-        match std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&lock)
-        {
-            Ok(mut f) => {
-                let _ = write!(f, "{}", std::process::id());
-                let claim = RunClaim { lock };
-                check_hash(dir, suite)?;
-                return Ok(claim);
-            }
+        match std::fs::hard_link(mine, lock) {
+            Ok(()) => return Ok(()),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                let pid = std::fs::read_to_string(&lock)
-                    .ok()
-                    .and_then(|t| t.trim().parse::<u32>().ok());
-                match pid {
+                let holder = std::fs::read_to_string(lock).ok();
+                match holder.as_deref().and_then(|t| t.trim().parse::<u32>().ok()) {
                     Some(pid) if alive(pid) => {
                         return Err(anyhow!(
                             "{}: another run (process {pid}) is writing this folder; wait for it or use another --out",
                             dir.display()
                         ));
                     }
-                    // A killed run's lock: take it over.
+                    // A killed run's lock (or one from before locks held their id at once).
                     _ => {
                         tracing::warn!(
                             "{}: removing the stale lock of a run that is gone",
                             lock.display()
                         );
-                        let _ = std::fs::remove_file(&lock);
+                        // Only the lock read as stale: another run may have taken over since.
+                        if std::fs::read_to_string(lock).ok() == holder {
+                            let _ = std::fs::remove_file(lock);
+                        }
                     }
                 }
             }

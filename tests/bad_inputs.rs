@@ -399,29 +399,34 @@ fn another_suite_or_a_second_run_into_one_folder_never_mixes_results() {
     );
 
     // Two runs started together into one new folder: one writes, the other is refused or
-    // finds the work done; no episode is written twice.
-    let start = || {
-        Command::new(env!("CARGO_BIN_EXE_ferret"))
-            .args(["run", "smoke", "--out", "both"])
-            .current_dir(dir.path())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
-    };
-    let (a, b) = (start(), start());
-    let ends = [wait_at_most_60_s(a, &["a"]), wait_at_most_60_s(b, &["b"])];
-    for (code, _, err) in &ends {
-        assert!(
-            *code == Some(0) || (*code == Some(2) && err.contains("another run")),
-            "{err}"
-        );
+    // finds the work done; no episode is written twice. The race (the second run reading the
+    // first one's lock before its id is in it) is narrow: tried a few times.
+    for k in 0..6 {
+        let out = format!("both{k}");
+        let start = || {
+            Command::new(env!("CARGO_BIN_EXE_ferret"))
+                .args(["run", "smoke", "--out", &out])
+                .current_dir(dir.path())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        };
+        let (a, b) = (start(), start());
+        let ends = [wait_at_most_60_s(a, &["a"]), wait_at_most_60_s(b, &["b"])];
+        for (code, _, err) in &ends {
+            assert!(
+                *code == Some(0) || (*code == Some(2) && err.contains("another run")),
+                "{err}"
+            );
+        }
+        assert!(ends.iter().any(|(code, _, _)| *code == Some(0)));
+        let both = std::fs::read_to_string(dir.path().join(&out).join("episodes.jsonl")).unwrap();
+        let mut lines: Vec<&str> = both.lines().collect();
+        assert_eq!(lines.len(), 8, "{both}");
+        lines.sort();
+        lines.dedup();
+        assert_eq!(lines.len(), 8);
+        assert!(!dir.path().join(&out).join("run.lock").exists());
     }
-    assert!(ends.iter().any(|(code, _, _)| *code == Some(0)));
-    let both = std::fs::read_to_string(dir.path().join("both/episodes.jsonl")).unwrap();
-    let mut lines: Vec<&str> = both.lines().collect();
-    assert_eq!(lines.len(), 8, "{both}");
-    lines.sort();
-    lines.dedup();
-    assert_eq!(lines.len(), 8);
 }
