@@ -35,6 +35,54 @@ pub enum Command {
     /// Fit the models strategies load.
     #[command(subcommand)]
     Train(TrainCommand),
+    /// Collect training data for a model.
+    #[command(subcommand)]
+    Collect(CollectCommand),
+    /// Evaluate a trained model.
+    #[command(subcommand)]
+    Eval(EvalCommand),
+}
+
+/// `ferret collect …`
+#[derive(Subcommand, Debug)]
+pub enum CollectCommand {
+    /// PEANUT's maps: explore-only runs (corner goals, no stopping) snapshotting the map every
+    /// 25 steps to step 500, one safetensors file per kept episode; rerunning resumes.
+    Peanut {
+        /// Suite of `peanut` agents with `collect: true` (houses disjoint from evaluation).
+        #[arg(long, default_value = "config/suites/peanut_train.ron")]
+        suite: String,
+        /// Data folder.
+        #[arg(long, default_value = "data/peanut_train")]
+        out: PathBuf,
+        /// Episodes alive at once.
+        #[arg(long)]
+        parallel: Option<usize>,
+        /// Worker threads.
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+}
+
+/// `ferret eval …`
+#[derive(Subcommand, Debug)]
+pub enum EvalCommand {
+    /// Average precision and ROC AUC per goal of PEANUT's learned model against the `prior`
+    /// backend and a uniform score, over the unexplored pixels of held-out maps.
+    PeanutModel {
+        /// Held-out maps (collected first if the folder has none).
+        #[arg(long, default_value = "data/peanut_eval")]
+        data: PathBuf,
+        /// Suite to collect them with.
+        #[arg(long, default_value = "config/suites/peanut_eval.ron")]
+        suite: String,
+        /// Weights (default: the shipped model).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Worker threads.
+        #[arg(long)]
+        threads: Option<usize>,
+    },
 }
 
 /// `ferret train …`
@@ -52,6 +100,28 @@ pub enum TrainCommand {
         /// Episodes alive at once.
         #[arg(long)]
         parallel: Option<usize>,
+        /// Worker threads.
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// PEANUT's prediction model: the U-Net on the maps `ferret collect peanut` wrote, Adam,
+    /// flips and rotations, a validation split by house; checkpoints every epoch, resumes.
+    Peanut {
+        /// Data folder.
+        #[arg(long, default_value = "data/peanut_train")]
+        data: PathBuf,
+        /// Weights to write (safetensors); the card is written beside it as `.ron`.
+        #[arg(long, default_value = "config/models/peanut.safetensors")]
+        out: PathBuf,
+        /// Epochs.
+        #[arg(long, default_value_t = 12)]
+        epochs: usize,
+        /// Samples per step.
+        #[arg(long, default_value_t = 16)]
+        batch: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
         /// Worker threads.
         #[arg(long)]
         threads: Option<usize>,
@@ -363,6 +433,85 @@ pub fn run(cli: Cli) -> Result<()> {
                 println!("{category:<13} {pos:>8}  {neg:>8}  {:>6.1} %", 100.0 * acc);
             }
             println!("wrote {}", out.display());
+            Ok(())
+        }
+        Command::Train(TrainCommand::Peanut {
+            data,
+            out,
+            epochs,
+            batch,
+            seed,
+            threads,
+        }) => {
+            crate::runner::init_thread_pools(threads);
+            let options = crate::peanut::TrainOptions {
+                epochs,
+                batch,
+                seed,
+                ..Default::default()
+            };
+            let card = crate::peanut::train(&data, &out, &options)?;
+            println!(
+                "trained on {} samples ({} houses), validated on {} ({} houses)",
+                card.train_samples, card.train_houses, card.validation_samples, card.validation_houses
+            );
+            println!("validation loss by epoch: {:?}", card.validation_loss);
+            for (goal, ap) in &card.validation_ap {
+                println!("  {goal:<11} validation AP {ap:.3}");
+            }
+            println!("{:.0} s; wrote {} and its card", card.seconds, out.display());
+            Ok(())
+        }
+        Command::Collect(CollectCommand::Peanut {
+            suite,
+            out,
+            parallel,
+            threads,
+        }) => {
+            crate::runner::init_thread_pools(threads);
+            let suite = crate::suite::Suite::load(&suite)?;
+            let m = crate::peanut::collect(&suite, &out, parallel)?;
+            println!(
+                "{} episodes: {} kept ({} samples, {} houses), {} dropped; wrote {}",
+                m.episodes,
+                m.kept,
+                m.samples,
+                m.houses,
+                m.dropped,
+                out.join("manifest.json").display()
+            );
+            Ok(())
+        }
+        Command::Eval(EvalCommand::PeanutModel {
+            data,
+            suite,
+            model,
+            threads,
+        }) => {
+            crate::runner::init_thread_pools(threads);
+            if !data.join("manifest.json").exists() {
+                let suite = crate::suite::Suite::load(&suite)?;
+                crate::peanut::collect(&suite, &data, None)?;
+            }
+            let net = match &model {
+                Some(p) => ferret_systems::strategies::PeanutNet::load(p),
+                None => ferret_systems::strategies::load_model(None).map(|n| (*n).clone()),
+            }
+            .map_err(|e| anyhow::anyhow!(e))?;
+            let table = crate::peanut::eval(&data, &net)?;
+            println!("goal         AP learned  prior  uniform   AUC learned  prior  uniform");
+            let mut wins = 0;
+            for (goal, s) in &table {
+                if s[0].0 > s[1].0 && s[0].0 > s[2].0 {
+                    wins += 1;
+                }
+                println!(
+                    "{:<12} {:>10.3} {:>6.3} {:>8.3}   {:>11.3} {:>6.3} {:>8.3}",
+                    goal.name(),
+                    s[0].0, s[1].0, s[2].0, s[0].1, s[1].1, s[2].1
+                );
+            }
+            println!("the learned model beats both baselines on AP for {wins} of {} goals", table.len());
             Ok(())
         }
     }

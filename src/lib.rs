@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod cli;
 pub mod episodes;
+pub mod peanut;
 pub mod render_check;
 pub mod render_episode;
 pub mod results;

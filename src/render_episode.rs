@@ -12,6 +12,8 @@ use ferret_components::agent::Trajectory;
 use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
 use ferret_components::maps::{ExploredMap, Frontiers, MapFrame, ObstacleMap, ValueLayers};
+use ferret_systems::strategies::PeanutState;
+use ferret_systems::strategies::peanut_input::pixel_of;
 use ferret_components::planning::NavGoal;
 use ferret_components::scene_library::SceneLibrary;
 use ferret_systems::vlm::topview::{TopViewSpec, draw_top_view};
@@ -51,6 +53,7 @@ fn capture(
             Option<&Frontiers>,
             Option<&ValueLayers>,
             Option<&NavGoal>,
+            Option<&PeanutState>,
         ),
         Added<EpisodeEnded>,
     >,
@@ -58,7 +61,7 @@ fn capture(
     let Ok(mut snap) = captured.0.lock() else {
         return;
     };
-    for (episode, trajectory, maps, frontiers, values, goal) in &ended {
+    for (episode, trajectory, maps, frontiers, values, goal, peanut) in &ended {
         let scene = &library.get(episode.spec.scene).scene;
         snap.trajectory = trajectory.0.clone();
         snap.category = Some(episode.spec.category);
@@ -85,8 +88,25 @@ fn capture(
             f.clusters.iter().map(|c| c.members.clone()).collect()
         });
         snap.value = values.map(|v| v.value.clone());
+        if let Some((window, pixels)) = peanut.and_then(|p| p.prediction.as_ref()) {
+            snap.value = Some(prediction_layer(window, pixels));
+        }
         snap.goal = goal.map_or(Vec::new(), |g| g.cells.clone());
     }
+}
+
+/// PEANUT's last prediction of the target as a value layer on its map cells, scaled to its
+/// maximum (the probabilities are small where goals are rare).
+fn prediction_layer(window: &GridWindow, pixels: &[f32]) -> TiledGrid<f32> {
+    let mut layer = TiledGrid::new();
+    let max = pixels.iter().copied().fold(0.0f32, f32::max).max(1e-6);
+    for k in 0..window.area() {
+        let cell = window.cell(k);
+        if let Some(p) = pixel_of(window, cell) {
+            layer.set(cell, pixels[p] / max);
+        }
+    }
+    layer
 }
 
 /// Heat-map colour of a value in [0, 1] (blue → red).

@@ -114,6 +114,10 @@ pub struct Suite {
     pub sensor: SensorSpec,
     /// Episodes alive in the world at once.
     pub max_live_episodes: usize,
+    /// A comparison table (the paper suite): privileged strategies and parameters (hidden
+    /// ground truth, upper bounds only) are refused.
+    #[serde(default)]
+    pub comparison: bool,
     /// How camera frames are cast: `columns` (default) or `reference` (every ray through the
     /// BVH); the same pixels either way.
     #[serde(default, deserialize_with = "ferret_components::strategy::by_name")]
@@ -239,6 +243,17 @@ impl Suite {
             registry
                 .get(&s.name)
                 .map_err(|e| anyhow!("suite {}: {e}", self.name))?;
+        }
+        if self.comparison {
+            for (i, s) in self.strategies.iter().enumerate() {
+                if let Some(why) = registry.privileged(&s.name, &s.params) {
+                    anyhow::bail!(
+                        "suite {}: strategies[{i}] ({}) is privileged ({why}): a comparison suite refuses it",
+                        self.name,
+                        s.label()
+                    );
+                }
+            }
         }
         let from_file = self.source.as_ref().filter(|(_, text)| {
             // A suite changed after loading (strategies filtered, parameters set) is checked

@@ -47,7 +47,11 @@ pub type ParamsCheck = Arc<
 struct Entry {
     spawn: SpawnFn,
     check: Option<ParamsCheck>,
+    privileged: Option<PrivilegedFn>,
 }
+
+/// Why a strategy's parameters make it privileged (it reads hidden ground truth), if they do.
+type PrivilegedFn = Arc<dyn Fn(&ron::Value) -> Option<String> + Send + Sync>;
 
 /// Registered strategies by name.
 #[derive(Resource, Default, Clone)]
@@ -91,6 +95,7 @@ impl StrategyRegistry {
         let entry = Entry {
             spawn: Arc::new(spawn),
             check: None,
+            privileged: None,
         };
         self.entries.insert(name.to_string(), entry);
     }
@@ -123,8 +128,34 @@ impl StrategyRegistry {
         let entry = Entry {
             spawn: Arc::new(move |agent, params| spawn(agent, parse_params::<P>(params)?)),
             check: Some(Arc::new(move |de| check_as::<P>(de, valid.as_ref()))),
+            privileged: None,
         };
         self.entries.insert(name.to_string(), entry);
+    }
+
+    /// Marks a registered strategy as privileged when `why` finds a reason in its parameters
+    /// (read as `P`): an upper bound that reads hidden ground truth, refused by comparison
+    /// suites.
+    pub fn mark_privileged<P>(
+        &mut self,
+        name: &str,
+        why: impl Fn(&P) -> Option<String> + Send + Sync + 'static,
+    ) where
+        P: serde::de::DeserializeOwned + Default + 'static,
+    {
+        if let Some(entry) = self.entries.get_mut(name) {
+            entry.privileged = Some(Arc::new(move |params| {
+                parse_params::<P>(params).ok().and_then(|p| why(&p))
+            }));
+        }
+    }
+
+    /// Why `name` with `params` is privileged, if it is.
+    pub fn privileged(&self, name: &str, params: &ron::Value) -> Option<String> {
+        self.entries
+            .get(name)
+            .and_then(|e| e.privileged.as_ref())
+            .and_then(|why| why(params))
     }
 
     /// The parameter check of `name`, when it registered a parameter type.

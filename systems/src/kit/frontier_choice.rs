@@ -20,6 +20,18 @@ pub const MIN_FRONTIER_CELLS: f32 = 10.0;
 /// it (0.5 m): waypoints shift by a few cells whenever the map grows.
 const STILL_THERE_CELLS: i32 = 10;
 
+/// Corner goals as fractions of the window, (x, z) (Stubborn's and PEANUT's presets: 0.1 /
+/// 0.9).
+const CORNERS: [(f32, f32); 4] = [(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.1, 0.9)];
+
+/// The goal cell of corner `k` (mod 4) of a `window_cells` window centred on `centre`
+/// (Stubborn's exploration, PEANUT's data collection).
+pub fn corner_goal(centre: Cell, k: usize, window_cells: i32) -> Cell {
+    let (fx, fz) = CORNERS[k % 4];
+    let offset = |f: f32| (f * window_cells as f32).round() as i32 - window_cells / 2;
+    Cell::new(centre.r + offset(fz), centre.c + offset(fx))
+}
+
 /// What planning from the agent reads: its map frame and pose, the layers the planner plans
 /// on, and the planner's settings and verdict.
 #[derive(QueryData)]

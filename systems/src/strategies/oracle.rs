@@ -43,12 +43,14 @@ pub struct OraclePlugin;
 
 impl Plugin for OraclePlugin {
     fn build(&self, app: &mut App) {
-        app.world_mut()
-            .resource_mut::<StrategyRegistry>()
-            .register_params::<Oracle>("oracle", |agent, oracle| {
-                agent.insert(oracle);
-                Ok(())
-            });
+        let mut registry = app.world_mut().resource_mut::<StrategyRegistry>();
+        registry.register_params::<Oracle>("oracle", |agent, oracle| {
+            agent.insert(oracle);
+            Ok(())
+        });
+        registry.mark_privileged::<Oracle>("oracle", |_| {
+            Some("it walks the ground-truth shortest path".to_string())
+        });
         app.add_systems(Step, decide_oracle.in_set(StepSet::Decide));
     }
 }

@@ -7,13 +7,17 @@
 //! detecting frame when the target first appears; a "no" clears those cells and exploration
 //! goes on.
 //!
-//! Prediction backends: `prior` (relevance-weighted Gaussians around observed objects). The
-//! learned model of the paper is not built yet (issue 18).
+//! Prediction backends: `learned` (the U-Net `ferret train peanut` trains, [`model`]) and
+//! `prior` (relevance-weighted Gaussians around observed objects).
 
+pub mod collect;
 mod goal;
+pub mod input;
+pub mod model;
 mod target;
 
-pub use goal::{Prediction, Weighting, choose_goal, prior_prediction, resample};
+pub use goal::{PRIOR_SIGMA_M, Prediction, Weighting, choose_goal, prior_prediction, resample};
+pub use model::{PeanutNet, load_model};
 pub use target::{read_peanut_verdict, seen_target};
 
 use bevy_app::{App, Plugin};
@@ -37,9 +41,12 @@ use ferret_scenes::Category;
 use ferret_scenes::geodesic::Until;
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+use input::{INPUT_SIDE, MapInput, MapLayers, input_channels, input_window, pixel_of};
 
 use crate::kit::cells::components;
-use crate::kit::frontier_choice::{PlanView, spin_goal};
+use crate::kit::frontier_choice::{PlanView, PlanViewItem, corner_goal, spin_goal};
 use crate::kit::perception::insert_perception;
 use crate::kit::requests::{Asker, Asking};
 use crate::kit::target_check::{
@@ -90,6 +97,11 @@ pub struct Peanut {
     pub reselect_every: u32,
     /// Verify a newly seen target with the VLM (PEANUT-LLM; `peanut_llm`).
     pub llm_validation: bool,
+    /// Weights file of the `learned` prediction (safetensors); `None` = the shipped model.
+    pub model: Option<String>,
+    /// Data collection (`ferret collect peanut`, PEANUT's `collect_maps`): explore by corner
+    /// goals, never stop, the prediction unused.
+    pub collect: bool,
 }
 
 impl Default for Peanut {
@@ -100,6 +112,8 @@ impl Default for Peanut {
             dist_weight_temperature: 100.0,
             reselect_every: 10,
             llm_validation: false,
+            model: None,
+            collect: false,
         }
     }
 }
@@ -133,6 +147,37 @@ pub struct PeanutState {
     /// Where the agent stood (world x, z) and the step, for each rejection in
     /// `RejectedTargets` (same order).
     pub rejections: Vec<(Vec2, u32)>,
+    /// Data collection: the corner pursued (0..4).
+    pub corner: usize,
+    /// The learned model's last prediction of the target: its input window and the 60 × 60
+    /// probabilities (for pictures of the episode).
+    pub prediction: Option<(GridWindow, Vec<f32>)>,
+}
+
+/// A model of where unseen goal objects are: from the map input of [`input::input_channels`]
+/// to probabilities [6 × 60 × 60] (goals in `Category::GOALS` order, row-major pixels).
+/// `learned` runs one; a strategy may bring its own (see [`spawn_peanut`]).
+pub trait TargetPredictor: Send + Sync {
+    /// The probabilities for one input.
+    fn predict(&self, input: &MapInput) -> Result<Vec<f32>, String>;
+}
+
+impl TargetPredictor for PeanutNet {
+    fn predict(&self, input: &MapInput) -> Result<Vec<f32>, String> {
+        PeanutNet::predict(self, input.channels)
+    }
+}
+
+/// The model an agent's `learned` prediction runs (shared by every agent that loads it).
+#[derive(Component, Clone)]
+pub struct PeanutPredictor(pub Arc<dyn TargetPredictor>);
+
+/// The load-time check of PEANUT's parameters: the model the `learned` backend names loads.
+fn check_peanut_params(peanut: &Peanut) -> Result<(), String> {
+    if peanut.prediction == Prediction::Learned && !peanut.collect {
+        load_model(peanut.model.as_deref())?;
+    }
+    Ok(())
 }
 
 /// Registers `peanut`, `peanut_llm` and their systems.
@@ -141,20 +186,35 @@ pub struct PeanutPlugin;
 impl Plugin for PeanutPlugin {
     fn build(&self, app: &mut App) {
         let mut registry = app.world_mut().resource_mut::<StrategyRegistry>();
-        registry.register_params::<Peanut>("peanut", |agent, p| spawn_peanut(agent, p, false));
-        registry.register_params::<Peanut>("peanut_llm", |agent, p| spawn_peanut(agent, p, true));
+        registry.register_params_checked::<Peanut>("peanut", check_peanut_params, |agent, p| {
+            spawn_peanut(agent, p, false)
+        });
+        registry.register_params_checked::<Peanut>("peanut_llm", check_peanut_params, |agent, p| {
+            spawn_peanut(agent, p, true)
+        });
+        for name in ["peanut", "peanut_llm"] {
+            registry.mark_privileged::<Peanut>(name, |p| {
+                (p.prediction == Prediction::Oracle)
+                    .then(|| "prediction: oracle reads the hidden ground truth".to_string())
+            });
+        }
         app.add_systems(
             Step,
             (
                 read_peanut_verdict.in_set(ReasonSet::Read),
                 decide_peanut.in_set(StepSet::Decide),
+                collect::snapshot_peanut_maps
+                    .in_set(StepSet::Decide)
+                    .run_if(resource_exists::<collect::PeanutCollection>),
             ),
         );
     }
 }
 
 /// Inserts PEANUT's components; `llm` is the registered name's default for the validation.
-fn spawn_peanut(agent: &mut EntityWorldMut, mut peanut: Peanut, llm: bool) -> Result<(), String> {
+/// A strategy that brings its own [`TargetPredictor`] calls this, then inserts its
+/// [`PeanutPredictor`].
+pub fn spawn_peanut(agent: &mut EntityWorldMut, mut peanut: Peanut, llm: bool) -> Result<(), String> {
     peanut.llm_validation |= llm;
     let target = agent
         .get::<Episode>()
@@ -186,6 +246,11 @@ fn spawn_peanut(agent: &mut EntityWorldMut, mut peanut: Peanut, llm: bool) -> Re
         relevance,
         ..PeanutState::default()
     };
+    if peanut.collect {
+        agent.insert(collect::PeanutSnapshots::default());
+    } else if peanut.prediction == Prediction::Learned {
+        agent.insert(PeanutPredictor(load_model(peanut.model.as_deref())?));
+    }
     agent.insert((peanut, state, target_check_components()));
     // METHODS §2.9: window 480, obstacles disk(4), goal disk(8) (toilet 6), untrap after 4
     // blocked forwards, visited free, one forward before STOP.
@@ -219,6 +284,7 @@ pub struct DecidePeanutQuery {
     camera: (&'static CameraRig, &'static CameraPitch),
     goal: &'static mut NavGoal,
     plan: PlanView,
+    predictor: Option<&'static PeanutPredictor>,
 }
 
 /// Sets the planner's goal: the seen target (asking the VLM first under `llm_validation`),
@@ -240,9 +306,14 @@ pub fn decide_peanut(library: Res<SceneLibrary>, mut agents: Query<DecidePeanutQ
             camera,
             mut goal,
             plan,
+            predictor,
         } = a;
         let (agent, window, frame) = (plan.agent(), plan.window(), &plan.frame.0);
         let (target, steps) = (episode.spec.category, odometry.steps);
+        if peanut.collect {
+            explore_corners(&mut state, &mut goal, &plan, steps);
+            return;
+        }
         let at = Vec2::new(plan.pose.position.x, plan.pose.position.z);
         // Rejections block re-detections only near where, and soon after, they were made.
         let in_force: Vec<Vec2> = rejected
@@ -317,7 +388,25 @@ pub fn decide_peanut(library: Res<SceneLibrary>, mut agents: Query<DecidePeanutQ
         };
         let prediction = match weighting {
             Weighting::Nearest => Vec::new(),
-            _ => predict(peanut.prediction, &state, semantic, &window, frame),
+            _ => match (peanut.prediction, predictor) {
+                (Prediction::Learned, Some(model)) => {
+                    let maps = MapLayers {
+                        obstacle: &plan.obstacle.0,
+                        explored: &explored.0,
+                        visited: &plan.visited.line,
+                        semantic,
+                    };
+                    let (cells, pixels) =
+                        learned_prediction(model, maps, (agent, frame), target, &window);
+                    state.prediction = Some((input_window(agent), pixels));
+                    cells
+                }
+                (Prediction::Oracle, _) => {
+                    let scene = &library.get(episode.spec.scene).scene;
+                    oracle(scene, target, &window, frame)
+                }
+                _ => prior(&state, semantic, &window, frame),
+            },
         };
         let previous = || state.weights.as_ref().map(|(w, v)| resample(w, v, &window));
         let (choice, weights) = choose_goal(
@@ -341,30 +430,98 @@ pub fn decide_peanut(library: Res<SceneLibrary>, mut agents: Query<DecidePeanutQ
     });
 }
 
-/// The prediction of the target over `window` (row-major).
-fn predict(
-    backend: Prediction,
+/// PEANUT's collection policy (its `collect_maps` with Stubborn's presets): every global
+/// step (20) the corner goal of the 480-cell window centred on the agent, the next corner once
+/// the current one is reached or cannot be planned to.
+fn explore_corners(state: &mut PeanutState, goal: &mut NavGoal, plan: &PlanViewItem, steps: u32) {
+    if plan.state.at_goal || plan.state.unreachable {
+        state.corner = (state.corner + 1) % 4;
+    }
+    let due = state.goal.is_none_or(|(_, at)| steps >= at + COLLECT_GLOBAL_STEPS);
+    if due || plan.state.at_goal || plan.state.unreachable {
+        let g = corner_goal(plan.agent(), state.corner, plan.config.window_cells);
+        goal.set(vec![g], false);
+        state.goal = Some((g, steps));
+    }
+}
+
+/// Steps between the collection policy's goal choices (PEANUT's `num_local_steps`, 20).
+const COLLECT_GLOBAL_STEPS: u32 = 20;
+
+/// The learned model's probability of the target over `window` (row-major; each cell reads
+/// its 40 cm pixel of the input window centred on the agent) and over the input's pixels.
+fn learned_prediction(
+    model: &PeanutPredictor,
+    maps: MapLayers,
+    (agent, frame): (Cell, &GridFrame),
+    target: Category,
+    window: &GridWindow,
+) -> (Vec<f32>, Vec<f32>) {
+    let pixels = input_window(agent);
+    let channels = input_channels(maps, agent);
+    let input = MapInput {
+        channels: &channels,
+        window: pixels,
+        frame,
+    };
+    let probs = match model.0.predict(&input) {
+        Ok(p) if p.len() == Category::GOALS.len() * INPUT_SIDE * INPUT_SIDE => p,
+        Ok(p) => {
+            tracing::error!("peanut prediction has {} values, not 6 × 60 × 60", p.len());
+            return (vec![0.0; window.area()], Vec::new());
+        }
+        Err(e) => {
+            tracing::error!("peanut prediction failed: {e}");
+            return (vec![0.0; window.area()], Vec::new());
+        }
+    };
+    let g = Category::GOALS.iter().position(|&k| k == target).unwrap_or(0);
+    let plane = &probs[g * INPUT_SIDE * INPUT_SIDE..(g + 1) * INPUT_SIDE * INPUT_SIDE];
+    let cells = (0..window.area())
+        .map(|k| pixel_of(&pixels, window.cell(k)).map_or(0.0, |p| plane[p]))
+        .collect();
+    (cells, plane.to_vec())
+}
+
+/// The oracle's prediction over `window` (row-major): the target's true instances, blurred.
+fn oracle(
+    scene: &ferret_scenes::Scene,
+    target: Category,
+    window: &GridWindow,
+    frame: &GridFrame,
+) -> Vec<f32> {
+    let objects: Vec<(Vec2, f32)> = scene
+        .objects
+        .iter()
+        .filter(|o| o.category == target)
+        .map(|o| {
+            let c = o.bounds.centre;
+            let at = (Vec2::new(c.x, c.z) - frame.origin) / frame.cell_m - 0.5;
+            (at, goal::ORACLE_WEIGHT)
+        })
+        .collect();
+    prior_prediction(window, &objects, goal::PRIOR_SIGMA_M / frame.cell_m)
+}
+
+/// The prior's prediction of the target over `window` (row-major).
+fn prior(
     state: &PeanutState,
     semantic: &SemanticMaps,
     window: &GridWindow,
     frame: &GridFrame,
 ) -> Vec<f32> {
-    match backend {
-        Prediction::Prior => {
-            let mut objects = Vec::new();
-            for (k, layer) in semantic.classes.iter().zip(&semantic.layers) {
-                let Some(&(_, relevance)) = state.relevance.iter().find(|(c, _)| c == k) else {
-                    continue;
-                };
-                for object in components(layer, window) {
-                    let sum = object
-                        .iter()
-                        .fold(Vec2::ZERO, |s, c| s + Vec2::new(c.c as f32, c.r as f32));
-                    objects.push((sum / object.len() as f32, relevance));
-                }
-            }
-            let sigma_cells = goal::PRIOR_SIGMA_M / frame.cell_m;
-            prior_prediction(window, &objects, sigma_cells)
+    let mut objects = Vec::new();
+    for (k, layer) in semantic.classes.iter().zip(&semantic.layers) {
+        let Some(&(_, relevance)) = state.relevance.iter().find(|(c, _)| c == k) else {
+            continue;
+        };
+        for object in components(layer, window) {
+            let sum = object
+                .iter()
+                .fold(Vec2::ZERO, |s, c| s + Vec2::new(c.c as f32, c.r as f32));
+            objects.push((sum / object.len() as f32, relevance));
         }
     }
+    let sigma_cells = goal::PRIOR_SIGMA_M / frame.cell_m;
+    prior_prediction(window, &objects, sigma_cells)
 }

@@ -23,6 +23,7 @@ use ferret_components::stubborn::{EMBEDDED_STUBBORN_MODEL_PATH, StubbornEvidence
 use ferret_scenes::geodesic::Until;
 use serde::{Deserialize, Serialize};
 
+use crate::kit::frontier_choice::corner_goal;
 use crate::mapping::map_components;
 use crate::planning::{
     PlanMaps, PlannerInputs, disk, goal_field, plan_step, planner_components, traversable,
@@ -40,8 +41,6 @@ pub use evidence::{
     load_classifier,
 };
 
-/// Corner goals as fractions of the 240-cell window, (x, z) (Stubborn: 0.1 / 0.9).
-const CORNERS: [(f32, f32); 4] = [(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.1, 0.9)];
 /// Side of Stubborn's local window (cells; 12 m).
 const WINDOW_CELLS: i32 = 240;
 /// A candidate's goal is dilated at most this many times (Stubborn: 10).
@@ -223,13 +222,6 @@ impl Plugin for StubbornPlugin {
     }
 }
 
-/// The corner goal cell for corner `k` of a window centred on `centre`.
-fn corner_cell(centre: Cell, k: usize) -> Cell {
-    let (fx, fz) = CORNERS[k % 4];
-    let offset = |f: f32| (f * WINDOW_CELLS as f32).round() as i32 - WINDOW_CELLS / 2;
-    Cell::new(centre.r + offset(fz), centre.c + offset(fx))
-}
-
 /// What `decide_stubborn` reads and writes.
 #[derive(QueryData)]
 #[query_data(mutable)]
@@ -350,7 +342,7 @@ pub fn decide_stubborn(task: Res<TaskConfig>, mut agents: Query<DecideStubbornQu
                     }
                     stubborn.global_at = step;
                 }
-                goal.set(vec![corner_cell(agent, stubborn.corner)], false);
+                goal.set(vec![corner_goal(agent, stubborn.corner, WINDOW_CELLS)], false);
                 // Only failures to plan to this corner count against it.
                 state.pessimistic_failed = false;
                 state.unreachable = false;

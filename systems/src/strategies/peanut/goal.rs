@@ -9,11 +9,20 @@ use serde::{Deserialize, Serialize};
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Prediction {
+    /// The model trained by `ferret train peanut` (the shipped one, or the file `model`
+    /// names).
+    #[default]
+    Learned,
     /// Relevance-weighted Gaussians around the objects observed so far (METHODS §2.9, our
     /// design): σ(Σ_o R(k_o)·exp(−d²/(2σ²))), σ = 1.5 m.
-    #[default]
     Prior,
+    /// The hidden ground truth blurred: σ(Σ_o 4·exp(−d²/(2σ²))) over the target's true
+    /// instances, σ = 1.5 m. Privileged: for upper bounds only, refused by comparison suites.
+    Oracle,
 }
+
+/// Weight of each true instance in the oracle's sum (our choice: σ(4) ≈ 0.98 on the object).
+pub const ORACLE_WEIGHT: f32 = 4.0;
 
 /// σ of the prior's Gaussians around observed objects (m; METHODS §2.9).
 pub const PRIOR_SIGMA_M: f32 = 1.5;
