@@ -48,7 +48,7 @@ fn write_suite(dir: &Path, name: &str, body: &str) -> Suite {
     Suite::load(path.to_str().unwrap()).unwrap()
 }
 
-/// Runs `peanut` on the two-room flat's bed episodes with the prediction replaced by one
+/// Runs `peanut` on the two-room flat's plant episodes with the prediction replaced by one
 /// that points at `room`.
 fn run_with_prediction(dir: &Path, label: &str, room: [f32; 4]) -> Vec<EpisodeResult> {
     let suite = write_suite(
@@ -60,7 +60,7 @@ fn run_with_prediction(dir: &Path, label: &str, room: [f32; 4]) -> Vec<EpisodeRe
   seed: 11,
   scenes: HandMade(["two_room_apartment"]),
   episodes_per_scene: 4,
-  categories: [bed],
+  categories: [plant],
   strategies: [(name: "{label}", params: (detector: "ground_truth"))],
   task: (step_limit: 300),
   sensor: "fast",
@@ -85,7 +85,7 @@ fn run_with_prediction(dir: &Path, label: &str, room: [f32; 4]) -> Vec<EpisodeRe
 fn a_fixed_prediction_leads_to_the_predicted_room_and_the_target() {
     ferret::runner::init_thread_pools(None);
     let dir = tempfile::tempdir().unwrap();
-    // The bed is in the bedroom (x 0–4); the living room is x 4–9.
+    // The plant is in the bedroom (x 0–4), in its far corner; the living room is x 4–9.
     let right = run_with_prediction(dir.path(), "peanut_bedroom", [0.3, 0.3, 3.7, 3.7]);
     let wrong = run_with_prediction(dir.path(), "peanut_living", [4.3, 0.3, 8.7, 3.7]);
     assert_eq!((right.len(), wrong.len()), (4, 4));
@@ -96,7 +96,7 @@ fn a_fixed_prediction_leads_to_the_predicted_room_and_the_target() {
     let steps = |rs: &[EpisodeResult]| rs.iter().map(|r| r.num_steps).sum::<u32>();
     assert!(
         steps(&right) < steps(&wrong),
-        "bedroom prediction {} steps, living-room prediction {} steps",
+        "bedroom prediction {} steps, living-room prediction {} steps\n{right:?}\n{wrong:?}",
         steps(&right),
         steps(&wrong)
     );

@@ -108,7 +108,7 @@ impl Default for Peanut {
     fn default() -> Self {
         Peanut {
             detector: Detector::Noisy,
-            prediction: Prediction::Prior,
+            prediction: Prediction::Learned,
             dist_weight_temperature: 100.0,
             reselect_every: 10,
             llm_validation: false,
