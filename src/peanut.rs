@@ -878,30 +878,34 @@ mod tests {
     #[test]
     fn training_overfits_a_tiny_set() {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let samples: Vec<(Vec<u8>, Vec<u8>)> = (0..4)
+        let samples: Vec<(Vec<u8>, Vec<u8>)> = (0..2)
             .map(|_| {
                 let mut input = vec![0u8; INPUT_CHANNELS * PLANE];
                 let mut target = vec![0u8; OUTPUT_CHANNELS * PLANE];
-                for _ in 0..40 {
-                    let (c, p) = (rng.random_range(4..INPUT_CHANNELS), rng.random_range(0..PLANE));
-                    input[c * PLANE + p] = 255;
-                    // The goal sits beside each object of channel 4 + g.
-                    let g = (c - 4) % OUTPUT_CHANNELS;
-                    target[g * PLANE + (p + 1) % PLANE] = 1;
+                for _ in 0..300 {
+                    // A goal object mapped in its category's channel is a goal cell; objects of
+                    // the context categories (fireplace, bathtub, mirror) are not.
+                    let p = rng.random_range(0..PLANE);
+                    let k = rng.random_range(0..PEANUT_CLASSES.len());
+                    input[(4 + k) * PLANE + p] = 255;
+                    if let Some(g) = Category::GOALS.iter().position(|&c| c == PEANUT_CLASSES[k]) {
+                        target[g * PLANE + p] = 1;
+                    }
                 }
                 (input, target)
             })
             .collect();
-        let (net, losses) = train_steps(&samples, 300, 3e-3, 1).unwrap();
+        let (net, losses) = train_steps(&samples, 200, 5e-3, 1).unwrap();
         let (first, last) = (losses[0], *losses.last().unwrap());
         assert!(last < first / 10.0, "loss {first} → {last}");
-        // And it learnt where the goals are, not only that most pixels hold none: the goal
-        // pixels rank above the rest (the positive rate is under 1 %).
+        // And it learnt where the goals are, not only that most pixels hold none: its average
+        // precision is many times the uniform score's (the positive rate, about 1 %).
         let named: Vec<(String, Vec<u8>, Vec<u8>)> =
             samples.into_iter().map(|(i, t)| ("h".into(), i, t)).collect();
-        let scores = score_samples(&named, &[0, 1, 2, 3], &[Scorer::Learned(&net)]).unwrap();
+        let scores =
+            score_samples(&named, &[0, 1], &[Scorer::Learned(&net), Scorer::Uniform]).unwrap();
         for (goal, s) in scores {
-            assert!(s[0].0 > 0.5, "{goal:?}: AP {}", s[0].0);
+            assert!(s[0].0 > 5.0 * s[1].0, "{goal:?}: AP {} (uniform {})", s[0].0, s[1].0);
         }
     }
 }

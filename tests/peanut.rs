@@ -209,3 +209,41 @@ fn collection_keeps_episodes_that_saw_something_and_resumes() {
     let err = ferret::peanut::collect(&not, &dir.path().join("x"), None).unwrap_err();
     assert!(err.to_string().contains("collect: true"), "{err}");
 }
+
+#[test]
+fn a_comparison_suite_refuses_privileged_strategies() {
+    let dir = tempfile::tempdir().unwrap();
+    let registry = ferret::runner::builtin_registry();
+    for (strategy, why) in [
+        (r#"(name: "peanut", params: (prediction: "oracle"))"#, "oracle reads the hidden ground truth"),
+        (r#"(name: "oracle")"#, "ground-truth shortest path"),
+    ] {
+        for comparison in [true, false] {
+            let suite = write_suite(
+                dir.path(),
+                "cmp",
+                &format!(
+                    r#"(
+  name: "cmp",
+  seed: 1,
+  scenes: HandMade(["two_room_apartment"]),
+  episodes_per_scene: 1,
+  strategies: [(name: "fbe"), {strategy}],
+  sensor: "fast",
+  max_live_episodes: 1,
+  comparison: {comparison},
+)"#
+                ),
+            );
+            let checked = suite.check_strategies(&registry);
+            if comparison {
+                let err = checked.unwrap_err().to_string();
+                assert!(err.contains("strategies[1]") && err.contains(why), "{err}");
+            } else {
+                checked.unwrap();
+            }
+        }
+    }
+    // The paper suite is a comparison suite.
+    assert!(Suite::load("config/suites/paper.ron").unwrap().comparison);
+}
