@@ -247,3 +247,32 @@ fn a_comparison_suite_refuses_privileged_strategies() {
     // The paper suite is a comparison suite.
     assert!(Suite::load("config/suites/paper.ron").unwrap().comparison);
 }
+
+/// Share of an image's pixels in the heat map's blue end (value near 0).
+fn blue_share(path: &Path) -> f64 {
+    let img = image::open(path).unwrap().to_rgb8();
+    let blue = img
+        .pixels()
+        .filter(|p| p[2] > 180 && p[0] < 90 && p[1] < 90)
+        .count();
+    blue as f64 / (img.width() * img.height()) as f64
+}
+
+#[test]
+fn the_episode_picture_shows_the_prediction_as_the_value_heat_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut shares = Vec::new();
+    for strategy in ["peanut", "fbe"] {
+        let out = dir.path().join(format!("{strategy}.png"));
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_ferret"))
+            .args(["episodes", "render", "smoke", "--episode", "house-s7-00000:0"])
+            .args(["--strategy", strategy, "--out"])
+            .arg(&out)
+            .status()
+            .unwrap();
+        assert!(status.success());
+        shares.push(blue_share(&out));
+    }
+    // PEANUT paints its prediction over the whole window; FBE has no value layer.
+    assert!(shares[0] > 0.2 && shares[1] < 0.02, "{shares:?}");
+}

@@ -406,6 +406,30 @@ impl<T: CellValue> TiledGrid<T> {
         }
     }
 
+    /// Calls `f(cell, value)` for every written (non-empty) cell of the window
+    /// `[r0, r1) × [c0, c1)`, tile by tile; tiles never written cost nothing.
+    pub fn for_each_nonempty_in(&self, r0: i32, r1: i32, c0: i32, c1: i32, mut f: impl FnMut(Cell, T)) {
+        if r0 >= r1 || c0 >= c1 {
+            return;
+        }
+        for tr in r0.div_euclid(TILE)..=(r1 - 1).div_euclid(TILE) {
+            for tc in c0.div_euclid(TILE)..=(c1 - 1).div_euclid(TILE) {
+                let Some(tile) = self.tiles.get(&(tr, tc)) else {
+                    continue;
+                };
+                for r in r0.max(tr * TILE)..r1.min((tr + 1) * TILE) {
+                    for c in c0.max(tc * TILE)..c1.min((tc + 1) * TILE) {
+                        let k = ((r - tr * TILE) * TILE + (c - tc * TILE)) as usize;
+                        let v = T::read(tile, k);
+                        if v != T::EMPTY {
+                            f(Cell { r, c }, v);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     /// Calls `f(cell, value)` for every cell of a window (see [`TiledGrid::for_each_in`]).
     pub fn for_each_in_window(&self, w: &GridWindow, f: impl FnMut(Cell, T)) {
         self.for_each_in(w.r0, w.r0 + w.rows, w.c0, w.c0 + w.cols, f);

@@ -134,10 +134,9 @@ pub fn goal_targets(semantic: &SemanticMaps, window: &GridWindow) -> Vec<u8> {
 
 /// Sets `value` on every pixel of `plane` holding a non-zero cell of `layer`.
 fn mark_layer(layer: &TiledGrid<u8>, window: &GridWindow, plane: &mut [u8], value: u8) {
-    layer.for_each_in_window(window, |cell, v| {
-        if v > 0
-            && let Some(p) = pixel_of(window, cell)
-        {
+    let (r1, c1) = (window.r0 + window.rows, window.c0 + window.cols);
+    layer.for_each_nonempty_in(window.r0, r1, window.c0, c1, |cell, _| {
+        if let Some(p) = pixel_of(window, cell) {
             plane[p] = value;
         }
     });
