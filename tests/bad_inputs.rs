@@ -271,8 +271,13 @@ fn strategy_parameters_out_of_range_or_naming_a_missing_file_fail_the_run_before
         ),
         (
             "peanut_llm",
-            "(prediction: \"learned\")",
-            "unknown variant `learned`",
+            "(prediction: \"pspnet\")",
+            "unknown variant `pspnet`",
+        ),
+        (
+            "peanut",
+            "(model: Some(\"missing.safetensors\"))",
+            "model missing.safetensors",
         ),
     ];
     let dir = tempfile::tempdir().unwrap();
