@@ -746,9 +746,11 @@ fn peanut_llm_rejects_a_planted_detection_and_accepts_the_true_target() {
     use ferret::systems::{MapSet, StepSet};
     ferret::runner::init_thread_pools(None);
     let dir = tempfile::tempdir().unwrap();
+    // The prior prediction: what is tested is the validation, on episodes where the target is
+    // out of view at some step (so a false one can be planted).
     let suite = suite_with(
         dir.path(),
-        r#"(name: "peanut_llm", params: (detector: "ground_truth"))"#,
+        r#"(name: "peanut_llm", params: (detector: "ground_truth", prediction: "prior"))"#,
     );
     // A verifier that is never wrong about what the view shows.
     let options = RunOptions {
