@@ -453,13 +453,20 @@ pub fn run(cli: Cli) -> Result<()> {
             let card = crate::peanut::train(&data, &out, &options)?;
             println!(
                 "trained on {} samples ({} houses), validated on {} ({} houses)",
-                card.train_samples, card.train_houses, card.validation_samples, card.validation_houses
+                card.train_samples,
+                card.train_houses,
+                card.validation_samples,
+                card.validation_houses
             );
             println!("validation loss by epoch: {:?}", card.validation_loss);
             for (goal, ap) in &card.validation_ap {
                 println!("  {goal:<11} validation AP {ap:.3}");
             }
-            println!("{:.0} s; wrote {} and its card", card.seconds, out.display());
+            println!(
+                "{:.0} s; wrote {} and its card",
+                card.seconds,
+                out.display()
+            );
             Ok(())
         }
         Command::Collect(CollectCommand::Peanut {
@@ -508,10 +515,18 @@ pub fn run(cli: Cli) -> Result<()> {
                 println!(
                     "{:<12} {:>10.3} {:>6.3} {:>8.3}   {:>11.3} {:>6.3} {:>8.3}",
                     goal.name(),
-                    s[0].0, s[1].0, s[2].0, s[0].1, s[1].1, s[2].1
+                    s[0].0,
+                    s[1].0,
+                    s[2].0,
+                    s[0].1,
+                    s[1].1,
+                    s[2].1
                 );
             }
-            println!("the learned model beats both baselines on AP for {wins} of {} goals", table.len());
+            println!(
+                "the learned model beats both baselines on AP for {wins} of {} goals",
+                table.len()
+            );
             Ok(())
         }
     }

@@ -106,7 +106,10 @@ pub fn collect(suite: &Suite, dir: &Path, parallel: Option<usize>) -> Result<Man
     })?;
     let log = log.lock().map_err(|_| anyhow!("collection log"))?;
     if let Some(e) = log.errors.first() {
-        bail!("{} sample files could not be written; first: {e}", log.errors.len());
+        bail!(
+            "{} sample files could not be written; first: {e}",
+            log.errors.len()
+        );
     }
     let manifest = manifest_of(suite, dir)?;
     let text = serde_json::to_string_pretty(&manifest)?;
@@ -373,29 +376,39 @@ impl Adam {
 /// Mean masked BCE with logits of a batch: over the pixels unexplored in the input (the
 /// prediction is zeroed where explored), every goal channel, unweighted as PEANUT's.
 fn masked_bce(logits: &Tensor, target: &Tensor, mask: &Tensor) -> candle_core::Result<Tensor> {
-    let bce = ((logits.relu()? - (logits * target)?)? + (logits.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
+    let bce =
+        ((logits.relu()? - (logits * target)?)? + (logits.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
     let masked = bce.broadcast_mul(mask)?;
     let n = (mask.sum_all()? * OUTPUT_CHANNELS as f64)?;
     masked.sum_all()? / (n + 1e-6)?
 }
 
 /// A batch as tensors: inputs, targets, unexplored mask [B, 1, 60, 60].
-fn batch_tensors(
-    samples: &[(&[u8], &[u8])],
-) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
+fn batch_tensors(samples: &[(&[u8], &[u8])]) -> candle_core::Result<(Tensor, Tensor, Tensor)> {
     let b = samples.len();
-    let inputs: Vec<u8> = samples.iter().flat_map(|(i, _)| i.iter().copied()).collect();
+    let inputs: Vec<u8> = samples
+        .iter()
+        .flat_map(|(i, _)| i.iter().copied())
+        .collect();
     let targets: Vec<f32> = samples
         .iter()
         .flat_map(|(_, t)| t.iter().map(|&v| v as f32))
         .collect();
     let mask: Vec<f32> = samples
         .iter()
-        .flat_map(|(i, _)| i[PLANE..2 * PLANE].iter().map(|&e| f32::from(u8::from(e < EXPLORED_PIXEL))))
+        .flat_map(|(i, _)| {
+            i[PLANE..2 * PLANE]
+                .iter()
+                .map(|&e| f32::from(u8::from(e < EXPLORED_PIXEL)))
+        })
         .collect();
     Ok((
         input_tensor(&inputs, b)?,
-        Tensor::from_vec(targets, (b, OUTPUT_CHANNELS, INPUT_SIDE, INPUT_SIDE), &Device::Cpu)?,
+        Tensor::from_vec(
+            targets,
+            (b, OUTPUT_CHANNELS, INPUT_SIDE, INPUT_SIDE),
+            &Device::Cpu,
+        )?,
         Tensor::from_vec(mask, (b, 1, INPUT_SIDE, INPUT_SIDE), &Device::Cpu)?,
     ))
 }
@@ -419,7 +432,11 @@ fn split_by_house(
         .collect();
     let (mut train, mut val) = (Vec::new(), Vec::new());
     for (k, s) in samples.iter().enumerate() {
-        if held.contains(&s.0) { val.push(k) } else { train.push(k) }
+        if held.contains(&s.0) {
+            val.push(k)
+        } else {
+            train.push(k)
+        }
     }
     (train, val, houses.len() - held.len(), held.len())
 }
@@ -449,10 +466,13 @@ pub fn train(data: &Path, out: &Path, options: &TrainOptions) -> Result<ModelCar
         validation_loss: Vec::new(),
     };
     if let Ok(text) = std::fs::read_to_string(&ckpt_state) {
-        let saved: CheckpointState = serde_json::from_str(&text)
-            .with_context(|| format!("{}", ckpt_state.display()))?;
+        let saved: CheckpointState =
+            serde_json::from_str(&text).with_context(|| format!("{}", ckpt_state.display()))?;
         let same = saved.samples == state.samples
-            && TrainOptions { epochs: options.epochs, ..saved.options.clone() } == *options;
+            && TrainOptions {
+                epochs: options.epochs,
+                ..saved.options.clone()
+            } == *options;
         if same {
             let tensors = candle_core::safetensors::load(&ckpt, &Device::Cpu)
                 .with_context(|| format!("{}", ckpt.display()))?;
@@ -602,10 +622,7 @@ pub fn train_steps(
     Ok((net, losses))
 }
 
-fn restore(
-    adam: &mut Adam,
-    tensors: &std::collections::HashMap<String, Tensor>,
-) -> Result<()> {
+fn restore(adam: &mut Adam, tensors: &std::collections::HashMap<String, Tensor>) -> Result<()> {
     let names = PeanutNet::variable_names();
     for (i, name) in names.iter().enumerate() {
         let get = |n: String| {
@@ -620,7 +637,6 @@ fn restore(
     }
     Ok(())
 }
-
 
 fn save_checkpoint(
     adam: &Adam,
@@ -658,7 +674,11 @@ fn validation_loss(
         sum += l as f64 * chunk.len() as f64;
         n += chunk.len();
     }
-    Ok(if n == 0 { f32::NAN } else { (sum / n as f64) as f32 })
+    Ok(if n == 0 {
+        f32::NAN
+    } else {
+        (sum / n as f64) as f32
+    })
 }
 
 fn git_commit() -> String {
@@ -696,8 +716,10 @@ pub fn score_samples(
             .iter()
             .map(|s| match s {
                 Scorer::Learned(net) => {
-                    let bytes: Vec<u8> =
-                        chunk.iter().flat_map(|&k| samples[k].1.iter().copied()).collect();
+                    let bytes: Vec<u8> = chunk
+                        .iter()
+                        .flat_map(|&k| samples[k].1.iter().copied())
+                        .collect();
                     let x = input_tensor(&bytes, chunk.len())?;
                     let p = candle_nn::ops::sigmoid(&net.logits(&x)?)?
                         .flatten_all()?
@@ -900,12 +922,19 @@ mod tests {
         assert!(last < first / 10.0, "loss {first} → {last}");
         // And it learnt where the goals are, not only that most pixels hold none: its average
         // precision is many times the uniform score's (the positive rate, about 1 %).
-        let named: Vec<(String, Vec<u8>, Vec<u8>)> =
-            samples.into_iter().map(|(i, t)| ("h".into(), i, t)).collect();
+        let named: Vec<(String, Vec<u8>, Vec<u8>)> = samples
+            .into_iter()
+            .map(|(i, t)| ("h".into(), i, t))
+            .collect();
         let scores =
             score_samples(&named, &[0, 1], &[Scorer::Learned(&net), Scorer::Uniform]).unwrap();
         for (goal, s) in scores {
-            assert!(s[0].0 > 5.0 * s[1].0, "{goal:?}: AP {} (uniform {})", s[0].0, s[1].0);
+            assert!(
+                s[0].0 > 5.0 * s[1].0,
+                "{goal:?}: AP {} (uniform {})",
+                s[0].0,
+                s[1].0
+            );
         }
     }
 }

@@ -12,10 +12,10 @@ use ferret_components::agent::Trajectory;
 use ferret_components::episode::{Episode, EpisodeEnded};
 use ferret_components::grid::{Cell, GridFrame, GridWindow, TiledGrid};
 use ferret_components::maps::{ExploredMap, Frontiers, MapFrame, ObstacleMap, ValueLayers};
-use ferret_systems::strategies::PeanutState;
-use ferret_systems::strategies::peanut_input::pixel_of;
 use ferret_components::planning::NavGoal;
 use ferret_components::scene_library::SceneLibrary;
+use ferret_systems::strategies::PeanutState;
+use ferret_systems::strategies::peanut_input::pixel_of;
 use ferret_systems::vlm::topview::{TopViewSpec, draw_top_view};
 use glam::Vec3;
 

@@ -69,14 +69,19 @@ fn run_with_prediction(dir: &Path, label: &str, room: [f32; 4]) -> Vec<EpisodeRe
         ),
     );
     let name = label.to_string();
-    run_suite(&suite, &dir.join(label), &RunOptions::default(), move |app| {
-        let mut registry = app.world_mut().resource_mut::<StrategyRegistry>();
-        registry.register_params::<Peanut>(&name, move |agent, p| {
-            spawn_peanut(agent, p, false)?;
-            agent.insert(PeanutPredictor(Arc::new(RoomPrediction(room))));
-            Ok(())
-        });
-    })
+    run_suite(
+        &suite,
+        &dir.join(label),
+        &RunOptions::default(),
+        move |app| {
+            let mut registry = app.world_mut().resource_mut::<StrategyRegistry>();
+            registry.register_params::<Peanut>(&name, move |agent, p| {
+                spawn_peanut(agent, p, false)?;
+                agent.insert(PeanutPredictor(Arc::new(RoomPrediction(room))));
+                Ok(())
+            });
+        },
+    )
     .unwrap();
     results(&dir.join(label).join("episodes.jsonl"))
 }
@@ -171,7 +176,10 @@ fn collection_keeps_episodes_that_saw_something_and_resumes() {
         .collect();
     assert_eq!(files.len(), m.kept);
     let sample = ferret::peanut::SampleFile::read(&files[0].path()).unwrap();
-    assert_eq!((sample.count, sample.house.as_str()), (20, "two_room_apartment"));
+    assert_eq!(
+        (sample.count, sample.house.as_str()),
+        (20, "two_room_apartment")
+    );
     // Targets only where the snapshot had not explored; the last snapshot's inputs show the
     // agent explored more than it did at the first.
     let plane = INPUT_SIDE * INPUT_SIDE;
@@ -184,14 +192,26 @@ fn collection_keeps_episodes_that_saw_something_and_resumes() {
         let input = &sample.input[k * 13 * plane..(k + 1) * 13 * plane];
         let target = &sample.target[k * 6 * plane..(k + 1) * 6 * plane];
         for (q, &t) in target.iter().enumerate() {
-            assert!(t == 0 || input[plane + q % plane] < 128, "snapshot {k} pixel {q}");
+            assert!(
+                t == 0 || input[plane + q % plane] < 128,
+                "snapshot {k} pixel {q}"
+            );
         }
     }
     // A second run resumes: nothing is run again and the manifest is the same.
-    let before = std::fs::metadata(files[0].path()).unwrap().modified().unwrap();
+    let before = std::fs::metadata(files[0].path())
+        .unwrap()
+        .modified()
+        .unwrap();
     let again = ferret::peanut::collect(&suite, &data, None).unwrap();
     assert_eq!(again, m);
-    assert_eq!(std::fs::metadata(files[0].path()).unwrap().modified().unwrap(), before);
+    assert_eq!(
+        std::fs::metadata(files[0].path())
+            .unwrap()
+            .modified()
+            .unwrap(),
+        before
+    );
     // A suite that is not a collection is refused.
     let not = write_suite(
         dir.path(),
@@ -215,7 +235,10 @@ fn a_comparison_suite_refuses_privileged_strategies() {
     let dir = tempfile::tempdir().unwrap();
     let registry = ferret::runner::builtin_registry();
     for (strategy, why) in [
-        (r#"(name: "peanut", params: (prediction: "oracle"))"#, "oracle reads the hidden ground truth"),
+        (
+            r#"(name: "peanut", params: (prediction: "oracle"))"#,
+            "oracle reads the hidden ground truth",
+        ),
         (r#"(name: "oracle")"#, "ground-truth shortest path"),
     ] {
         for comparison in [true, false] {
@@ -265,7 +288,13 @@ fn the_episode_picture_shows_the_prediction_as_the_value_heat_map() {
     for strategy in ["peanut", "fbe"] {
         let out = dir.path().join(format!("{strategy}.png"));
         let status = std::process::Command::new(env!("CARGO_BIN_EXE_ferret"))
-            .args(["episodes", "render", "smoke", "--episode", "house-s7-00000:0"])
+            .args([
+                "episodes",
+                "render",
+                "smoke",
+                "--episode",
+                "house-s7-00000:0",
+            ])
             .args(["--strategy", strategy, "--out"])
             .arg(&out)
             .status()

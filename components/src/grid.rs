@@ -408,7 +408,14 @@ impl<T: CellValue> TiledGrid<T> {
 
     /// Calls `f(cell, value)` for every written (non-empty) cell of the window
     /// `[r0, r1) × [c0, c1)`, tile by tile; tiles never written cost nothing.
-    pub fn for_each_nonempty_in(&self, r0: i32, r1: i32, c0: i32, c1: i32, mut f: impl FnMut(Cell, T)) {
+    pub fn for_each_nonempty_in(
+        &self,
+        r0: i32,
+        r1: i32,
+        c0: i32,
+        c1: i32,
+        mut f: impl FnMut(Cell, T),
+    ) {
         if r0 >= r1 || c0 >= c1 {
             return;
         }

@@ -189,9 +189,11 @@ impl Plugin for PeanutPlugin {
         registry.register_params_checked::<Peanut>("peanut", check_peanut_params, |agent, p| {
             spawn_peanut(agent, p, false)
         });
-        registry.register_params_checked::<Peanut>("peanut_llm", check_peanut_params, |agent, p| {
-            spawn_peanut(agent, p, true)
-        });
+        registry.register_params_checked::<Peanut>(
+            "peanut_llm",
+            check_peanut_params,
+            |agent, p| spawn_peanut(agent, p, true),
+        );
         for name in ["peanut", "peanut_llm"] {
             registry.mark_privileged::<Peanut>(name, |p| {
                 (p.prediction == Prediction::Oracle)
@@ -214,7 +216,11 @@ impl Plugin for PeanutPlugin {
 /// Inserts PEANUT's components; `llm` is the registered name's default for the validation.
 /// A strategy that brings its own [`TargetPredictor`] calls this, then inserts its
 /// [`PeanutPredictor`].
-pub fn spawn_peanut(agent: &mut EntityWorldMut, mut peanut: Peanut, llm: bool) -> Result<(), String> {
+pub fn spawn_peanut(
+    agent: &mut EntityWorldMut,
+    mut peanut: Peanut,
+    llm: bool,
+) -> Result<(), String> {
     peanut.llm_validation |= llm;
     let target = agent
         .get::<Episode>()
@@ -437,7 +443,9 @@ fn explore_corners(state: &mut PeanutState, goal: &mut NavGoal, plan: &PlanViewI
     if plan.state.at_goal || plan.state.unreachable {
         state.corner = (state.corner + 1) % 4;
     }
-    let due = state.goal.is_none_or(|(_, at)| steps >= at + COLLECT_GLOBAL_STEPS);
+    let due = state
+        .goal
+        .is_none_or(|(_, at)| steps >= at + COLLECT_GLOBAL_STEPS);
     if due || plan.state.at_goal || plan.state.unreachable {
         let g = corner_goal(plan.agent(), state.corner, plan.config.window_cells);
         goal.set(vec![g], false);
@@ -475,7 +483,10 @@ fn learned_prediction(
             return (vec![0.0; window.area()], Vec::new());
         }
     };
-    let g = Category::GOALS.iter().position(|&k| k == target).unwrap_or(0);
+    let g = Category::GOALS
+        .iter()
+        .position(|&k| k == target)
+        .unwrap_or(0);
     let plane = &probs[g * INPUT_SIDE * INPUT_SIDE..(g + 1) * INPUT_SIDE * INPUT_SIDE];
     let cells = (0..window.area())
         .map(|k| pixel_of(&pixels, window.cell(k)).map_or(0.0, |p| plane[p]))

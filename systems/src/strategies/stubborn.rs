@@ -342,7 +342,10 @@ pub fn decide_stubborn(task: Res<TaskConfig>, mut agents: Query<DecideStubbornQu
                     }
                     stubborn.global_at = step;
                 }
-                goal.set(vec![corner_goal(agent, stubborn.corner, WINDOW_CELLS)], false);
+                goal.set(
+                    vec![corner_goal(agent, stubborn.corner, WINDOW_CELLS)],
+                    false,
+                );
                 // Only failures to plan to this corner count against it.
                 state.pessimistic_failed = false;
                 state.unreachable = false;

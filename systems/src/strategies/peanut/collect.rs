@@ -52,7 +52,10 @@ pub struct PeanutSnapshots(pub Vec<(GridWindow, Vec<u8>)>);
 
 /// The sample file of an episode within the collection folder.
 pub fn sample_file(dir: &std::path::Path, episode_id: &str) -> PathBuf {
-    dir.join(format!("{}.safetensors", episode_id.replace([':', '/'], "_")))
+    dir.join(format!(
+        "{}.safetensors",
+        episode_id.replace([':', '/'], "_")
+    ))
 }
 
 /// Takes the snapshots of `collect`-mode agents (the map after 24, 49, …, 499 actions, as

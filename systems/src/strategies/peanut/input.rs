@@ -113,7 +113,12 @@ pub fn input_channels(maps: MapLayers, agent: Cell) -> Vec<u8> {
     }
     for (i, &k) in PEANUT_CLASSES.iter().enumerate() {
         if let Some(layer) = maps.semantic.layer(k) {
-            mark_layer(layer, &window, &mut out[(4 + i) * plane..(5 + i) * plane], 255);
+            mark_layer(
+                layer,
+                &window,
+                &mut out[(4 + i) * plane..(5 + i) * plane],
+                255,
+            );
         }
     }
     out
@@ -209,7 +214,11 @@ mod tests {
             let i = PEANUT_CLASSES.iter().position(|&c| c == k).unwrap();
             let p = px(10 + i, 20 + i);
             for q in 0..plane {
-                assert_eq!(target[g * plane + q], u8::from(q == p), "goal {k:?} pixel {q}");
+                assert_eq!(
+                    target[g * plane + q],
+                    u8::from(q == p),
+                    "goal {k:?} pixel {q}"
+                );
             }
         }
     }

@@ -19,7 +19,8 @@ use rand_chacha::ChaCha8Rng;
 use super::input::{INPUT_CHANNELS, INPUT_SIDE, OUTPUT_CHANNELS};
 
 /// The shipped model, trained by `ferret train peanut` (card: `config/models/peanut.ron`).
-pub const EMBEDDED_PEANUT_MODEL: &[u8] = include_bytes!("../../../../config/models/peanut.safetensors");
+pub const EMBEDDED_PEANUT_MODEL: &[u8] =
+    include_bytes!("../../../../config/models/peanut.safetensors");
 /// The shipped model's path, as messages name it.
 pub const EMBEDDED_PEANUT_MODEL_PATH: &str = "config/models/peanut.safetensors";
 
@@ -187,7 +188,11 @@ impl PeanutNet {
 /// tensor in 0..1.
 pub fn input_tensor(bytes: &[u8], batch: usize) -> candle_core::Result<Tensor> {
     let x: Vec<f32> = bytes.iter().map(|&b| b as f32 / 255.0).collect();
-    Tensor::from_vec(x, (batch, INPUT_CHANNELS, INPUT_SIDE, INPUT_SIDE), &Device::Cpu)
+    Tensor::from_vec(
+        x,
+        (batch, INPUT_CHANNELS, INPUT_SIDE, INPUT_SIDE),
+        &Device::Cpu,
+    )
 }
 
 /// [B, C, H, W] → [B, 4C, H/2, W/2]: each 2 × 2 block's pixels become channels.
@@ -212,7 +217,10 @@ fn depth_to_space(x: &Tensor) -> candle_core::Result<Tensor> {
 pub fn load_model(path: Option<&str>) -> Result<Arc<PeanutNet>, String> {
     static LOADED: OnceLock<Mutex<HashMap<String, Arc<PeanutNet>>>> = OnceLock::new();
     let key = path.unwrap_or(EMBEDDED_PEANUT_MODEL_PATH).to_string();
-    let mut loaded = LOADED.get_or_init(Default::default).lock().map_err(|_| "model cache")?;
+    let mut loaded = LOADED
+        .get_or_init(Default::default)
+        .lock()
+        .map_err(|_| "model cache")?;
     if let Some(net) = loaded.get(&key) {
         return Ok(net.clone());
     }
@@ -238,7 +246,15 @@ mod tests {
         let folded = space_to_depth(&x).unwrap();
         assert_eq!(folded.dims(), &[2, 12, 2, 3]);
         // Channel 4c + 2i + j holds pixel (2y + i, 2x + j) of channel c.
-        let v = folded.get(0).unwrap().get(4 + 2 + 1).unwrap().get(1).unwrap().get(2).unwrap();
+        let v = folded
+            .get(0)
+            .unwrap()
+            .get(4 + 2 + 1)
+            .unwrap()
+            .get(1)
+            .unwrap()
+            .get(2)
+            .unwrap();
         assert_eq!(v.to_scalar::<f32>().unwrap(), (24 + 3 * 6 + 5) as f32);
         let back = depth_to_space(&folded).unwrap();
         assert_eq!(
@@ -258,7 +274,10 @@ mod tests {
         let path = dir.path().join("m.safetensors");
         net.save(&path).unwrap();
         let loaded = PeanutNet::load(&path).unwrap();
-        let (a, b) = (net.predict(&input).unwrap(), loaded.predict(&input).unwrap());
+        let (a, b) = (
+            net.predict(&input).unwrap(),
+            loaded.predict(&input).unwrap(),
+        );
         assert_eq!(a.len(), OUTPUT_CHANNELS * INPUT_SIDE * INPUT_SIDE);
         assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
         // A file with a layer missing names the tensor.
