@@ -333,8 +333,8 @@ fn record_map_memory(
 /// `ferret bench maps`: wall time per agent-step of depth projection, frontiers, object
 /// instances (with Stubborn's evidence), planning (collision/visited marks and the local
 /// planner) and the strategy's decision, for `fbe`, `stubborn` and `peanut` (whose decision
-/// holds its prediction and goal choice) on the default suite's episodes; "budget" is map + frontiers + plan (ISSUE 4 req. 11); and the map memory agents
-/// end with.
+/// holds its prediction and goal choice) on the default suite's episodes; "budget" is map +
+/// frontiers + plan (ISSUE 4 req. 11); and the map memory agents end with.
 pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
     use crate::episodes::PreparedSuite;
     use crate::runner::{RunOptions, init_thread_pools, run_prepared};

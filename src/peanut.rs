@@ -12,17 +12,18 @@ use anyhow::{Context, Result, anyhow, bail};
 use candle_core::{Device, Tensor, Var};
 use ferret_components::grid::{Cell, GridWindow};
 use ferret_components::priors::Priors;
+use ferret_components::strategy::parse_params;
 use ferret_scenes::Category;
 use ferret_systems::kit::cells::components_of;
 use ferret_systems::strategies::peanut_collect::{
-    CollectionLog, PeanutCollection, SNAPSHOT_EVERY, SNAPSHOTS, sample_file,
+    PeanutCollection, SNAPSHOT_EVERY, SNAPSHOTS, sample_file,
 };
 use ferret_systems::strategies::peanut_input::{
     EXPLORED_PIXEL, INPUT_CHANNELS, INPUT_SIDE, OUTPUT_CHANNELS,
 };
 use ferret_systems::strategies::peanut_model::input_tensor;
 use ferret_systems::strategies::{
-    PEANUT_CLASSES, PEANUT_PRIOR_SIGMA_M, PeanutNet, prior_prediction,
+    PEANUT_CLASSES, PEANUT_PRIOR_SIGMA_M, Peanut, PeanutNet, centroid, prior_prediction,
 };
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -51,7 +52,7 @@ pub struct Manifest {
     pub samples: usize,
     /// Houses of the kept episodes.
     pub houses: usize,
-    /// Steps between snapshots and snapshots per episode.
+    /// Steps between snapshots.
     pub snapshot_every: u32,
     /// Snapshots per episode.
     pub snapshots: u32,
@@ -64,7 +65,7 @@ pub fn channel_names() -> Vec<String> {
     let mut names: Vec<String> = ["obstacle", "explored", "current_location", "past_locations"]
         .map(String::from)
         .to_vec();
-    names.extend(PEANUT_CLASSES.iter().map(|k| format!("{k:?}")));
+    names.extend(PEANUT_CLASSES.iter().map(|k| k.name().to_string()));
     names
 }
 
@@ -72,9 +73,9 @@ pub fn channel_names() -> Vec<String> {
 /// are skipped) and writes `dir/manifest.json`.
 pub fn collect(suite: &Suite, dir: &Path, parallel: Option<usize>) -> Result<Manifest> {
     for s in &suite.strategies {
-        let collecting = matches!(&s.params, ron::Value::Map(m)
-            if m.get(&ron::Value::String("collect".into())) == Some(&ron::Value::Bool(true)));
-        if !matches!(s.name.as_str(), "peanut" | "peanut_llm") || !collecting {
+        let collecting = matches!(s.name.as_str(), "peanut" | "peanut_llm")
+            && parse_params::<Peanut>(&s.params).is_ok_and(|p| p.collect);
+        if !collecting {
             bail!(
                 "suite {}: strategy {} must be `peanut` with `collect: true` to collect maps",
                 suite.name,
@@ -91,10 +92,10 @@ pub fn collect(suite: &Suite, dir: &Path, parallel: Option<usize>) -> Result<Man
         );
     }
     std::fs::create_dir_all(dir).with_context(|| format!("{}", dir.display()))?;
-    let log = Arc::new(Mutex::new(CollectionLog::default()));
+    let errors = Arc::new(Mutex::new(Vec::new()));
     let collection = PeanutCollection {
         dir: dir.to_path_buf(),
-        log: log.clone(),
+        errors: errors.clone(),
     };
     let options = RunOptions {
         parallel,
@@ -104,11 +105,11 @@ pub fn collect(suite: &Suite, dir: &Path, parallel: Option<usize>) -> Result<Man
     run_suite(suite, &dir.join("run"), &options, move |app| {
         app.insert_resource(collection);
     })?;
-    let log = log.lock().map_err(|_| anyhow!("collection log"))?;
-    if let Some(e) = log.errors.first() {
+    let errors = errors.lock().map_err(|_| anyhow!("collection errors"))?;
+    if let Some(e) = errors.first() {
         bail!(
             "{} sample files could not be written; first: {e}",
-            log.errors.len()
+            errors.len()
         );
     }
     let manifest = manifest_of(suite, dir)?;
@@ -512,8 +513,8 @@ pub fn train(data: &Path, out: &Path, options: &TrainOptions) -> Result<ModelCar
         let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ (epoch as u64 + 1) * 0x9E37_79B9);
         let mut order = train_idx.clone();
         order.shuffle(&mut rng);
-        let start = state.step - epoch * steps_per_epoch;
-        for chunk in order.chunks(options.batch).skip(start) {
+        // Checkpoints are taken at epoch ends, so an epoch always runs from its start.
+        for chunk in order.chunks(options.batch) {
             let augmented: Vec<(Vec<u8>, Vec<u8>)> = chunk
                 .iter()
                 .map(|&k| {
@@ -567,7 +568,7 @@ pub fn train(data: &Path, out: &Path, options: &TrainOptions) -> Result<ModelCar
         let scores = score_samples(&samples, &val_idx, &[Scorer::Learned(&net)])?;
         scores
             .into_iter()
-            .map(|(k, s)| (format!("{k:?}"), s[0].0))
+            .map(|(k, s)| (k.name().to_string(), s[0].0))
             .collect()
     };
     if let Some(parent) = out.parent() {
@@ -709,48 +710,35 @@ pub fn score_samples(
     scorers: &[Scorer],
 ) -> Result<Vec<(Category, Vec<(f64, f64)>)>> {
     let priors = Priors::embedded();
-    // (score per scorer, label) per unexplored pixel, per goal.
-    let mut pooled: Vec<Vec<(Vec<f32>, bool)>> = vec![Vec::new(); OUTPUT_CHANNELS];
+    // (score, label) per unexplored pixel, per goal and scorer.
+    let mut pooled: Vec<Vec<Vec<(f32, bool)>>> =
+        vec![vec![Vec::new(); scorers.len()]; OUTPUT_CHANNELS];
     for chunk in idx.chunks(32) {
-        let learned: Vec<Option<Vec<f32>>> = scorers
+        let bytes: Vec<u8> = chunk
             .iter()
-            .map(|s| match s {
-                Scorer::Learned(net) => {
-                    let bytes: Vec<u8> = chunk
-                        .iter()
-                        .flat_map(|&k| samples[k].1.iter().copied())
-                        .collect();
-                    let x = input_tensor(&bytes, chunk.len())?;
-                    let p = candle_nn::ops::sigmoid(&net.logits(&x)?)?
-                        .flatten_all()?
-                        .to_vec1::<f32>()?;
-                    Ok(Some(p))
-                }
-                _ => Ok(None),
-            })
-            .collect::<candle_core::Result<_>>()?;
-        for (j, &k) in chunk.iter().enumerate() {
-            let (_, input, target) = &samples[k];
-            for (g, &goal) in Category::GOALS.iter().enumerate() {
-                let prior = scorers
-                    .iter()
-                    .any(|s| matches!(s, Scorer::Prior))
-                    .then(|| prior_of_input(input, goal, &priors));
-                for p in 0..PLANE {
-                    if input[PLANE + p] >= EXPLORED_PIXEL {
-                        continue;
+            .flat_map(|&k| samples[k].1.iter().copied())
+            .collect();
+        for (s, scorer) in scorers.iter().enumerate() {
+            let learned = match scorer {
+                Scorer::Learned(net) => Some(
+                    net.predict_batch(&bytes, chunk.len())
+                        .map_err(|e| anyhow!(e))?,
+                ),
+                _ => None,
+            };
+            for (j, &k) in chunk.iter().enumerate() {
+                let (_, input, target) = &samples[k];
+                for (g, &goal) in Category::GOALS.iter().enumerate() {
+                    let prior = matches!(scorer, Scorer::Prior)
+                        .then(|| prior_of_input(input, goal, &priors));
+                    for p in (0..PLANE).filter(|&p| input[PLANE + p] < EXPLORED_PIXEL) {
+                        let score = match (&learned, &prior) {
+                            (Some(l), _) => l[(j * OUTPUT_CHANNELS + g) * PLANE + p],
+                            (_, Some(prior)) => prior[p],
+                            _ => 0.5,
+                        };
+                        pooled[g][s].push((score, target[g * PLANE + p] > 0));
                     }
-                    let scores = scorers
-                        .iter()
-                        .enumerate()
-                        .map(|(s, scorer)| match scorer {
-                            Scorer::Learned(_) => learned[s].as_ref().expect("scored")
-                                [(j * OUTPUT_CHANNELS + g) * PLANE + p],
-                            Scorer::Prior => prior.as_ref().expect("prior")[p],
-                            Scorer::Uniform => 0.5,
-                        })
-                        .collect();
-                    pooled[g].push((scores, target[g * PLANE + p] > 0));
                 }
             }
         }
@@ -758,13 +746,10 @@ pub fn score_samples(
     Ok(Category::GOALS
         .iter()
         .zip(pooled)
-        .map(|(&goal, pixels)| {
-            let per = (0..scorers.len())
-                .map(|s| {
-                    let mut scored: Vec<(f32, bool)> =
-                        pixels.iter().map(|(v, l)| (v[s], *l)).collect();
-                    (average_precision(&mut scored), roc_auc(&mut scored))
-                })
+        .map(|(&goal, per_scorer)| {
+            let per = per_scorer
+                .into_iter()
+                .map(|mut scored| (average_precision(&mut scored), roc_auc(&mut scored)))
                 .collect();
             (goal, per)
         })
@@ -792,10 +777,7 @@ fn prior_of_input(input: &[u8], goal: Category, priors: &Priors) -> Vec<f32> {
             .map(|p| Cell::new((p / INPUT_SIDE) as i32, (p % INPUT_SIDE) as i32))
             .collect();
         for object in components_of(cells) {
-            let sum = object.iter().fold(glam::Vec2::ZERO, |s, c| {
-                s + glam::Vec2::new(c.c as f32, c.r as f32)
-            });
-            objects.push((sum / object.len() as f32, relevance));
+            objects.push((centroid(&object), relevance));
         }
     }
     let cell_m = 0.05 * ferret_systems::strategies::peanut_input::CELLS_PER_PIXEL as f32;

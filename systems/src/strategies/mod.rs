@@ -33,7 +33,7 @@ pub use l3mvn::{
 pub use oracle::{Oracle, OraclePlugin, decide_oracle};
 pub use peanut::{
     PEANUT_CLASSES, PRIOR_SIGMA_M as PEANUT_PRIOR_SIGMA_M, Peanut, PeanutNet, PeanutPlugin,
-    PeanutPredictor, PeanutState, Prediction, TargetPredictor, Weighting, choose_goal,
+    PeanutPredictor, PeanutState, Prediction, TargetPredictor, Weighting, centroid, choose_goal,
     collect as peanut_collect, decide_peanut, input as peanut_input, load_model,
     model as peanut_model, prior_prediction, read_peanut_verdict, resample, seen_target,
     spawn_peanut,

@@ -16,7 +16,9 @@ pub mod input;
 pub mod model;
 mod target;
 
-pub use goal::{PRIOR_SIGMA_M, Prediction, Weighting, choose_goal, prior_prediction, resample};
+pub use goal::{
+    PRIOR_SIGMA_M, Prediction, Weighting, centroid, choose_goal, prior_prediction, resample,
+};
 pub use model::{PeanutNet, load_model};
 pub use target::{read_peanut_verdict, seen_target};
 
@@ -411,7 +413,9 @@ pub fn decide_peanut(library: Res<SceneLibrary>, mut agents: Query<DecidePeanutQ
                     let scene = &library.get(episode.spec.scene).scene;
                     oracle(scene, target, &window, frame)
                 }
-                _ => prior(&state, semantic, &window, frame),
+                (Prediction::Prior, _) => prior(&state, semantic, &window, frame),
+                // Spawning gives every `learned` agent its model.
+                (Prediction::Learned, None) => unreachable!("a learned agent without a model"),
             },
         };
         let previous = || state.weights.as_ref().map(|(w, v)| resample(w, v, &window));
@@ -527,10 +531,7 @@ fn prior(
             continue;
         };
         for object in components(layer, window) {
-            let sum = object
-                .iter()
-                .fold(Vec2::ZERO, |s, c| s + Vec2::new(c.c as f32, c.r as f32));
-            objects.push((sum / object.len() as f32, relevance));
+            objects.push((centroid(&object), relevance));
         }
     }
     let sigma_cells = goal::PRIOR_SIGMA_M / frame.cell_m;

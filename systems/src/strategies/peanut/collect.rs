@@ -33,17 +33,9 @@ pub const MIN_EXPLORED_CELLS: usize = 4000;
 pub struct PeanutCollection {
     /// Folder of the episodes' sample files.
     pub dir: PathBuf,
-    /// Episodes dropped by the keep rule, and files that could not be written.
-    pub log: Arc<Mutex<CollectionLog>>,
-}
-
-/// What collection did beside the files it wrote.
-#[derive(Default, Debug)]
-pub struct CollectionLog {
-    /// Episodes (ids) dropped by the keep rule.
-    pub dropped: Vec<String>,
-    /// Write failures, one line each.
-    pub errors: Vec<String>,
+    /// Sample files that could not be written, one line each (dropped episodes are the ones
+    /// run without a file).
+    pub errors: Arc<Mutex<Vec<String>>>,
 }
 
 /// An agent's snapshots so far: its window and input bytes.
@@ -111,15 +103,12 @@ pub fn snapshot_peanut_maps(
                         explored_cells += 1
                     });
             }
-            let mut log = collection.log.lock().expect("collection log");
             if !saw_semantics || explored_cells <= MIN_EXPLORED_CELLS {
-                log.dropped.push(id);
                 return;
             }
-            drop(log);
             if let Err(e) = write_samples(&collection.dir, episode, &snaps, semantic) {
-                let mut log = collection.log.lock().expect("collection log");
-                log.errors.push(format!("episode {id}: {e}"));
+                let mut errors = collection.errors.lock().expect("collection errors");
+                errors.push(format!("episode {id}: {e}"));
             }
         },
     );

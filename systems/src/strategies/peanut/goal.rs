@@ -1,7 +1,7 @@
 //! PEANUT's prediction backends and its goal choice (docs/METHODS.md §2.9): where unseen target
 //! cells probably are, weighted by the planner's distance.
 
-use ferret_components::grid::GridWindow;
+use ferret_components::grid::{Cell, GridWindow};
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 
@@ -23,6 +23,15 @@ pub enum Prediction {
 
 /// Weight of each true instance in the oracle's sum (our choice: σ(4) ≈ 0.98 on the object).
 pub const ORACLE_WEIGHT: f32 = 4.0;
+
+/// The centre of a cell set in cell coordinates `(column, row)`, as [`prior_prediction`]
+/// takes its objects.
+pub fn centroid(cells: &[Cell]) -> Vec2 {
+    let sum = cells
+        .iter()
+        .fold(Vec2::ZERO, |s, c| s + Vec2::new(c.c as f32, c.r as f32));
+    sum / cells.len().max(1) as f32
+}
 
 /// σ of the prior's Gaussians around observed objects (m; METHODS §2.9).
 pub const PRIOR_SIGMA_M: f32 = 1.5;

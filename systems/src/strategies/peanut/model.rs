@@ -176,7 +176,12 @@ impl PeanutNet {
     /// Probabilities [6 × 60 × 60] (goal-major, row-major) of one input of
     /// [`super::input::input_channels`].
     pub fn predict(&self, input: &[u8]) -> Result<Vec<f32>, String> {
-        let x = input_tensor(input, 1).map_err(|e| e.to_string())?;
+        self.predict_batch(input, 1)
+    }
+
+    /// Probabilities [B × 6 × 60 × 60] of `batch` inputs, concatenated.
+    pub fn predict_batch(&self, inputs: &[u8], batch: usize) -> Result<Vec<f32>, String> {
+        let x = input_tensor(inputs, batch).map_err(|e| e.to_string())?;
         let p = candle_nn::ops::sigmoid(&self.logits(&x).map_err(|e| e.to_string())?)
             .and_then(|p| p.flatten_all()?.to_vec1::<f32>())
             .map_err(|e| e.to_string())?;
