@@ -161,11 +161,32 @@ pub enum ScenesCommand {
         #[arg(long)]
         deny_warnings: bool,
     },
+    /// Convert another simulator's scenes into ferret scene RON files.
+    #[command(subcommand)]
+    Import(ImportCommand),
     /// Write the navigability grid as PNG (one pixel per 5 cm cell) with a JSON sidecar.
     Navmap {
         /// Scene RON file, or the name of a hand-made scene.
         scene: String,
         /// Output PNG; the sidecar is the same path with `.json`.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// `ferret scenes import …`
+#[derive(Subcommand, Debug)]
+pub enum ImportCommand {
+    /// ProcTHOR house JSONs (docs/SCENES.md §4): each checked as generated houses are; a
+    /// house that cannot be used is one error line and the others go on.
+    Procthor {
+        /// House JSON files.
+        #[arg(required = true)]
+        houses: Vec<PathBuf>,
+        /// Asset database JSON (default: the one shipped in scenes/assets/procthor/).
+        #[arg(long)]
+        assets: Option<PathBuf>,
+        /// Output scene RON file for one house; a folder (one `<house>.ron` each) for several.
         #[arg(long)]
         out: PathBuf,
     },
@@ -505,6 +526,11 @@ pub fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
+        Command::Scenes(ScenesCommand::Import(ImportCommand::Procthor {
+            houses,
+            assets,
+            out,
+        })) => crate::scenes_cmd::import_procthor(&houses, assets.as_deref(), &out),
         Command::Scenes(ScenesCommand::Navmap { scene, out }) => {
             crate::scenes_cmd::navmap(&scene, &out)
         }
@@ -674,6 +700,16 @@ pub fn apply_overrides(suite: &mut crate::suite::Suite, args: &RunArgs) -> Resul
             SceneSource::Generated { count, .. } => *count = n,
             SceneSource::Files(files) => files.truncate(n as usize),
             SceneSource::HandMade(names) => names.truncate(n as usize),
+            // The first n houses the patterns match, not the first n patterns.
+            SceneSource::ProcThor(patterns) => {
+                let files = crate::episodes::procthor_paths(&suite.base_dir, patterns);
+                *patterns = files
+                    .into_iter()
+                    .filter_map(|f| f.ok())
+                    .take(n as usize)
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .collect();
+            }
         }
     }
     if let Some(n) = args.episodes_per_scene {

@@ -2,7 +2,7 @@
 //! (docs/TASK.md §2.4), and write them in Habitat's ObjectNav-v1 layout (docs/TASK.md §4).
 
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow};
@@ -10,6 +10,7 @@ use ferret_components::episode::{EpisodeKey, EpisodeSpec};
 use ferret_components::scene_library::{LoadedScene, SceneHandle, SceneLibrary};
 use ferret_scenes::generate::{generate_house, house_rng};
 use ferret_scenes::goals::{StartRules, sample_start};
+use ferret_scenes::import::{AssetDatabase, import_procthor_checked};
 use ferret_scenes::solid::CompileOptions;
 use ferret_scenes::{Category, Scene, SceneGeometry, assets, load_scene};
 use rand::Rng;
@@ -69,6 +70,7 @@ pub fn suite_scenes(suite: &Suite) -> (Vec<Scene>, Vec<String>) {
             .iter()
             .map(|p| load_scene(&suite.base_dir.join(p)).map_err(Into::into))
             .collect(),
+        SceneSource::ProcThor(patterns) => procthor_houses(suite, patterns),
         SceneSource::HandMade(names) => names
             .iter()
             .map(|n| {
@@ -87,6 +89,43 @@ pub fn suite_scenes(suite: &Suite) -> (Vec<Scene>, Vec<String>) {
         }
     }
     (scenes, problems)
+}
+
+/// The files ProcTHOR patterns (paths or globs, relative to `base_dir`) name, sorted per
+/// pattern; a pattern that matches nothing is an error line.
+pub fn procthor_paths(base_dir: &Path, patterns: &[String]) -> Vec<Result<PathBuf>> {
+    let mut paths = Vec::new();
+    for p in patterns {
+        let pattern = base_dir.join(p).to_string_lossy().into_owned();
+        match glob::glob(&pattern) {
+            Err(e) => paths.push(Err(anyhow!("scenes: ProcThor: `{p}`: {e}"))),
+            Ok(found) => {
+                let mut found: Vec<PathBuf> = found.filter_map(|f| f.ok()).collect();
+                found.sort();
+                if found.is_empty() {
+                    paths.push(Err(anyhow!("scenes: ProcThor: `{p}` matches no file")));
+                }
+                paths.extend(found.into_iter().map(Ok));
+            }
+        }
+    }
+    paths
+}
+
+/// The houses a suite's ProcTHOR patterns name, imported and checked in parallel; a house
+/// that cannot be used is one error line naming it.
+fn procthor_houses(suite: &Suite, patterns: &[String]) -> Vec<Result<Scene>> {
+    let db = AssetDatabase::shipped();
+    procthor_paths(&suite.base_dir, patterns)
+        .into_par_iter()
+        .map(|p| {
+            let house = import_procthor_checked(&p?, db, suite.house.body)?;
+            for w in &house.warnings {
+                tracing::warn!("{}: {w}", house.scene.id);
+            }
+            Ok(house.scene)
+        })
+        .collect()
 }
 
 /// Compiles the scenes, computes the goal fields the suite needs and samples its episodes.
@@ -282,7 +321,7 @@ pub fn write_habitat_dataset(suite: &Suite, prepared: &PreparedSuite, dir: &Path
             episodes.push(json!({
                 "episode_id": e.key.index.to_string(),
                 "scene_id": scene_id,
-                "scene_dataset_config": "",
+                "scene_dataset_config": "default",
                 "additional_obj_config_paths": [],
                 "start_position": e.start_position.to_array(),
                 "start_rotation": yaw_quaternion(e.start_yaw),

@@ -1,11 +1,12 @@
-//! `ferret scenes …`: generate houses in parallel, render, validate.
+//! `ferret scenes …`: generate houses in parallel, import, render, validate.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use rayon::prelude::*;
 
 use ferret_scenes::generate::{GenerateError, GeneratedHouse, HouseConfig, generate_house};
+use ferret_scenes::import::{AssetDatabase, import_procthor_checked};
 use ferret_scenes::solid::CompileOptions;
 use ferret_scenes::validate::{placement_warnings, validate_house};
 use ferret_scenes::{SceneGeometry, assets, load_scene, render, save_scene};
@@ -139,6 +140,66 @@ pub fn validate(path: &Path, deny_warnings: bool) -> Result<()> {
         geometry.nav.component_area_m2(1),
         warnings.len()
     );
+    Ok(())
+}
+
+/// `ferret scenes import procthor`: each house imported, checked and written, or one error
+/// line; the summary counts both and fails the command if any house was rejected.
+pub fn import_procthor(houses: &[PathBuf], assets: Option<&Path>, out: &Path) -> Result<()> {
+    let db = match assets {
+        Some(p) => AssetDatabase::load(p)?,
+        None => AssetDatabase::shipped().clone(),
+    };
+    let single = houses.len() == 1 && !out.is_dir();
+    if !single {
+        std::fs::create_dir_all(out)
+            .with_context(|| format!("{}: cannot create", out.display()))?;
+    }
+    let mut rejected = 0;
+    for house in houses {
+        let clock = std::time::Instant::now();
+        let imported = match import_procthor_checked(house, &db, Default::default()) {
+            Ok(h) => h,
+            Err(e) => {
+                eprintln!("error: {e}");
+                rejected += 1;
+                continue;
+            }
+        };
+        let ms = clock.elapsed().as_secs_f64() * 1e3;
+        for w in &imported.warnings {
+            eprintln!("warning: {}: {w}", house.display());
+        }
+        let scene = &imported.scene;
+        let path = if single {
+            out.to_owned()
+        } else {
+            out.join(format!("{}.ron", scene.id))
+        };
+        save_scene(scene, &path)?;
+        let goals: Vec<&str> = scene.goal_categories().iter().map(|c| c.name()).collect();
+        println!(
+            "{} → {}: {} rooms, {} walls, {} objects, goals [{}], {} warnings, {ms:.0} ms",
+            house.display(),
+            path.display(),
+            scene.rooms.len(),
+            scene.walls.len(),
+            scene.objects.len(),
+            goals.join(", "),
+            imported.warnings.len()
+        );
+    }
+    println!(
+        "imported {} of {} houses ({rejected} rejected)",
+        houses.len() - rejected,
+        houses.len()
+    );
+    if rejected > 0 {
+        anyhow::bail!(
+            "{rejected} of {} houses rejected (errors above)",
+            houses.len()
+        );
+    }
     Ok(())
 }
 

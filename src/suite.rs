@@ -25,6 +25,9 @@ pub enum SceneSource {
     Files(Vec<PathBuf>),
     /// Hand-made scenes by name.
     HandMade(Vec<String>),
+    /// ProcTHOR house JSONs, as paths or glob patterns (relative to the suite file's folder),
+    /// imported with the shipped asset database (docs/SCENES.md §4).
+    ProcThor(Vec<String>),
 }
 
 /// One strategy entry of a suite.

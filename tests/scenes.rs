@@ -64,6 +64,8 @@ fn a_table_is_seen_through_between_its_legs() {
             yaw: 0.0,
         },
         parts: Vec::new(),
+        source_type: None,
+        source_id: None,
     });
     let g = SceneGeometry::build(&scene, CompileOptions::default(), Default::default());
     // At 0.3 m a ray passes under the top between the legs; at 0.74 m it meets the top.
@@ -401,10 +403,14 @@ fn view_points_are_navigable_near_the_object_and_see_it() {
                 o.name()
             );
             assert!(g.nav.is_navigable(v.position));
-            assert!(v.iou > 0.0 && v.iou <= 3.0);
+            // Habitat's meaning: the share of the image the object covers.
+            assert!((0.0..=1.0).contains(&v.iou), "{}: iou {}", o.name(), v.iou);
             // On the 0.1 m lattice.
             assert!(((v.position.x * 10.0).round() - v.position.x * 10.0).abs() < 1e-3);
         }
+        // Seen from within a metre, a goal fills a good part of the best view's image.
+        let best = vps.iter().map(|v| v.iou).fold(0.0, f32::max);
+        assert!(best > 0.05, "{}: best iou {best}", o.name());
         // The bed (by the west wall) is never "seen" from the living room through the wall.
         if o.category == Category::Bed {
             assert!(vps.iter().all(|v| v.position.x < 4.0));

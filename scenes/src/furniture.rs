@@ -238,6 +238,7 @@ pub fn standard_parts(category: Category, h: Vec3) -> Vec<Part> {
         | Category::Vase
         | Category::Box
         | Category::Lamp
+        | Category::Other
         | Category::Shelf => p.push(span(-h, h)),
     }
     p

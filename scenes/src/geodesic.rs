@@ -218,6 +218,21 @@ fn update(stride: usize, h: f32, settled: &[f32], k: usize) -> f32 {
     m0 + if a0 == 1.0 { h } else { h * (2.0 / 3.0) }
 }
 
+/// The settled neighbour of padded cell `m` with the smallest distance: the one its value
+/// is measured from, so its label is the source that distance came from. Copying the label
+/// of the cell just settled instead lets a wrong one leak where two fronts meet.
+#[inline]
+fn upwind(stride: usize, settled: &[f32], m: usize) -> usize {
+    let mut best = m - 1;
+    for n in [m + 1, m - stride, m + stride] {
+        // Ties go to the first in this fixed order, so labels stay deterministic.
+        if settled[n] < settled[best] {
+            best = n;
+        }
+    }
+    best
+}
+
 /// Where a march may stop before every reachable cell has its distance.
 #[derive(Clone, Copy, Debug)]
 pub enum Until<'a> {
@@ -322,7 +337,7 @@ fn settle(
             if v < before {
                 tentative[m] = v;
                 if let Some(l) = label.as_deref_mut() {
-                    l[m] = l[k];
+                    l[m] = l[upwind(stride, settled, m)];
                 }
                 front.lower(before, v, m);
             }
@@ -720,6 +735,56 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn each_cell_takes_the_label_of_the_source_its_distance_came_from() {
+        // Two sources either side of a wall with a gap at its far end: their fronts meet
+        // along a bent line, where a label copied from the cell just settled leaked across.
+        let (w, d) = (60usize, 40usize);
+        let pass: Vec<bool> = (0..w * d).map(|k| !(k % w == 30 && k / w < 30)).collect();
+        let sources = [5 * w + 10, 20 * w + 50];
+        let exact = |seeds: &[usize], label: Option<&mut [u32]>| {
+            let mut values = vec![f32::INFINITY; w * d];
+            for &k in seeds {
+                values[k] = 0.0;
+            }
+            march(
+                &mut HeapFront::default(),
+                w,
+                d,
+                1.0,
+                |k| pass[k],
+                &mut values,
+                label,
+                Until::Done,
+            );
+            values
+        };
+        let single: Vec<Vec<f32>> = sources.iter().map(|&k| exact(&[k], None)).collect();
+        let mut label = vec![u32::MAX; w * d];
+        for (i, &k) in sources.iter().enumerate() {
+            label[k] = i as u32;
+        }
+        let both = exact(&sources, Some(&mut label));
+        let mut decided = 0;
+        for k in (0..w * d).filter(|&k| pass[k]) {
+            // Where the fronts meet, one update mixes both: up to a fifth of a cell less.
+            assert!(
+                (both[k] - single[0][k].min(single[1][k])).abs() < 0.25,
+                "cell {k}: {} {} {}",
+                both[k],
+                single[0][k],
+                single[1][k]
+            );
+            // Within half a cell of the meeting line either label is right.
+            if (single[0][k] - single[1][k]).abs() > 0.5 {
+                let nearest = if single[0][k] < single[1][k] { 0 } else { 1 };
+                assert_eq!(label[k], nearest, "cell ({}, {})", k % w, k / w);
+                decided += 1;
+            }
+        }
+        assert!(decided > 2000, "{decided} cells checked");
     }
 
     #[test]

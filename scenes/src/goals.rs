@@ -24,7 +24,7 @@ pub struct GoalInstance {
 pub struct GoalSet {
     /// The category.
     pub category: Category,
-    /// Instances that have at least one view point (others are not goals).
+    /// Instances with at least one view point on the start component (others are not goals).
     pub instances: Vec<GoalInstance>,
     /// Geodesic distance to the nearest view point of any instance (m).
     pub field: DistanceField,
@@ -42,7 +42,9 @@ impl GoalSet {
     ) -> GoalSet {
         let mut instances = Vec::new();
         for o in scene.objects_of(category) {
-            let mut vps = view_points(o, &geometry.nav, &geometry.rays, settings, None, false);
+            // Starts are sampled on component 1 (`sample_start`): view points on islands no
+            // start reaches are dropped, as Habitat's generator drops them.
+            let mut vps = view_points(o, &geometry.nav, &geometry.rays, settings, Some(1), false);
             if vps.is_empty() {
                 continue;
             }

@@ -10,6 +10,7 @@ pub mod generate;
 pub mod geodesic;
 pub mod geometry;
 pub mod goals;
+pub mod import;
 pub mod io;
 pub mod limits;
 pub mod model;

@@ -235,6 +235,9 @@ pub enum Category {
     Box,
     Lamp,
     Shelf,
+    /// An imported object ferret has no category for; its source type is in
+    /// [`ObjectInstance::source_type`].
+    Other,
 }
 
 impl Category {
@@ -249,7 +252,7 @@ impl Category {
     ];
 
     /// Every category, in declaration order.
-    pub const ALL: [Category; 27] = [
+    pub const ALL: [Category; 28] = [
         Category::Chair,
         Category::Bed,
         Category::Plant,
@@ -277,6 +280,7 @@ impl Category {
         Category::Box,
         Category::Lamp,
         Category::Shelf,
+        Category::Other,
     ];
 
     /// Snake-case name, as in scene files and Habitat's `object_category`.
@@ -309,6 +313,7 @@ impl Category {
             Category::Box => "box",
             Category::Lamp => "lamp",
             Category::Shelf => "shelf",
+            Category::Other => "other",
         }
     }
 
@@ -413,6 +418,12 @@ pub struct ObjectInstance {
     /// Boxes that make its shape; empty means "the category's standard shape".
     #[serde(default)]
     pub parts: Vec<Part>,
+    /// Type name in the data it was imported from (ProcTHOR's `objectType`, e.g. `DogBed`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source_type: Option<String>,
+    /// Id in the data it was imported from (ProcTHOR's `id`, e.g. `Dresser|4|0`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source_id: Option<String>,
 }
 
 impl ObjectInstance {

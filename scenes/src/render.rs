@@ -56,6 +56,7 @@ pub fn category_colour(c: Category) -> [u8; 3] {
         Category::Box => [200, 170, 120],
         Category::Lamp => [250, 240, 200],
         Category::Shelf => [150, 110, 70],
+        Category::Other => [160, 160, 150],
     }
 }
 

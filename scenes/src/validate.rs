@@ -6,7 +6,7 @@ use std::collections::{HashMap, HashSet};
 use crate::geometry::SceneGeometry;
 use glam::Vec2;
 
-use crate::model::{Frame, InstanceId, Obb, Scene, polygon_area};
+use crate::model::{Frame, InstanceId, Obb, ObjectInstance, Scene, polygon_area};
 use crate::solid::{CompileOptions, Surface, rectilinear_rectangles, solid_boxes};
 use crate::viewpoints::{ViewPointSettings, view_points};
 
@@ -366,6 +366,12 @@ pub enum ValidationFailure {
     /// The house has no instance of any goal category.
     #[error("no goal-category object")]
     NoGoal,
+    /// An imported house has goal objects, but no reachable view point sees any of them.
+    #[error("none of its {goals} goal-category objects is seen from a reachable view point")]
+    NoReachableGoal {
+        /// Goal-category objects in the house.
+        goals: usize,
+    },
     /// A room has under 1 m² navigable in the largest component.
     #[error("room {room} ({room_type}) has {area_m2:.2} m² reachable, needs 1 m²")]
     RoomUnreachable {
@@ -389,7 +395,6 @@ pub const MIN_ROOM_REACHABLE_M2: f32 = 1.0;
 
 /// Checks a house: rooms reachable, every goal object seen from a reachable view point.
 pub fn validate_house(scene: &Scene, geometry: &SceneGeometry) -> Result<(), ValidationFailure> {
-    let nav = &geometry.nav;
     let goals: Vec<_> = scene
         .objects
         .iter()
@@ -398,6 +403,30 @@ pub fn validate_house(scene: &Scene, geometry: &SceneGeometry) -> Result<(), Val
     if goals.is_empty() {
         return Err(ValidationFailure::NoGoal);
     }
+    for (room, area) in scene
+        .rooms
+        .iter()
+        .zip(reachable_room_areas(scene, geometry))
+    {
+        if area < MIN_ROOM_REACHABLE_M2 {
+            return Err(ValidationFailure::RoomUnreachable {
+                room: room.id.0,
+                room_type: room.room_type.name(),
+                area_m2: area,
+            });
+        }
+    }
+    for o in goals {
+        if !goal_reachable(o, geometry) {
+            return Err(ValidationFailure::GoalUnreachable { object: o.name() });
+        }
+    }
+    Ok(())
+}
+
+/// Per room (in scene order), its navigable area on the start component (m²).
+pub fn reachable_room_areas(scene: &Scene, geometry: &SceneGeometry) -> Vec<f32> {
+    let nav = &geometry.nav;
     let cell_area = nav.cell_m * nav.cell_m;
     let mut reachable = vec![0.0_f32; scene.rooms.len()];
     for (k, room) in scene.rooms.iter().enumerate() {
@@ -418,22 +447,76 @@ pub fn validate_house(scene: &Scene, geometry: &SceneGeometry) -> Result<(), Val
             }
         }
     }
-    for (room, &area) in scene.rooms.iter().zip(&reachable) {
-        if area < MIN_ROOM_REACHABLE_M2 {
-            return Err(ValidationFailure::RoomUnreachable {
-                room: room.id.0,
-                room_type: room.room_type.name(),
-                area_m2: area,
-            });
-        }
-    }
+    reachable
+}
+
+/// Whether an object is seen from a view point on the start component (component 1).
+pub fn goal_reachable(object: &ObjectInstance, geometry: &SceneGeometry) -> bool {
     let settings = ViewPointSettings::default();
-    for o in goals {
-        if view_points(o, nav, &geometry.rays, &settings, Some(1), true).is_empty() {
-            return Err(ValidationFailure::GoalUnreachable { object: o.name() });
+    !view_points(
+        object,
+        &geometry.nav,
+        &geometry.rays,
+        &settings,
+        Some(1),
+        true,
+    )
+    .is_empty()
+}
+
+/// What validation finds in an imported house, which is used as it is rather than
+/// regenerated: it is unusable only without a reachable goal; the rest are warnings.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ImportFindings {
+    /// Rooms with less than [`MIN_ROOM_REACHABLE_M2`] reachable, as warning lines.
+    pub unreachable_rooms: Vec<String>,
+    /// Goal objects no reachable view point sees (names, e.g. `plant_31`).
+    pub unreachable_goals: Vec<String>,
+    /// Goal objects a reachable view point sees.
+    pub reachable_goals: usize,
+}
+
+/// Checks an imported house as [`validate_house`] checks a generated one, but collects every
+/// finding; `Err` when no goal object is reachable (the house cannot give an episode).
+pub fn check_imported_house(
+    scene: &Scene,
+    geometry: &SceneGeometry,
+) -> Result<ImportFindings, ValidationFailure> {
+    let mut findings = ImportFindings::default();
+    for (room, area) in scene
+        .rooms
+        .iter()
+        .zip(reachable_room_areas(scene, geometry))
+    {
+        if area < MIN_ROOM_REACHABLE_M2 {
+            findings.unreachable_rooms.push(
+                ValidationFailure::RoomUnreachable {
+                    room: room.id.0,
+                    room_type: room.room_type.name(),
+                    area_m2: area,
+                }
+                .to_string(),
+            );
         }
     }
-    Ok(())
+    for o in scene
+        .objects
+        .iter()
+        .filter(|o| o.category.goal_id().is_some())
+    {
+        if goal_reachable(o, geometry) {
+            findings.reachable_goals += 1;
+        } else {
+            findings.unreachable_goals.push(o.name());
+        }
+    }
+    if findings.reachable_goals == 0 {
+        return Err(match findings.unreachable_goals.len() {
+            0 => ValidationFailure::NoGoal,
+            goals => ValidationFailure::NoReachableGoal { goals },
+        });
+    }
+    Ok(findings)
 }
 
 #[cfg(test)]

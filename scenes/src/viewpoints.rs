@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::furniture::standard_parts;
 use crate::model::{ObjectInstance, Part};
 use crate::navgrid::NavGrid;
-use crate::raycast::RayCaster;
+use crate::raycast::{FrameCamera, RayCaster};
 
 /// Camera and lattice settings of the view-point test.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
@@ -49,8 +49,45 @@ pub struct ViewPoint {
     pub position: Vec3,
     /// Agent yaw facing the object's centre (rad, Habitat convention).
     pub yaw: f32,
-    /// Fraction of surface samples seen, summed over the three pitches (the reference's `iou`).
+    /// Share of the image the object covers at the best of the three pitches, in [0, 1]
+    /// (Habitat's `iou`, on an [`IOU_FRAME`] frame of the view-point camera).
     pub iou: f32,
+}
+
+/// Frame (width, height, px) on which a view point's image share is measured: coarse, as the
+/// share is a ranking of view points, not a detection (our choice; 4:3 as Habitat's camera).
+pub const IOU_FRAME: (u32, u32) = (40, 30);
+
+/// Share of an [`IOU_FRAME`] image the object covers from `base`, best over the pitches.
+fn image_share(
+    object: &ObjectInstance,
+    base: Vec3,
+    yaw: f32,
+    s: &ViewPointSettings,
+    rays: &RayCaster,
+) -> f32 {
+    let (width, _) = IOU_FRAME;
+    let height = (width as f32 * s.aspect).round() as u32;
+    let focal_px = 0.5 * width as f32 / (0.5 * s.hfov_deg.to_radians()).tan();
+    let mut best = 0usize;
+    for pitch in s.pitches_deg {
+        let camera = FrameCamera {
+            eye: base + Vec3::Y * s.camera_height_m,
+            yaw,
+            pitch: pitch.to_radians(),
+            width,
+            height,
+            focal_px,
+        };
+        let mut covered = 0;
+        rays.cast_frame(&camera, f32::INFINITY, |_, _, hit| {
+            if hit.is_some_and(|(leaf, _)| rays.instance_of(leaf) == object.id) {
+                covered += 1;
+            }
+        });
+        best = best.max(covered);
+    }
+    best as f32 / (width * height) as f32
 }
 
 /// Up to `n` points spread over the faces of the object's parts, area-weighted (world, m).
@@ -175,7 +212,7 @@ fn visibility(
 
 /// The object's view points; with `component = Some(c)` only those in navigable component `c`.
 /// With `first_only` the search stops at the first one found (a reachability check), whose
-/// `iou` is then only a lower bound.
+/// `iou` is not measured (0).
 pub fn view_points(
     object: &ObjectInstance,
     nav: &NavGrid,
@@ -218,8 +255,13 @@ pub fn view_points(
     }
     let mut out = Vec::new();
     for base in candidates {
-        let (iou, yaw) = visibility(object, &samples, base, settings, rays, first_only);
-        if iou > 0.0 {
+        let (seen, yaw) = visibility(object, &samples, base, settings, rays, first_only);
+        if seen > 0.0 {
+            let iou = if first_only {
+                0.0
+            } else {
+                image_share(object, base, yaw, settings, rays)
+            };
             out.push(ViewPoint {
                 position: base,
                 yaw,

@@ -1002,6 +1002,8 @@ fn emit(unit: &Unit, pose: Pose2, room: InstanceId, floor_y: f32, out: &mut Vec<
                 yaw: pose.yaw + m.yaw,
             },
             parts: Vec::new(),
+            source_type: None,
+            source_id: None,
         });
     }
 }
@@ -1279,6 +1281,8 @@ fn standing_on(host: &ObjectInstance, category: Category, at: Vec2, size: Vec3) 
             yaw: host.bounds.yaw,
         },
         parts: Vec::new(),
+        source_type: None,
+        source_id: None,
     }
 }
 
@@ -1378,6 +1382,8 @@ fn place_wall_items(
                 yaw: yaw_facing(n),
             },
             parts: Vec::new(),
+            source_type: None,
+            source_id: None,
         });
     }
 }
