@@ -160,6 +160,8 @@ pub fn import_procthor(houses: &[PathBuf], assets: Option<&Path>, out: &Path) ->
         let clock = std::time::Instant::now();
         let imported = match import_procthor_checked(house, &db, Default::default()) {
             Ok(h) => h,
+            // One house: its error is the command's, one line.
+            Err(e) if single => return Err(e.into()),
             Err(e) => {
                 eprintln!("error: {e}");
                 rejected += 1;

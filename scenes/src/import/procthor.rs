@@ -215,7 +215,8 @@ fn parse_json<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Result
             } else {
                 field
             },
-            message: format!("{inner} (line {}, column {})", inner.line(), inner.column()),
+            // serde_json's message ends with "at line L column C".
+            message: inner.to_string(),
         }
     })
 }

@@ -1,0 +1,308 @@
+//! Real data in, standard formats out: ProcTHOR houses imported and run, closed doors, bad
+//! house files (docs/SCENES.md §4).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use ferret::runner::{RunOptions, run_suite};
+use ferret::scenes::import::{AssetDatabase, import_procthor, import_procthor_checked};
+use ferret::scenes::model::OpeningKind;
+use ferret::scenes::solid::CompileOptions;
+use ferret::scenes::{Category, SceneGeometry};
+use ferret::suite::{SceneSource, StrategySpec, Suite};
+use glam::Vec3;
+use serde_json::Value;
+
+fn ferret() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ferret"))
+}
+
+fn house(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes/assets/procthor/houses")
+        .join(format!("{name}.json"))
+}
+
+fn house_json(name: &str) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(house(name)).unwrap()).unwrap()
+}
+
+/// Writes `value` as `dir/name.json`.
+fn write_house(dir: &Path, name: &str, value: &Value) -> PathBuf {
+    let p = dir.join(format!("{name}.json"));
+    std::fs::write(&p, serde_json::to_string(value).unwrap()).unwrap();
+    p
+}
+
+/// Runs `ferret scenes import procthor HOUSE --out OUT` and returns (success, stderr).
+fn import_cli(house: &Path, out: &Path) -> (bool, String) {
+    let o = ferret()
+        .args(["scenes", "import", "procthor"])
+        .arg(house)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// The stderr lines that are errors.
+fn error_lines(stderr: &str) -> Vec<&str> {
+    stderr.lines().filter(|l| l.starts_with("error")).collect()
+}
+
+#[test]
+fn shipped_procthor_houses_import_and_the_oracle_reaches_every_goal() {
+    let mut suite = Suite::load(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("config/suites/procthor.ron")
+            .to_str()
+            .unwrap(),
+    )
+    .unwrap();
+    suite.strategies = vec![StrategySpec {
+        name: "oracle".into(),
+        label: None,
+        params: ron::Value::Unit,
+    }];
+    let dir = tempfile::tempdir().unwrap();
+    let report = run_suite(&suite, dir.path(), &RunOptions::default(), |_| {}).unwrap();
+    let text = std::fs::read_to_string(dir.path().join("episodes.jsonl")).unwrap();
+    let lines: Vec<Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    // Four houses, three episodes each, every one a success.
+    assert_eq!(lines.len(), 12, "{report:?}");
+    let mut scenes: Vec<&str> = lines
+        .iter()
+        .map(|l| l["scene_id"].as_str().unwrap())
+        .collect();
+    scenes.sort();
+    scenes.dedup();
+    assert_eq!(scenes.len(), 4);
+    for l in &lines {
+        assert_eq!(l["success"], 1.0, "{l}");
+    }
+}
+
+#[test]
+fn procthor_objects_keep_their_type_size_and_turn() {
+    let h = import_procthor(
+        &house("procthor_houses_20_house_0"),
+        AssetDatabase::shipped(),
+    )
+    .unwrap();
+    let by_source = |id: &str| {
+        h.scene
+            .objects
+            .iter()
+            .find(|o| o.source_id.as_deref() == Some(id))
+            .unwrap_or_else(|| panic!("{id} not imported"))
+    };
+    // Dresser_315_1: 1.613 × 0.970 × 0.594 m at yaw 270°, standing on the floor.
+    let dresser = by_source("Dresser|4|0");
+    assert_eq!(dresser.category, Category::ChestOfDrawers);
+    assert!((dresser.bounds.half_extents - Vec3::new(0.8065, 0.4849, 0.2970)).length() < 1e-3);
+    assert!((dresser.bounds.yaw - 270f32.to_radians()).abs() < 1e-4);
+    assert!((dresser.bounds.y_range().0).abs() < 1e-3);
+    // Its front (local +Z) faces into the room, away from the wall at x = 6.164.
+    assert!(dresser.bounds.local_to_world(Vec3::Z).x < dresser.bounds.centre.x);
+    // Children on receptacles come along; unknown types keep their name.
+    let book = by_source("Book|4|0");
+    assert_eq!(book.category, Category::Book);
+    let dog_bed = by_source("DogBed|4|1");
+    assert_eq!(dog_bed.category, Category::Other);
+    assert_eq!(dog_bed.source_type.as_deref(), Some("DogBed"));
+    assert_eq!(by_source("Houseplant_6|4|3|0").category, Category::Plant);
+    // A bat laid down (x = 270°) is a quarter turn: its 0.96 m length lies along the floor.
+    let bat = by_source("BaseballBat|4|4");
+    assert!(bat.bounds.half_extents.y < 0.05, "{:?}", bat.bounds);
+    // Walls drawn once per side are one slab; open connections (`empty`) none.
+    let lines: std::collections::HashSet<_> = h
+        .scene
+        .walls
+        .iter()
+        .map(|w| {
+            let (a, b) = (w.start.min(w.end), w.start.max(w.end));
+            (
+                (a * 100.0).round().to_array().map(|v| v as i64),
+                (b * 100.0).round().to_array().map(|v| v as i64),
+            )
+        })
+        .collect();
+    assert_eq!(lines.len(), h.scene.walls.len());
+    assert!(
+        !lines.contains(&([616, 616], [822, 616])),
+        "an empty wall became a slab"
+    );
+}
+
+#[test]
+fn a_turned_object_is_left_out_with_a_warning_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("h2.ron");
+    let (ok, err) = import_cli(&house("procthor_houses_20_house_2"), &out);
+    assert!(ok, "{err}");
+    assert!(
+        err.lines().any(|l| l.starts_with("warning")
+            && l.contains("BaseballBat|4|1")
+            && l.contains("not only about +Y")),
+        "{err}"
+    );
+    let scene = ferret::scenes::load_scene(&out).unwrap();
+    assert!(
+        scene
+            .objects
+            .iter()
+            .all(|o| o.source_id.as_deref() != Some("BaseballBat|4|1"))
+    );
+}
+
+#[test]
+fn a_closed_door_is_solid_and_an_open_one_passable() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut json = house_json("procthor_houses_20_house_0");
+    // door|4|6 joins the bedroom and the kitchen through the wall x = 6.164, z 4.11–6.16.
+    assert_eq!(json["doors"][1]["id"], "door|4|6");
+    let open = write_house(dir.path(), "open", &json);
+    json["doors"][1]["openness"] = 0.into();
+    let closed = write_house(dir.path(), "closed", &json);
+    let cell_in_doorway = |path: &Path| {
+        let h =
+            import_procthor_checked(path, AssetDatabase::shipped(), Default::default()).unwrap();
+        let wall = h
+            .scene
+            .walls
+            .iter()
+            .find(|w| {
+                w.start.x.min(w.end.x) > 6.1 && w.start.x.max(w.end.x) < 6.2 && w.length_m() < 2.1
+            })
+            .expect("the wall of door|4|6");
+        let door = wall.openings[0];
+        let centre = wall.start + wall.direction() * (door.offset + 0.5 * door.width);
+        let g = SceneGeometry::build_for_validation(
+            &h.scene,
+            CompileOptions::default(),
+            Default::default(),
+        );
+        (
+            door.kind,
+            g.nav.is_navigable(Vec3::new(centre.x, 0.0, centre.y)),
+        )
+    };
+    assert_eq!(cell_in_doorway(&open), (OpeningKind::Doorway, true));
+    assert_eq!(cell_in_doorway(&closed), (OpeningKind::ClosedDoor, false));
+}
+
+#[test]
+fn an_unknown_asset_id_is_one_error_line_and_nothing_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut json = house_json("procthor_houses_20_house_1");
+    json["objects"][1]["children"][0]["assetId"] = "No_Such_Asset_7".into();
+    let bad = write_house(dir.path(), "unknown_asset", &json);
+    let out = dir.path().join("out.ron");
+    let (ok, err) = import_cli(&bad, &out);
+    assert!(!ok);
+    let errors = error_lines(&err);
+    assert_eq!(errors.len(), 1, "{err}");
+    assert!(
+        errors[0].contains("unknown_asset.json: objects[1].children[0].assetId"),
+        "{err}"
+    );
+    assert!(errors[0].contains("No_Such_Asset_7"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_broken_house_json_is_one_error_line_and_nothing_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(house("procthor_klbr_house_0")).unwrap();
+    let broken = dir.path().join("broken.json");
+    std::fs::write(&broken, &text[..text.len() / 2]).unwrap();
+    let wrong_type = dir.path().join("wrong_type.json");
+    std::fs::write(
+        &wrong_type,
+        text.replacen("\"roomType\": \"Bedroom\"", "\"roomType\": 3", 1),
+    )
+    .unwrap();
+    for (path, expect) in [(&broken, "line"), (&wrong_type, "rooms[0].roomType")] {
+        let out = dir.path().join("out.ron");
+        let (ok, err) = import_cli(path, &out);
+        assert!(!ok);
+        let errors = error_lines(&err);
+        assert_eq!(errors.len(), 1, "{err}");
+        assert!(errors[0].contains(expect), "{err}");
+        assert!(!out.exists());
+    }
+}
+
+#[test]
+fn an_open_exterior_is_refused_naming_the_house_and_the_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut open_door = house_json("procthor_houses_20_house_0");
+    assert!(
+        open_door["doors"][2]["wall1"]
+            .as_str()
+            .unwrap()
+            .contains("exterior")
+    );
+    open_door["doors"][2]["openness"] = 1.into();
+    let mut no_wall = house_json("procthor_houses_20_house_0");
+    let walls = no_wall["walls"].as_array_mut().unwrap();
+    // Both sides of the exterior line z = 0 along the bathroom (room 5): x 0–2.055.
+    walls.retain(|w| {
+        let p = &w["polygon"];
+        let (z0, z1) = (p[0]["z"].as_f64().unwrap(), p[1]["z"].as_f64().unwrap());
+        let (x0, x1) = (p[0]["x"].as_f64().unwrap(), p[1]["x"].as_f64().unwrap());
+        !(z0 == 0.0 && z1 == 0.0 && x0.max(x1) < 2.1)
+    });
+    for (name, json, reason) in [
+        ("open_door", &open_door, "open exterior"),
+        ("no_wall", &no_wall, "has no wall"),
+    ] {
+        let path = write_house(dir.path(), name, json);
+        let e = import_procthor(&path, AssetDatabase::shipped())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&format!("{name}.json")) && e.contains(reason),
+            "{e}"
+        );
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
+}
+
+#[test]
+fn a_suite_goes_on_past_a_house_that_cannot_be_used() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut json = house_json("procthor_klbr_house_0");
+    // Without its chairs the house has no goal object.
+    json["objects"]
+        .as_array_mut()
+        .unwrap()
+        .retain(|o| !o["assetId"].as_str().unwrap().starts_with("Chair"));
+    write_house(dir.path(), "no_goal", &json);
+    write_house(dir.path(), "good", &house_json("procthor_klbr_house_0"));
+    let mut suite = Suite::load("smoke").unwrap();
+    suite.base_dir = dir.path().to_owned();
+    suite.scenes = SceneSource::ProcThor(vec!["*.json".into(), "missing/*.json".into()]);
+    let (scenes, problems) = ferret::episodes::suite_scenes(&suite);
+    assert_eq!(scenes.len(), 1);
+    assert_eq!(scenes[0].id, "good");
+    assert_eq!(problems.len(), 2, "{problems:?}");
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.contains("no_goal.json") && p.contains("goal")),
+        "{problems:?}"
+    );
+    assert!(
+        problems
+            .iter()
+            .any(|p| p.contains("missing/*.json") && p.contains("matches no file"))
+    );
+}
