@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::furniture::standard_parts;
 use crate::model::{ObjectInstance, Part};
 use crate::navgrid::NavGrid;
-use crate::raycast::{FrameCamera, RayCaster};
+use crate::raycast::RayCaster;
 
 /// Camera and lattice settings of the view-point test.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
@@ -49,7 +49,7 @@ pub struct ViewPoint {
     pub position: Vec3,
     /// Agent yaw facing the object's centre (rad, Habitat convention).
     pub yaw: f32,
-    /// Share of the image the object covers at the best of the three pitches, in [0, 1]
+    /// Share of the image the object covers from this agent state (pitch 0), in [0, 1]
     /// (Habitat's `iou`, on an [`IOU_FRAME`] frame of the view-point camera).
     pub iou: f32,
 }
@@ -58,7 +58,10 @@ pub struct ViewPoint {
 /// share is a ranking of view points, not a detection (our choice; 4:3 as Habitat's camera).
 pub const IOU_FRAME: (u32, u32) = (40, 30);
 
-/// Share of an [`IOU_FRAME`] image the object covers from `base`, best over the pitches.
+/// Share of an [`IOU_FRAME`] image the object covers from `base` at the view point's own
+/// agent state (yaw towards the object, pitch 0: the rotation the episode file records). Only
+/// pixels inside the projection of the object's box are cast (no other pixel can show it), so
+/// the share is the full frame's at a fraction of the rays.
 fn image_share(
     object: &ObjectInstance,
     base: Vec3,
@@ -68,26 +71,52 @@ fn image_share(
 ) -> f32 {
     let (width, _) = IOU_FRAME;
     let height = (width as f32 * s.aspect).round() as u32;
-    let focal_px = 0.5 * width as f32 / (0.5 * s.hfov_deg.to_radians()).tan();
-    let mut best = 0usize;
-    for pitch in s.pitches_deg {
-        let camera = FrameCamera {
-            eye: base + Vec3::Y * s.camera_height_m,
-            yaw,
-            pitch: pitch.to_radians(),
-            width,
-            height,
-            focal_px,
-        };
-        let mut covered = 0;
-        rays.cast_frame(&camera, f32::INFINITY, |_, _, hit| {
-            if hit.is_some_and(|(leaf, _)| rays.instance_of(leaf) == object.id) {
+    let (w, h) = (width as f32, height as f32);
+    let focal = 0.5 * w / (0.5 * s.hfov_deg.to_radians()).tan();
+    let (cx, cy) = (0.5 * w, 0.5 * h);
+    let eye = base + Vec3::Y * s.camera_height_m;
+    let half = object.bounds.half_extents;
+    let corners = [-1.0f32, 1.0].into_iter().flat_map(|sx| {
+        [-1.0f32, 1.0].into_iter().flat_map(move |sy| {
+            [-1.0f32, 1.0]
+                .into_iter()
+                .map(move |sz| Vec3::new(sx * half.x, sy * half.y, sz * half.z))
+        })
+    });
+    let corners = corners.map(|c| object.bounds.local_to_world(c));
+    let (right, up, forward) = camera_basis(yaw, 0.0);
+    // The pixel rectangle the box projects into; the whole frame if a corner is behind.
+    let (mut u0, mut u1, mut v0, mut v1) = (0.0f32, w, 0.0f32, h);
+    if corners.clone().all(|c| (c - eye).dot(forward) > 1e-3) {
+        (u0, u1, v0, v1) = (w, 0.0, h, 0.0);
+        for c in corners {
+            let d = c - eye;
+            let z = d.dot(forward);
+            let (u, v) = (cx + focal * d.dot(right) / z, cy - focal * d.dot(up) / z);
+            (u0, u1, v0, v1) = (u0.min(u), u1.max(u), v0.min(v), v1.max(v));
+        }
+    }
+    // Pixel k's centre is k + 0.5: those whose centres fall in [lo, hi].
+    let range = |lo: f32, hi: f32, n: f32| {
+        let first = (lo - 0.5).ceil().clamp(0.0, n) as usize;
+        let last = ((hi - 0.5).floor() + 1.0).clamp(0.0, n) as usize;
+        first..last
+    };
+    let mut covered = 0;
+    for v in range(v0, v1, h) {
+        let y = (cy - (v as f32 + 0.5)) / focal;
+        for u in range(u0, u1, w) {
+            let x = (u as f32 + 0.5 - cx) / focal;
+            let dir = (forward + right * x + up * y).normalize();
+            if rays
+                .cast_distance(eye, dir, f32::INFINITY)
+                .is_some_and(|(leaf, _)| rays.instance_of(leaf) == object.id)
+            {
                 covered += 1;
             }
-        });
-        best = best.max(covered);
+        }
     }
-    best as f32 / (width * height) as f32
+    covered as f32 / (width * height) as f32
 }
 
 /// Up to `n` points spread over the faces of the object's parts, area-weighted (world, m).
