@@ -176,6 +176,7 @@ pub fn run(
             episodes: prepared.episodes.iter().take(jobs).cloned().collect(),
             problems: Vec::new(),
             timings: Default::default(),
+            habitat: None,
         };
         let _ = std::fs::remove_dir_all(&out);
         PEAK_LIVE.store(0, Relaxed);
@@ -362,6 +363,7 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
             episodes: prepared.episodes.iter().take(episodes).cloned().collect(),
             problems: Vec::new(),
             timings: Default::default(),
+            habitat: None,
         };
         let _ = std::fs::remove_dir_all(&out);
         let clock = MapClock::default();

@@ -17,6 +17,7 @@ use rand::Rng;
 use rayon::prelude::*;
 use serde_json::{Value, json};
 
+use crate::habitat::{EpisodeSource, HabitatCheck, read_episodes};
 use crate::suite::{SceneSource, Suite};
 
 /// Seed offset separating episode sampling from house generation.
@@ -33,6 +34,8 @@ pub struct PreparedSuite {
     pub problems: Vec<String>,
     /// Wall time of each stage of the preparation.
     pub timings: SetupTimings,
+    /// With episodes read from a Habitat dataset: how they matched ferret's goals.
+    pub habitat: Option<HabitatCheck>,
 }
 
 /// Wall time of the stages of [`prepare`] (s).
@@ -160,14 +163,31 @@ pub fn prepare(suite: &Suite) -> PreparedSuite {
     for l in loaded {
         library.add(l);
     }
-    let per_scene: Vec<(Vec<EpisodeSpec>, Vec<String>)> = (0..library.scenes.len())
-        .into_par_iter()
-        .map(|h| sample_scene_episodes(suite, &library, SceneHandle(h as u32), &categories))
-        .collect();
     let mut episodes = Vec::new();
-    for (e, p) in per_scene {
-        episodes.extend(e);
-        problems.extend(p);
+    let mut habitat = None;
+    match &suite.episodes {
+        EpisodeSource::Sampled => {
+            let per_scene: Vec<(Vec<EpisodeSpec>, Vec<String>)> = (0..library.scenes.len())
+                .into_par_iter()
+                .map(|h| {
+                    sample_scene_episodes(suite, &library, SceneHandle(h as u32), &categories)
+                })
+                .collect();
+            for (e, p) in per_scene {
+                episodes.extend(e);
+                problems.extend(p);
+            }
+        }
+        EpisodeSource::Habitat { dir, split } => {
+            match read_episodes(&suite.base_dir.join(dir), split, &library, &categories) {
+                Ok((e, p, check)) => {
+                    episodes = e;
+                    problems.extend(p);
+                    habitat = Some(check);
+                }
+                Err(e) => problems.push(format!("{e:#}")),
+            }
+        }
     }
     timings.episodes_s = clock.elapsed().as_secs_f64();
     PreparedSuite {
@@ -175,6 +195,7 @@ pub fn prepare(suite: &Suite) -> PreparedSuite {
         episodes,
         problems,
         timings,
+        habitat,
     }
 }
 
@@ -227,9 +248,11 @@ fn sample_scene_episodes(
     (episodes, problems)
 }
 
-/// Habitat's `[x, y, z, w]` quaternion of a yaw about +Y.
-pub fn yaw_quaternion(yaw: f32) -> [f32; 4] {
-    [0.0, (0.5 * yaw).sin(), 0.0, (0.5 * yaw).cos()]
+/// Habitat's `[x, y, z, w]` quaternion of a yaw about +Y, in f64 so that
+/// [`crate::habitat::quaternion_yaw`] reads the same f32 yaw back.
+pub fn yaw_quaternion(yaw: f32) -> [f64; 4] {
+    let half = 0.5 * yaw as f64;
+    [0.0, half.sin(), 0.0, half.cos()]
 }
 
 fn category_map() -> Value {

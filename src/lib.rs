@@ -9,6 +9,7 @@ pub mod charts;
 pub mod cli;
 pub mod episodes;
 pub mod fidelity;
+pub mod habitat;
 pub mod overrides;
 pub mod peanut;
 pub mod render_check;

@@ -148,6 +148,7 @@ pub fn render_episode(suite: &Suite, episode_id: &str, strategy: &str, out: &Pat
         episodes,
         problems: Vec::new(),
         timings: Default::default(),
+        habitat: None,
     };
     let dir = std::env::temp_dir().join(format!("ferret-render-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);

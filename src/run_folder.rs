@@ -34,6 +34,9 @@ pub fn suite_hash(suite: &Suite) -> String {
     if suite.domain_gap != Default::default() {
         text.push_str(&format!("|{:?}", suite.domain_gap));
     }
+    if suite.episodes != Default::default() {
+        text.push_str(&format!("|{:?}", suite.episodes));
+    }
     if !suite.overrides.is_empty() {
         text.push_str(&format!("|{:?}", suite.overrides));
     }

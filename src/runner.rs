@@ -257,8 +257,12 @@ fn run_in(
         episodes,
         mut problems,
         timings: setup,
+        habitat,
         ..
     } = prepared;
+    if let Some(check) = &habitat {
+        eprintln!("{}", check.summary());
+    }
     if options.profile {
         app.add_plugins(ferret_systems::profile::StepProfilePlugin);
     }

@@ -105,6 +105,10 @@ pub struct Suite {
     pub house: HouseConfig,
     /// Episodes sampled per scene.
     pub episodes_per_scene: u32,
+    /// Where episodes come from: sampled (default) or a Habitat dataset's
+    /// (`Habitat(dir: "…", split: "val")`), in which case `episodes_per_scene` is not used.
+    #[serde(default)]
+    pub episodes: crate::habitat::EpisodeSource,
     /// Goal categories to draw from; empty means the six HM3D goals.
     #[serde(default)]
     pub categories: Vec<Category>,

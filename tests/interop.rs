@@ -306,3 +306,63 @@ fn a_suite_goes_on_past_a_house_that_cannot_be_used() {
             .any(|p| p.contains("missing/*.json") && p.contains("matches no file"))
     );
 }
+
+#[test]
+fn habitat_round_trip_gives_the_same_episodes_and_the_same_results() {
+    use ferret::habitat::EpisodeSource;
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("dataset");
+    let o = ferret()
+        .args(["episodes", "generate", "smoke", "--out"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let sampled = Suite::load("smoke").unwrap();
+    let mut read = sampled.clone();
+    read.base_dir = dir.path().to_owned();
+    read.episodes = EpisodeSource::Habitat {
+        dir: "dataset".into(),
+        split: "smoke".into(),
+    };
+    let a = ferret::episodes::prepare(&sampled);
+    let b = ferret::episodes::prepare(&read);
+    assert!(b.problems.is_empty(), "{:?}", b.problems);
+    assert_eq!(a.episodes.len(), b.episodes.len());
+    for (x, y) in a.episodes.iter().zip(&b.episodes) {
+        assert_eq!(x.key, y.key);
+        assert_eq!(x.category, y.category);
+        assert_eq!(x.start_position, y.start_position);
+        assert_eq!(x.start_yaw, y.start_yaw, "{:?}", x.key);
+        assert_eq!(x.info_geodesic_m, y.info_geodesic_m);
+    }
+    let check = b.habitat.clone().unwrap();
+    assert_eq!((check.read, check.used, check.goals_agree), (4, 4, 4), "{check:?}");
+    assert!(check.file_view_points > 100);
+    assert_eq!(check.view_point_agreement(), 1.0, "{}", check.summary());
+    assert_eq!(check.geodesic_max_abs_diff_m, 0.0);
+    // The same results, line for line.
+    let lines = |suite: &Suite, name: &str| {
+        let out = dir.path().join(name);
+        run_suite(suite, &out, &RunOptions::default(), |_| {}).unwrap();
+        let mut l: Vec<String> = std::fs::read_to_string(out.join("episodes.jsonl"))
+            .unwrap()
+            .lines()
+            .map(String::from)
+            .collect();
+        l.sort();
+        l
+    };
+    assert_eq!(lines(&sampled, "sampled"), lines(&read, "read"));
+    // Episodes of a scene the suite does not load are reported and skipped.
+    let mut fewer = read.clone();
+    fewer.scenes = SceneSource::Generated { count: 1, seed: 7 };
+    let c = ferret::episodes::prepare(&fewer);
+    let check = c.habitat.unwrap();
+    assert_eq!((check.read, check.used, check.missing_scene), (4, 2, 2));
+    assert!(
+        c.problems.iter().any(|p| p.contains("house-s7-00001") && p.contains("2 episodes skipped")),
+        "{:?}",
+        c.problems
+    );
+}
