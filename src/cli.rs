@@ -161,6 +161,15 @@ pub enum ScenesCommand {
         #[arg(long)]
         deny_warnings: bool,
     },
+    /// Write a scene as a binary glTF 2.0 file (docs/SCENES.md §5): one node per instance,
+    /// materials by surface kind, metres, +Y up.
+    Export {
+        /// Scene RON file, or the name of a hand-made scene.
+        scene: String,
+        /// Output `.glb` file.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Convert another simulator's scenes into ferret scene RON files.
     #[command(subcommand)]
     Import(ImportCommand),
@@ -531,6 +540,9 @@ pub fn run(cli: Cli) -> Result<()> {
             assets,
             out,
         })) => crate::scenes_cmd::import_procthor(&houses, assets.as_deref(), &out),
+        Command::Scenes(ScenesCommand::Export { scene, out }) => {
+            crate::scenes_cmd::export_glb(&scene, &out)
+        }
         Command::Scenes(ScenesCommand::Navmap { scene, out }) => {
             crate::scenes_cmd::navmap(&scene, &out)
         }

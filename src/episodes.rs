@@ -169,9 +169,7 @@ pub fn prepare(suite: &Suite) -> PreparedSuite {
         EpisodeSource::Sampled => {
             let per_scene: Vec<(Vec<EpisodeSpec>, Vec<String>)> = (0..library.scenes.len())
                 .into_par_iter()
-                .map(|h| {
-                    sample_scene_episodes(suite, &library, SceneHandle(h as u32), &categories)
-                })
+                .map(|h| sample_scene_episodes(suite, &library, SceneHandle(h as u32), &categories))
                 .collect();
             for (e, p) in per_scene {
                 episodes.extend(e);

@@ -186,11 +186,16 @@ pub fn read_episodes(
                 continue;
             };
             let unusable = |why: String| format!("{at}: {why}; skipped");
-            let name = e.get("object_category").and_then(Value::as_str).unwrap_or("");
+            let name = e
+                .get("object_category")
+                .and_then(Value::as_str)
+                .unwrap_or("");
             let category = match Category::from_name(name) {
                 Some(c) if c.goal_id().is_some() => c,
                 _ => {
-                    problems.push(unusable(format!("object_category `{name}` is not a goal category")));
+                    problems.push(unusable(format!(
+                        "object_category `{name}` is not a goal category"
+                    )));
                     check.unusable += 1;
                     continue;
                 }
@@ -239,7 +244,8 @@ pub fn read_episodes(
                 .iter()
                 .filter_map(|g| g.get("object_id").and_then(Value::as_u64))
                 .collect();
-            let ferret_ids: HashSet<u64> = goals.instances.iter().map(|g| g.object.0 as u64).collect();
+            let ferret_ids: HashSet<u64> =
+                goals.instances.iter().map(|g| g.object.0 as u64).collect();
             if file_ids == ferret_ids {
                 check.goals_agree += 1;
             }
@@ -247,9 +253,18 @@ pub fn read_episodes(
                 let cell = loaded.geometry.nav.cell_m + 1e-4;
                 for g in file_goals {
                     let id = g.get("object_id").and_then(Value::as_u64);
-                    let mine = goals.instances.iter().find(|m| Some(m.object.0 as u64) == id);
-                    for v in g.get("view_points").and_then(Value::as_array).into_iter().flatten() {
-                        let Some(vp) = v.pointer("/agent_state/position").and_then(f64s::<3>) else {
+                    let mine = goals
+                        .instances
+                        .iter()
+                        .find(|m| Some(m.object.0 as u64) == id);
+                    for v in g
+                        .get("view_points")
+                        .and_then(Value::as_array)
+                        .into_iter()
+                        .flatten()
+                    {
+                        let Some(vp) = v.pointer("/agent_state/position").and_then(f64s::<3>)
+                        else {
                             continue;
                         };
                         check.file_view_points += 1;
@@ -265,7 +280,11 @@ pub fn read_episodes(
             }
             let id = e.get("episode_id");
             let index = id
-                .and_then(|v| v.as_str().and_then(|s| s.parse().ok()).or(v.as_u64().map(|u| u as u32)))
+                .and_then(|v| {
+                    v.as_str()
+                        .and_then(|s| s.parse().ok())
+                        .or(v.as_u64().map(|u| u as u32))
+                })
                 .unwrap_or(n as u32);
             episodes.push(EpisodeSpec {
                 key: EpisodeKey {
@@ -307,12 +326,22 @@ mod tests {
 
     #[test]
     fn scene_ids_match_by_file_name_and_yaws_round_trip() {
-        assert_eq!(scene_key("hm3d/val/00800-TEEsavR23oF/TEEsavR23oF.basis.glb"), "TEEsavR23oF");
-        assert_eq!(scene_key("ferret/smoke/house-s7-00000.scene.ron"), "house-s7-00000");
+        assert_eq!(
+            scene_key("hm3d/val/00800-TEEsavR23oF/TEEsavR23oF.basis.glb"),
+            "TEEsavR23oF"
+        );
+        assert_eq!(
+            scene_key("ferret/smoke/house-s7-00000.scene.ron"),
+            "house-s7-00000"
+        );
         assert_eq!(scene_key("plain"), "plain");
         for k in 0..10_000 {
             let yaw = k as f32 * (std::f32::consts::TAU / 10_000.0);
-            assert_eq!(quaternion_yaw(crate::episodes::yaw_quaternion(yaw)), yaw, "{yaw}");
+            assert_eq!(
+                quaternion_yaw(crate::episodes::yaw_quaternion(yaw)),
+                yaw,
+                "{yaw}"
+            );
         }
     }
 }

@@ -205,6 +205,15 @@ pub fn import_procthor(houses: &[PathBuf], assets: Option<&Path>, out: &Path) ->
     Ok(())
 }
 
+/// `ferret scenes export SCENE --out house.glb`.
+pub fn export_glb(scene: &str, out: &Path) -> Result<()> {
+    let scene = load_scene_arg(scene)?;
+    ferret_scenes::export::write_glb(&scene, out)
+        .with_context(|| format!("{}: cannot write", out.display()))?;
+    println!("wrote {} ({} objects)", out.display(), scene.objects.len());
+    Ok(())
+}
+
 /// `ferret scenes navmap`: the navigability grid as PNG (white navigable, grey walkable floor
 /// eroded away, black elsewhere; +x right, +z down) and a JSON sidecar with the frame.
 pub fn navmap(name: &str, out: &Path) -> Result<()> {

@@ -337,7 +337,11 @@ fn habitat_round_trip_gives_the_same_episodes_and_the_same_results() {
         assert_eq!(x.info_geodesic_m, y.info_geodesic_m);
     }
     let check = b.habitat.clone().unwrap();
-    assert_eq!((check.read, check.used, check.goals_agree), (4, 4, 4), "{check:?}");
+    assert_eq!(
+        (check.read, check.used, check.goals_agree),
+        (4, 4, 4),
+        "{check:?}"
+    );
     assert!(check.file_view_points > 100);
     assert_eq!(check.view_point_agreement(), 1.0, "{}", check.summary());
     assert_eq!(check.geodesic_max_abs_diff_m, 0.0);
@@ -361,8 +365,60 @@ fn habitat_round_trip_gives_the_same_episodes_and_the_same_results() {
     let check = c.habitat.unwrap();
     assert_eq!((check.read, check.used, check.missing_scene), (4, 2, 2));
     assert!(
-        c.problems.iter().any(|p| p.contains("house-s7-00001") && p.contains("2 episodes skipped")),
+        c.problems
+            .iter()
+            .any(|p| p.contains("house-s7-00001") && p.contains("2 episodes skipped")),
         "{:?}",
         c.problems
     );
+}
+
+#[test]
+fn a_scene_exports_as_glb_with_one_named_node_per_instance() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("house.glb");
+    let o = ferret()
+        .args(["scenes", "export", "two_room_apartment", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(&out).unwrap();
+    let glb = gltf::Gltf::from_slice(&bytes).expect("a valid GLB");
+    let scene = ferret::scenes::assets::hand_made("two_room_apartment")
+        .unwrap()
+        .unwrap();
+    let boxes = ferret::scenes::solid::solid_boxes(&scene, CompileOptions::default());
+    let ids: std::collections::BTreeSet<u32> = boxes.iter().map(|b| b.id.0).collect();
+    let nodes: Vec<_> = glb.nodes().collect();
+    assert_eq!(nodes.len(), ids.len());
+    for o in &scene.objects {
+        assert!(
+            nodes.iter().any(|n| n.name() == Some(o.name().as_str())),
+            "{}",
+            o.name()
+        );
+    }
+    // Every box is 12 triangles; the vertices span the scene's bounds in metres, +Y up.
+    let blob = glb.blob.as_deref().unwrap();
+    let (mut triangles, mut lo, mut hi) = (0, Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
+    for mesh in glb.meshes() {
+        for p in mesh.primitives() {
+            let reader = p.reader(|_| Some(blob));
+            triangles += reader.read_indices().unwrap().into_u32().count() / 3;
+            for v in reader.read_positions().unwrap() {
+                lo = lo.min(Vec3::from(v));
+                hi = hi.max(Vec3::from(v));
+            }
+            let colour = p.material().pbr_metallic_roughness().base_color_factor();
+            assert!(colour[..3].iter().all(|c| (0.0..=1.0).contains(c)));
+        }
+    }
+    assert_eq!(triangles, 12 * boxes.len());
+    let (slo, shi) = scene.bounds_xz();
+    assert!(
+        (lo.x - slo.x).abs() < 0.06 && (hi.z - shi.y).abs() < 0.06,
+        "{lo} {hi}"
+    );
+    assert!(lo.y < 0.0 && hi.y > 2.0);
 }

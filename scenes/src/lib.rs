@@ -5,6 +5,7 @@
 
 pub mod assets;
 pub mod colliders;
+pub mod export;
 pub mod furniture;
 pub mod generate;
 pub mod geodesic;
