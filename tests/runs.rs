@@ -384,8 +384,8 @@ fn oracle_and_random_on_the_default_suite_bound_the_chain() {
     let rs = results(&dir.path().join("episodes.jsonl"));
     let mean = |label: &str, f: fn(&EpisodeResult) -> f64| {
         let v: Vec<f64> = rs.iter().filter(|r| r.strategy == label).map(f).collect();
-        // 59 of the 60 draws have a start within the sampling rules.
-        assert!(v.len() >= 59, "{label}: {} episodes", v.len());
+        // Every one of the 60 draws has a start within the sampling rules.
+        assert_eq!(v.len(), 60, "{label}: {} episodes", v.len());
         v.iter().sum::<f64>() / v.len() as f64
     };
     let (sr, spl) = (mean("oracle", |r| r.success), mean("oracle", |r| r.spl));
