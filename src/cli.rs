@@ -161,7 +161,7 @@ pub enum ScenesCommand {
         #[arg(long)]
         deny_warnings: bool,
     },
-    /// Write a scene as a binary glTF 2.0 file (docs/SCENES.md §5): one node per instance,
+    /// Write a scene as a binary glTF 2.0 file (docs/SCENES.md §4): one node per instance,
     /// materials by surface kind, metres, +Y up.
     Export {
         /// Scene RON file, or the name of a hand-made scene.
@@ -186,7 +186,7 @@ pub enum ScenesCommand {
 /// `ferret scenes import …`
 #[derive(Subcommand, Debug)]
 pub enum ImportCommand {
-    /// ProcTHOR house JSONs (docs/SCENES.md §4): each checked as generated houses are; a
+    /// ProcTHOR house JSONs (docs/SCENES.md §3): each checked as generated houses are; a
     /// house that cannot be used is one error line and the others go on.
     Procthor {
         /// House JSON files.

@@ -26,7 +26,7 @@ pub enum SceneSource {
     /// Hand-made scenes by name.
     HandMade(Vec<String>),
     /// ProcTHOR house JSONs, as paths or glob patterns (relative to the suite file's folder),
-    /// imported with the shipped asset database (docs/SCENES.md §4).
+    /// imported with the shipped asset database (docs/SCENES.md §3).
     ProcThor(Vec<String>),
 }
 

@@ -1,5 +1,5 @@
 //! Real data in, standard formats out: ProcTHOR houses imported and run, closed doors, bad
-//! house files (docs/SCENES.md §4).
+//! house files (docs/SCENES.md §3).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -1,4 +1,4 @@
-//! A scene as a binary glTF 2.0 file (docs/SCENES.md §5): the solid boxes ferret casts rays
+//! A scene as a binary glTF 2.0 file (docs/SCENES.md §4): the solid boxes ferret casts rays
 //! against, one node per instance named `<category>_<id>` (rooms `<room type>_<id>`, walls
 //! `wall_<id>`), one material per surface kind coloured as the top-down pictures are, metres,
 //! +Y up, vertices in world coordinates (node transforms are the identity). Node `extras`

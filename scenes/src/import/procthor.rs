@@ -1,5 +1,5 @@
 //! ProcTHOR houses (Deitke et al. 2022, "ProcTHOR: Large-Scale Embodied AI Using Procedural
-//! Generation") as ferret scenes (docs/SCENES.md §4).
+//! Generation") as ferret scenes (docs/SCENES.md §3).
 //!
 //! ProcTHOR writes Unity's frame: metres, +Y up, floor plans in x–z. ferret keeps every
 //! coordinate as written and reads it in its right-handed frame, so positions, wall segments
@@ -36,7 +36,7 @@ pub struct ImportError {
     pub message: String,
 }
 
-/// ProcTHOR `objectType` → ferret category (docs/SCENES.md §4.3); types not listed import as
+/// ProcTHOR `objectType` → ferret category (docs/SCENES.md §3.3); types not listed import as
 /// [`Category::Other`] with their type name kept in `source_type`.
 pub const PROCTHOR_TYPES: [(&str, Category); 29] = [
     ("Television", Category::TvMonitor),
@@ -71,7 +71,7 @@ pub const PROCTHOR_TYPES: [(&str, Category); 29] = [
 ];
 
 /// ProcTHOR lamp types, both read as [`Category::Lamp`] (kept apart from the table so the
-/// table reads one type per line of docs/SCENES.md §4.3).
+/// table reads one type per line of docs/SCENES.md §3.3).
 const LAMP_TYPES: [&str; 2] = ["DeskLamp", "FloorLamp"];
 
 /// The ferret category of a ProcTHOR object type.
@@ -683,21 +683,65 @@ mod tests {
     }
 
     #[test]
-    fn shipped_houses_import_and_keep_their_goals() {
+    fn shipped_houses_import_with_their_goals_and_only_the_expected_warnings() {
         for path in shipped_houses() {
-            let t = std::time::Instant::now();
             let h = import_procthor_checked(&path, AssetDatabase::shipped(), AgentBody::default())
                 .unwrap();
-            eprintln!(
-                "{}: {} rooms {} walls {} objects, goals {:?}, {:.0} ms, warnings {:#?}",
+            assert!(!h.scene.goal_categories().is_empty(), "{}", h.scene.id);
+            // Only house 2 has something to say: a leaning bat and a chair tucked away.
+            let expected = usize::from(h.scene.id == "procthor_houses_20_house_2") * 2;
+            assert_eq!(
+                h.warnings.len(),
+                expected,
+                "{}: {:?}",
                 h.scene.id,
-                h.scene.rooms.len(),
-                h.scene.walls.len(),
-                h.scene.objects.len(),
-                h.scene.goal_categories(),
-                t.elapsed().as_secs_f64() * 1e3,
                 h.warnings
             );
+            // Every object stands in a room; none but `other` lost its category.
+            for o in &h.scene.objects {
+                assert!(o.room.is_some(), "{:?}", o.source_id);
+                let t = o.source_type.as_deref().unwrap();
+                assert_eq!(o.category, category_of_procthor_type(t));
+            }
         }
+    }
+
+    #[test]
+    fn procthor_types_map_to_the_objectnav_goals() {
+        let goals = [
+            ("Television", Category::TvMonitor),
+            ("HousePlant", Category::Plant),
+            ("ArmChair", Category::Chair),
+            ("Chair", Category::Chair),
+            ("Sofa", Category::Sofa),
+            ("Bed", Category::Bed),
+            ("Toilet", Category::Toilet),
+        ];
+        for (t, c) in goals {
+            assert_eq!(category_of_procthor_type(t), c, "{t}");
+        }
+        assert_eq!(category_of_procthor_type("FloorLamp"), Category::Lamp);
+        assert_eq!(category_of_procthor_type("DogBed"), Category::Other);
+        assert_eq!(category_of_procthor_type("Stool"), Category::Other);
+        // Every type the table names exists in the database, but three iTHOR types it lacks
+        // (kept for databases that have them).
+        let db = AssetDatabase::shipped();
+        let types: std::collections::HashSet<&str> =
+            db.assets.values().map(|a| a.object_type.as_str()).collect();
+        for (t, _) in PROCTHOR_TYPES
+            .iter()
+            .filter(|(t, _)| !["Bathtub", "Stove", "Mirror"].contains(t))
+        {
+            assert!(types.contains(t), "{t} is not a ProcTHOR type");
+        }
+    }
+
+    #[test]
+    fn quarter_turns_are_told_from_tilts() {
+        assert_eq!(quarter_turns(270.0), Some(3));
+        assert_eq!(quarter_turns(-2.4e-5), Some(0));
+        assert_eq!(quarter_turns(49.4), None);
+        assert_eq!(quarter_turns(0.4), Some(0));
+        assert_eq!(quarter_turns(0.6), None);
     }
 }
