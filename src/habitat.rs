@@ -314,7 +314,7 @@ pub fn read_episodes(
             ));
         }
     }
-    episodes.sort_by(|a, b| (a.scene.0, a.key.index).cmp(&(b.scene.0, b.key.index)));
+    episodes.sort_by_key(|e| (e.scene.0, e.key.index));
     check.used = episodes.len();
     check.geodesic_mean_abs_diff_m = geodesic_sum / check.used.max(1) as f64;
     Ok((episodes, problems, check))

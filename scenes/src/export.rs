@@ -195,10 +195,10 @@ pub fn scene_to_glb(scene: &Scene, options: CompileOptions) -> Vec<u8> {
 /// Packs a JSON and a binary chunk into a GLB container (glTF 2.0 §4.4), each padded to 4
 /// bytes (JSON with spaces, binary with zeros).
 fn glb(mut json: Vec<u8>, mut bin: Vec<u8>) -> Vec<u8> {
-    while json.len() % 4 != 0 {
+    while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let total = 12 + 8 + json.len() + 8 + bin.len();

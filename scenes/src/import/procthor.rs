@@ -616,7 +616,7 @@ fn wall_line(polygon: &[P3]) -> Result<(Vec2, Vec2, f32), String> {
     let b = base
         .find(|p| p.distance(a) >= SAME_POINT_M)
         .ok_or("needs two distinct corners on the floor")?;
-    if !(top - bottom > 0.0) {
+    if top <= bottom {
         return Err("has no height".into());
     }
     if bottom.abs() > 0.05 {
