@@ -403,18 +403,8 @@ pub fn validate_house(scene: &Scene, geometry: &SceneGeometry) -> Result<(), Val
     if goals.is_empty() {
         return Err(ValidationFailure::NoGoal);
     }
-    for (room, area) in scene
-        .rooms
-        .iter()
-        .zip(reachable_room_areas(scene, geometry))
-    {
-        if area < MIN_ROOM_REACHABLE_M2 {
-            return Err(ValidationFailure::RoomUnreachable {
-                room: room.id.0,
-                room_type: room.room_type.name(),
-                area_m2: area,
-            });
-        }
+    if let Some(room) = unreachable_rooms(scene, geometry).next() {
+        return Err(room);
     }
     for o in goals {
         if !goal_reachable(o, geometry) {
@@ -424,8 +414,26 @@ pub fn validate_house(scene: &Scene, geometry: &SceneGeometry) -> Result<(), Val
     Ok(())
 }
 
+/// The rooms with under [`MIN_ROOM_REACHABLE_M2`] on the start component, in scene order.
+fn unreachable_rooms<'a>(
+    scene: &'a Scene,
+    geometry: &SceneGeometry,
+) -> impl Iterator<Item = ValidationFailure> + 'a {
+    let areas = reachable_room_areas(scene, geometry);
+    scene
+        .rooms
+        .iter()
+        .zip(areas)
+        .filter(|&(_, area)| area < MIN_ROOM_REACHABLE_M2)
+        .map(|(room, area)| ValidationFailure::RoomUnreachable {
+            room: room.id.0,
+            room_type: room.room_type.name(),
+            area_m2: area,
+        })
+}
+
 /// Per room (in scene order), its navigable area on the start component (m²).
-pub fn reachable_room_areas(scene: &Scene, geometry: &SceneGeometry) -> Vec<f32> {
+fn reachable_room_areas(scene: &Scene, geometry: &SceneGeometry) -> Vec<f32> {
     let nav = &geometry.nav;
     let cell_area = nav.cell_m * nav.cell_m;
     let mut reachable = vec![0.0_f32; scene.rooms.len()];
@@ -451,7 +459,7 @@ pub fn reachable_room_areas(scene: &Scene, geometry: &SceneGeometry) -> Vec<f32>
 }
 
 /// Whether an object is seen from a view point on the start component (component 1).
-pub fn goal_reachable(object: &ObjectInstance, geometry: &SceneGeometry) -> bool {
+fn goal_reachable(object: &ObjectInstance, geometry: &SceneGeometry) -> bool {
     let settings = ViewPointSettings::default();
     !view_points(
         object,
@@ -482,23 +490,12 @@ pub fn check_imported_house(
     scene: &Scene,
     geometry: &SceneGeometry,
 ) -> Result<ImportFindings, ValidationFailure> {
-    let mut findings = ImportFindings::default();
-    for (room, area) in scene
-        .rooms
-        .iter()
-        .zip(reachable_room_areas(scene, geometry))
-    {
-        if area < MIN_ROOM_REACHABLE_M2 {
-            findings.unreachable_rooms.push(
-                ValidationFailure::RoomUnreachable {
-                    room: room.id.0,
-                    room_type: room.room_type.name(),
-                    area_m2: area,
-                }
-                .to_string(),
-            );
-        }
-    }
+    let mut findings = ImportFindings {
+        unreachable_rooms: unreachable_rooms(scene, geometry)
+            .map(|f| f.to_string())
+            .collect(),
+        ..Default::default()
+    };
     for o in scene
         .objects
         .iter()

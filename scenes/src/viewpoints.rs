@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::furniture::standard_parts;
 use crate::model::{ObjectInstance, Part};
 use crate::navgrid::NavGrid;
-use crate::raycast::RayCaster;
+use crate::raycast::{FrameCamera, RayCaster};
 
 /// Camera and lattice settings of the view-point test.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
@@ -60,8 +60,8 @@ pub const IOU_FRAME: (u32, u32) = (40, 30);
 
 /// Share of an [`IOU_FRAME`] image the object covers from `base` at the view point's own
 /// agent state (yaw towards the object, pitch 0: the rotation the episode file records). Only
-/// pixels inside the projection of the object's box are cast (no other pixel can show it), so
-/// the share is the full frame's at a fraction of the rays.
+/// the window the object's box projects into is cast (no other pixel can show it), so the
+/// share is the full frame's at a fraction of the rays.
 fn image_share(
     object: &ObjectInstance,
     base: Vec3,
@@ -69,31 +69,33 @@ fn image_share(
     s: &ViewPointSettings,
     rays: &RayCaster,
 ) -> f32 {
-    let (width, _) = IOU_FRAME;
-    let height = (width as f32 * s.aspect).round() as u32;
-    let (w, h) = (width as f32, height as f32);
-    let focal = 0.5 * w / (0.5 * s.hfov_deg.to_radians()).tan();
-    let (cx, cy) = (0.5 * w, 0.5 * h);
-    let eye = base + Vec3::Y * s.camera_height_m;
-    let half = object.bounds.half_extents;
-    let corners = [-1.0f32, 1.0].into_iter().flat_map(|sx| {
-        [-1.0f32, 1.0].into_iter().flat_map(move |sy| {
-            [-1.0f32, 1.0]
-                .into_iter()
-                .map(move |sz| Vec3::new(sx * half.x, sy * half.y, sz * half.z))
-        })
-    });
-    let corners = corners.map(|c| object.bounds.local_to_world(c));
-    let (right, up, forward) = camera_basis(yaw, 0.0);
-    // The pixel rectangle the box projects into; the whole frame if a corner is behind.
-    let (mut u0, mut u1, mut v0, mut v1) = (0.0f32, w, 0.0f32, h);
-    if corners.clone().all(|c| (c - eye).dot(forward) > 1e-3) {
-        (u0, u1, v0, v1) = (w, 0.0, h, 0.0);
-        for c in corners {
-            let d = c - eye;
-            let z = d.dot(forward);
-            let (u, v) = (cx + focal * d.dot(right) / z, cy - focal * d.dot(up) / z);
-            (u0, u1, v0, v1) = (u0.min(u), u1.max(u), v0.min(v), v1.max(v));
+    let width = IOU_FRAME.0;
+    let camera = FrameCamera {
+        eye: base + Vec3::Y * s.camera_height_m,
+        yaw,
+        pitch: 0.0,
+        width,
+        height: (width as f32 * s.aspect).round() as u32,
+        focal_px: 0.5 * width as f32 / (0.5 * s.hfov_deg.to_radians()).tan(),
+    };
+    let (w, h) = (camera.width as f32, camera.height as f32);
+    // The pixel rectangle the box's corners project into; the whole frame if one is behind.
+    let mut window = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+    for corner in 0..8 {
+        let sign = Vec3::new(
+            if corner & 1 == 0 { -1.0 } else { 1.0 },
+            if corner & 2 == 0 { -1.0 } else { 1.0 },
+            if corner & 4 == 0 { -1.0 } else { 1.0 },
+        );
+        let world = object
+            .bounds
+            .local_to_world(sign * object.bounds.half_extents);
+        match camera.pixel_of(world) {
+            Some(px) => window = (window.0.min(px), window.1.max(px)),
+            None => {
+                window = (Vec2::ZERO, Vec2::new(w, h));
+                break;
+            }
         }
     }
     // Pixel k's centre is k + 0.5: those whose centres fall in [lo, hi].
@@ -102,21 +104,17 @@ fn image_share(
         let last = ((hi - 0.5).floor() + 1.0).clamp(0.0, n) as usize;
         first..last
     };
+    let (columns, rows) = (
+        range(window.0.x, window.1.x, w),
+        range(window.0.y, window.1.y, h),
+    );
     let mut covered = 0;
-    for v in range(v0, v1, h) {
-        let y = (cy - (v as f32 + 0.5)) / focal;
-        for u in range(u0, u1, w) {
-            let x = (u as f32 + 0.5 - cx) / focal;
-            let dir = (forward + right * x + up * y).normalize();
-            if rays
-                .cast_distance(eye, dir, f32::INFINITY)
-                .is_some_and(|(leaf, _)| rays.instance_of(leaf) == object.id)
-            {
-                covered += 1;
-            }
+    rays.cast_window(&camera, columns, rows, f32::INFINITY, |_, _, hit| {
+        if hit.is_some_and(|(leaf, _)| rays.instance_of(leaf) == object.id) {
+            covered += 1;
         }
-    }
-    covered as f32 / (width * height) as f32
+    });
+    covered as f32 / (camera.width * camera.height) as f32
 }
 
 /// Up to `n` points spread over the faces of the object's parts, area-weighted (world, m).
@@ -185,58 +183,47 @@ pub fn yaw_towards(from: Vec3, to: Vec3) -> f32 {
     (-d.x).atan2(-d.z)
 }
 
-/// Fraction of `samples` visible from an agent standing at `base`, summed over the pitches;
-/// with `any` it stops at the first sample seen.
-fn visibility(
+/// Whether an agent standing at `base`, facing the object, sees one of `samples` at one of
+/// the pitches, and the yaw it faces (rad).
+fn sees(
     object: &ObjectInstance,
     samples: &[Vec3],
     base: Vec3,
     s: &ViewPointSettings,
     rays: &RayCaster,
-    any: bool,
-) -> (f32, f32) {
+) -> (bool, f32) {
     let eye = base + Vec3::Y * s.camera_height_m;
     let yaw = yaw_towards(eye, object.bounds.centre);
     let tan_h = (0.5 * s.hfov_deg.to_radians()).tan();
     let tan_v = tan_h * s.aspect;
-    let mut seen_any = vec![false; samples.len()];
-    let mut sum = 0.0;
-    // Nearest samples first: they face the camera, so an early exit comes early.
+    // Nearest samples first: they face the camera, so the first one seen comes early.
     let mut order: Vec<usize> = (0..samples.len()).collect();
-    if any {
-        order.sort_by(|&a, &b| {
-            samples[a]
-                .distance_squared(eye)
-                .total_cmp(&samples[b].distance_squared(eye))
-        });
-    }
+    order.sort_by(|&a, &b| {
+        samples[a]
+            .distance_squared(eye)
+            .total_cmp(&samples[b].distance_squared(eye))
+    });
+    // A sample's ray is the same at every pitch (only the frustum differs): cast it once.
+    let mut blocked = vec![false; samples.len()];
     for pitch in s.pitches_deg {
         let (r, u, f) = camera_basis(yaw, pitch.to_radians());
-        let mut seen = 0;
         for &k in &order {
-            let p = samples[k];
-            let d = p - eye;
+            let d = samples[k] - eye;
             let z = d.dot(f);
-            if z <= 1e-3 || d.dot(r).abs() > z * tan_h || d.dot(u).abs() > z * tan_v {
+            if blocked[k] || z <= 1e-3 || d.dot(r).abs() > z * tan_h || d.dot(u).abs() > z * tan_v {
                 continue;
             }
-            // A sample seen at another pitch has the same ray; only the frustum differs.
-            let visible = seen_any[k] || {
-                let len = d.length();
-                rays.cast_ray(eye, d / len, len + 0.01)
-                    .is_some_and(|h| h.instance == object.id)
-            };
-            if visible {
-                if any {
-                    return (1.0 / samples.len() as f32, yaw);
-                }
-                seen_any[k] = true;
-                seen += 1;
+            let len = d.length();
+            if rays
+                .cast_ray(eye, d / len, len + 0.01)
+                .is_some_and(|h| h.instance == object.id)
+            {
+                return (true, yaw);
             }
+            blocked[k] = true;
         }
-        sum += seen as f32 / samples.len().max(1) as f32;
     }
-    (sum, yaw)
+    (false, yaw)
 }
 
 /// The object's view points; with `component = Some(c)` only those in navigable component `c`.
@@ -284,8 +271,8 @@ pub fn view_points(
     }
     let mut out = Vec::new();
     for base in candidates {
-        let (seen, yaw) = visibility(object, &samples, base, settings, rays, first_only);
-        if seen > 0.0 {
+        let (seen, yaw) = sees(object, &samples, base, settings, rays);
+        if seen {
             let iou = if first_only {
                 0.0
             } else {

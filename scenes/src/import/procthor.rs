@@ -136,6 +136,10 @@ impl P3 {
     fn xz(&self) -> Vec2 {
         Vec2::new(self.x, self.z)
     }
+
+    fn vec3(&self) -> Vec3 {
+        Vec3::new(self.x, self.y, self.z)
+    }
 }
 
 #[derive(Deserialize)]
@@ -161,12 +165,7 @@ impl AssetDatabase {
 
     /// Reads a database file (`{objectType: [{assetId, boundingBox, objectType, …}]}`).
     pub fn load(path: &Path) -> Result<AssetDatabase, ImportError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ImportError {
-            file: path.to_owned(),
-            field: "(file)".into(),
-            message: e.to_string(),
-        })?;
-        AssetDatabase::parse(&text, path)
+        AssetDatabase::parse(&read_file(path)?, path)
     }
 
     /// Parses database text; `path` only names it in errors.
@@ -174,7 +173,7 @@ impl AssetDatabase {
         let by_type: HashMap<String, Vec<DbAsset>> = parse_json(text, path)?;
         let mut assets = HashMap::new();
         for a in by_type.into_values().flatten() {
-            let size_m = Vec3::new(a.bounding_box.x, a.bounding_box.y, a.bounding_box.z);
+            let size_m = a.bounding_box.vec3();
             assets.insert(
                 a.asset_id,
                 Asset {
@@ -191,15 +190,23 @@ impl AssetDatabase {
         self.assets.get(asset_id)
     }
 
-    /// Number of assets.
-    pub fn len(&self) -> usize {
-        self.assets.len()
+    /// The asset with this id, or the error naming `field` of `file` that asks for it.
+    fn require(&self, asset_id: &str, file: &Path, field: String) -> Result<&Asset, ImportError> {
+        self.get(asset_id).ok_or_else(|| ImportError {
+            file: file.to_owned(),
+            field,
+            message: format!("unknown asset id `{asset_id}` (not in the asset database)"),
+        })
     }
+}
 
-    /// Whether the database holds no asset.
-    pub fn is_empty(&self) -> bool {
-        self.assets.is_empty()
-    }
+/// A file's text, or the error naming it.
+fn read_file(path: &Path) -> Result<String, ImportError> {
+    std::fs::read_to_string(path).map_err(|e| ImportError {
+        file: path.to_owned(),
+        field: "(file)".into(),
+        message: e.to_string(),
+    })
 }
 
 /// Parses JSON with the failing field's path and the line and column in the error.
@@ -284,7 +291,9 @@ pub struct ImportedHouse {
 }
 
 /// A wall segment shared by the ProcTHOR walls drawn on it (one per side).
-struct Segment {
+struct Segment<'a> {
+    /// The first ProcTHOR wall drawn on it, to name it in errors.
+    id: &'a str,
     start: Vec2,
     end: Vec2,
     height: f32,
@@ -299,11 +308,7 @@ struct Segment {
 /// Reads a ProcTHOR house JSON into a scene (model rules checked; reachability is
 /// [`import_procthor_checked`]'s).
 pub fn import_procthor(path: &Path, db: &AssetDatabase) -> Result<ImportedHouse, ImportError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ImportError {
-        file: path.to_owned(),
-        field: "(file)".into(),
-        message: e.to_string(),
-    })?;
+    let text = read_file(path)?;
     let id = path.file_stem().map_or("procthor_house".into(), |s| {
         s.to_string_lossy().into_owned()
     });
@@ -378,7 +383,7 @@ pub fn house_from_json(
 
     // One segment per wall line: ProcTHOR draws a wall once per room side (and once more
     // for the exterior), ferret one slab.
-    let mut segments: Vec<Segment> = Vec::new();
+    let mut segments: Vec<Segment<'_>> = Vec::new();
     let mut wall_of: HashMap<&str, (usize, bool)> = HashMap::new();
     for (i, w) in house.walls.iter().enumerate() {
         let field = format!("walls[{i}].polygon");
@@ -389,6 +394,7 @@ pub fn house_from_json(
         });
         let k = found.unwrap_or_else(|| {
             segments.push(Segment {
+                id: &w.id,
                 start: a,
                 end: b,
                 height,
@@ -406,17 +412,16 @@ pub fn house_from_json(
         s.empty &= w.empty;
         wall_of.insert(&w.id, (k, s.start.distance(a) >= SAME_POINT_M));
     }
-    for (k, s) in segments.iter_mut().enumerate() {
+    for s in &mut segments {
         // A segment only one room draws has the outside behind it.
         s.exterior |= s.sides < 2;
         if s.empty && s.exterior {
-            let id = wall_of
-                .iter()
-                .find(|(_, w)| w.0 == k)
-                .map_or("?", |(id, _)| id);
             return Err(fail(
                 "walls".into(),
-                format!("open exterior: wall `{id}` on the outside is `empty` (no slab)"),
+                format!(
+                    "open exterior: wall `{}` on the outside is `empty` (no slab)",
+                    s.id
+                ),
             ));
         }
     }
@@ -424,15 +429,7 @@ pub fn house_from_json(
     for (list, holes) in [("doors", &house.doors), ("windows", &house.windows)] {
         for (i, h) in holes.iter().enumerate() {
             let f = |name: &str| format!("{list}[{i}].{name}");
-            let Some(asset) = db.get(&h.asset_id) else {
-                return Err(fail(
-                    f("assetId"),
-                    format!(
-                        "unknown asset id `{}` (not in the asset database)",
-                        h.asset_id
-                    ),
-                ));
-            };
+            let asset = db.require(&h.asset_id, path, f("assetId"))?;
             let Some(&(k, reversed)) = wall_of.get(h.wall0.as_str()) else {
                 return Err(fail(f("wall0"), format!("no wall `{}`", h.wall0)));
             };
@@ -473,7 +470,7 @@ pub fn house_from_json(
             };
             if kind == OpeningKind::Doorway && s.exterior {
                 return Err(fail(
-                    list.to_string() + &format!("[{i}]"),
+                    format!("{list}[{i}]"),
                     format!(
                         "open exterior: {} `{}` in an exterior wall is open (openness {}); a house must be closed",
                         asset.object_type,
@@ -532,15 +529,7 @@ pub fn house_from_json(
         for (c, child) in o.children.iter().enumerate().rev() {
             stack.push((format!("{field}.children[{c}]"), child));
         }
-        let Some(asset) = db.get(&o.asset_id) else {
-            return Err(fail(
-                format!("{field}.assetId"),
-                format!(
-                    "unknown asset id `{}` (not in the asset database)",
-                    o.asset_id
-                ),
-            ));
-        };
+        let asset = db.require(&o.asset_id, path, format!("{field}.assetId"))?;
         let r = &o.rotation;
         let Some(upright) = quarter_turns(r.x).zip(quarter_turns(r.z)) else {
             warnings.push(format!(
@@ -554,7 +543,7 @@ pub fn house_from_json(
         let tilt = Mat3::from_rotation_x(upright.0 as f32 * std::f32::consts::FRAC_PI_2)
             * Mat3::from_rotation_z(upright.1 as f32 * std::f32::consts::FRAC_PI_2);
         let size = tilt.abs() * asset.size_m;
-        let centre = Vec3::new(o.position.x, o.position.y, o.position.z);
+        let centre = o.position.vec3();
         let room = rooms
             .iter()
             .find(|rm| polygon_contains(&rm.polygon, Vec2::new(centre.x, centre.z)))

@@ -50,6 +50,16 @@ impl FrameCamera {
         camera_basis(self.yaw, self.pitch)
     }
 
+    /// Image coordinates `(u, v)` (px, origin at the top-left corner, v down) of a world
+    /// point, `None` when it is not in front of the camera (within 1 mm of its plane or behind).
+    pub fn pixel_of(&self, p: Vec3) -> Option<glam::Vec2> {
+        let (right, up, forward) = self.basis();
+        let (f, cx, cy) = self.intrinsics();
+        let d = p - self.eye;
+        let z = d.dot(forward);
+        (z > 1e-3).then(|| glam::Vec2::new(cx + f * d.dot(right) / z, cy - f * d.dot(up) / z))
+    }
+
     /// `(focal, cx, cy)` (px).
     fn intrinsics(&self) -> (f32, f32, f32) {
         (
@@ -272,12 +282,27 @@ impl RayCaster {
         if self.renderer == Renderer::Columns && camera.pitch == 0.0 {
             return self.cast_level_frame(camera, max_m, &mut pixel);
         }
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        self.cast_window(camera, 0..w, 0..h, max_m, pixel);
+    }
+
+    /// [`RayCaster::cast_frame`] for the pixels in `columns × rows` only, every ray through
+    /// the BVH: the window of a frame where something can appear, row-major indices of the
+    /// whole frame.
+    pub fn cast_window(
+        &self,
+        camera: &FrameCamera,
+        columns: std::ops::Range<usize>,
+        rows: std::ops::Range<usize>,
+        max_m: f32,
+        mut pixel: impl FnMut(usize, Vec3, Option<(u32, f32)>),
+    ) {
         let (right, up, forward) = camera.basis();
         let (f, cx, cy) = camera.intrinsics();
         let w = camera.width as usize;
-        for v in 0..camera.height as usize {
+        for v in rows {
             let y = (cy - (v as f32 + 0.5)) / f;
-            for u in 0..w {
+            for u in columns.clone() {
                 let x = (u as f32 + 0.5 - cx) / f;
                 let dir = (forward + right * x + up * y).normalize();
                 pixel(v * w + u, dir, self.cast_distance(camera.eye, dir, max_m));
