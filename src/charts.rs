@@ -1,17 +1,67 @@
-//! Charts drawn with `plotters` into PNG: one font (DejaVu Sans, shipped in `assets/fonts/`),
-//! one colour per strategy that stays the same across charts.
+//! Charts drawn with `plotters` into PNG and SVG: one font (DejaVu Sans, shipped in
+//! `assets/fonts/`), one colour per strategy that stays the same across charts.
 
 use std::path::Path;
 use std::sync::Once;
 
 use anyhow::{Result, anyhow};
+use plotters::coord::Shift;
 use plotters::prelude::*;
+
+/// What drawing into a plotters area returns.
+pub type DrawResult = Result<(), Box<dyn std::error::Error>>;
+
+/// Something drawn onto a plotters area, whatever the backend (bitmap or SVG).
+pub trait Drawing {
+    /// Draws onto `root` (already white).
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB::ErrorType: 'static;
+}
+
+/// Draws `d` into an RGB buffer of `size` (px).
+pub fn draw_rgb(d: &impl Drawing, size: (u32, u32)) -> Result<image::RgbImage> {
+    register_font();
+    let mut buf = vec![255u8; (size.0 * size.1 * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
+        root.fill(&WHITE)
+            .map_err(|e| anyhow!("cannot draw ({e})"))?;
+        d.draw(&root).map_err(|e| anyhow!("cannot draw ({e})"))?;
+        root.present().map_err(|e| anyhow!("cannot draw ({e})"))?;
+    }
+    Ok(image::RgbImage::from_raw(size.0, size.1, buf).expect("buffer of the image's size"))
+}
+
+/// Draws `d` as a PNG of `size` (px) at `path`.
+pub fn write_png(d: &impl Drawing, size: (u32, u32), path: &Path) -> Result<()> {
+    draw_rgb(d, size)
+        .map_err(|e| anyhow!("{}: {e}", path.display()))?
+        .save(path)
+        .map_err(|e| anyhow!("{}: cannot write ({e})", path.display()))
+}
+
+/// Draws `d` as an SVG of `size` (px) at `path`.
+pub fn write_svg(d: &impl Drawing, size: (u32, u32), path: &Path) -> Result<()> {
+    register_font();
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
+        root.fill(&WHITE)
+            .map_err(|e| anyhow!("{}: cannot draw ({e})", path.display()))?;
+        d.draw(&root)
+            .map_err(|e| anyhow!("{}: cannot draw ({e})", path.display()))?;
+        root.present()
+            .map_err(|e| anyhow!("{}: cannot draw ({e})", path.display()))?;
+    }
+    std::fs::write(path, text).map_err(|e| anyhow!("{}: cannot write ({e})", path.display()))
+}
 
 /// DejaVu Sans (Bitstream Vera licence, `assets/fonts/LICENSE-DejaVu.txt`).
 const FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 
 /// Registers the font as plotters' `sans-serif` once per process.
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The embedded file is a valid TrueType font; a failure would show as missing text.
@@ -47,11 +97,31 @@ pub fn strategy_colour(label: &str) -> RGBColor {
     )
 }
 
+/// The colour of a strategy in run `run` of several compared: the strategy's own for the
+/// first run, mixed towards white for later ones.
+pub fn run_shade(label: &str, run: usize) -> RGBColor {
+    let c = strategy_colour(label);
+    let t = (0.45 * run as f64).min(0.8);
+    let mix = |v: u8| (v as f64 + (255.0 - v as f64) * t).round() as u8;
+    RGBColor(mix(c.0), mix(c.1), mix(c.2))
+}
+
+/// An axis number with at most three decimals and no trailing zeros (`20`, `0.05`).
+fn trim_number(v: f64) -> String {
+    let s = format!("{v:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.into() }
+}
+
 /// One line of a chart: a label and (x, y, y_lo, y_hi) points.
 pub struct Series {
-    /// Legend label (a strategy label picks its colour).
+    /// Legend label.
     pub label: String,
-    /// Points with their 95 % interval.
+    /// Strategy label, which picks the colour.
+    pub strategy: String,
+    /// Dashed (a second run of the same strategy) rather than solid.
+    pub dashed: bool,
+    /// Points with their 95 % interval (lo = hi: no interval bar).
     pub points: Vec<(f64, f64, f64, f64)>,
 }
 
@@ -67,24 +137,25 @@ pub struct LineChart<'a> {
     pub y_range: (f64, f64),
     /// Lines.
     pub series: &'a [Series],
+    /// A dot at every point (off for dense curves).
+    pub markers: bool,
 }
+
+/// Size of a line chart, px.
+pub const LINE_CHART_SIZE: (u32, u32) = (900, 600);
 
 impl LineChart<'_> {
     /// Draws the chart into `path` (PNG, 900 × 600 px).
     pub fn write_png(&self, path: &Path) -> Result<()> {
-        register_font();
-        let (w, h) = (900u32, 600u32);
-        let mut buf = vec![255u8; (w * h * 3) as usize];
-        self.draw(&mut buf, (w, h))
-            .map_err(|e| anyhow!("{}: cannot draw the chart ({e})", path.display()))?;
-        let img = image::RgbImage::from_raw(w, h, buf).expect("buffer of the image's size");
-        img.save(path)
-            .map_err(|e| anyhow!("{}: cannot write ({e})", path.display()))
+        write_png(self, LINE_CHART_SIZE, path)
     }
+}
 
-    fn draw(&self, buf: &mut [u8], size: (u32, u32)) -> Result<(), Box<dyn std::error::Error>> {
-        let root = BitMapBackend::with_buffer(buf, size).into_drawing_area();
-        root.fill(&WHITE)?;
+impl Drawing for LineChart<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
         let xs: Vec<f64> = self
             .series
             .iter()
@@ -99,7 +170,7 @@ impl LineChart<'_> {
             (x0, x1) = (0.0, 1.0);
         }
         let pad = ((x1 - x0) * 0.06).max(1e-3);
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(root)
             .caption(self.title, ("sans-serif", 24))
             .margin(16)
             .x_label_area_size(48)
@@ -109,6 +180,9 @@ impl LineChart<'_> {
             .configure_mesh()
             .x_desc(self.x_label)
             .y_desc(self.y_label)
+            .x_label_formatter(&|x: &f64| trim_number(*x))
+            .y_label_formatter(&|y: &f64| trim_number(*y))
+            .max_light_lines(1)
             .label_style(("sans-serif", 15))
             .axis_desc_style(("sans-serif", 18))
             .light_line_style(RGBColor(235, 235, 235))
@@ -122,22 +196,33 @@ impl LineChart<'_> {
                 .iter()
                 .map(|&(x, y, lo, hi)| (x + dx, y, lo, hi))
                 .collect();
-            let colour = strategy_colour(&s.label);
+            let colour = strategy_colour(&s.strategy);
             let style = ShapeStyle::from(&colour).stroke_width(2);
-            chart
-                .draw_series(LineSeries::new(points.iter().map(|p| (p.0, p.1)), style))?
-                .label(s.label.as_str())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(3))
-                });
-            chart.draw_series(points.iter().map(|&(x, y, lo, hi)| {
+            let xy = points.iter().map(|p| (p.0, p.1));
+            let drawn = if s.dashed {
+                chart.draw_series(DashedLineSeries::new(xy, 8, 5, style))?
+            } else {
+                chart.draw_series(LineSeries::new(xy, style))?
+            };
+            let dashed = s.dashed;
+            drawn.label(s.label.as_str()).legend(move |(x, y)| {
+                let style = colour.stroke_width(3);
+                if dashed {
+                    PathElement::new(vec![(x, y), (x + 7, y)], style)
+                } else {
+                    PathElement::new(vec![(x, y), (x + 20, y)], style)
+                }
+            });
+            chart.draw_series(points.iter().filter(|p| p.3 > p.2).map(|&(x, y, lo, hi)| {
                 ErrorBar::new_vertical(x, lo, y, hi, colour.stroke_width(1), 8)
             }))?;
-            chart.draw_series(
-                points
-                    .iter()
-                    .map(|&(x, y, _, _)| Circle::new((x, y), 4, colour.filled())),
-            )?;
+            if self.markers {
+                chart.draw_series(
+                    points
+                        .iter()
+                        .map(|&(x, y, _, _)| Circle::new((x, y), 4, colour.filled())),
+                )?;
+            }
         }
         chart
             .configure_series_labels()
@@ -146,7 +231,6 @@ impl LineChart<'_> {
             .border_style(BLACK)
             .label_font(("sans-serif", 15))
             .draw()?;
-        root.present()?;
         Ok(())
     }
 }
@@ -162,10 +246,14 @@ mod tests {
         let series = vec![
             Series {
                 label: "fbe".into(),
+                strategy: "fbe".into(),
+                dashed: false,
                 points: vec![(0.0, 60.0, 50.0, 70.0), (0.1, 40.0, 30.0, 50.0)],
             },
             Series {
                 label: "my_agent".into(),
+                strategy: "my_agent".into(),
+                dashed: true,
                 points: vec![(0.0, 20.0, 10.0, 30.0), (0.1, 25.0, 15.0, 35.0)],
             },
         ];
@@ -175,6 +263,7 @@ mod tests {
             y_label: "SR (%)",
             y_range: (0.0, 100.0),
             series: &series,
+            markers: true,
         }
         .write_png(&path)
         .unwrap();

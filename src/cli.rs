@@ -26,6 +26,31 @@ pub enum Command {
     /// Run a suite over a grid of detector, VLM or strategy parameters: one folder per point,
     /// a table and one SR chart per varied parameter.
     Sweep(SweepArgs),
+    /// Charts and a self-contained HTML page (plus Markdown) of one or more run folders,
+    /// compared on the same axes.
+    Report {
+        /// Run folders (holding `episodes.jsonl`).
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Output folder (default: `report/` inside the run folder; needed for several).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Join the folders of one suite's shards (or whole runs) into one: refuses different
+    /// suites, drops repeated jobs, reports missing ones, writes results, summary and report.
+    Merge {
+        /// Output folder.
+        out: PathBuf,
+        /// Shard folders.
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        /// Do not write the report.
+        #[arg(long)]
+        no_report: bool,
+    },
+    /// Write a Slurm array job (one task per shard) and a merge job that waits for it, and
+    /// print the command that submits both.
+    Slurm(SlurmArgs),
     /// A run's SR beside the papers' HM3D numbers: levels, Kendall's τ, pairwise order.
     Fidelity {
         /// Run folder (holding `episodes.jsonl`).
@@ -339,6 +364,41 @@ pub struct RunArgs {
     /// Time every step set and print where a step's time goes.
     #[arg(long)]
     pub profile: bool,
+    /// Run only shard K of N (0 ≤ K < N) of the (episode, strategy) jobs; `ferret merge`
+    /// joins the shards' folders.
+    #[arg(long)]
+    pub shard: Option<crate::shard::Shard>,
+    /// Do not write the report (charts, `report/report.html`) at the end.
+    #[arg(long)]
+    pub no_report: bool,
+    /// Write replays (GIF) into `<out>/replays/`: `failures`, `all`, or the first N episodes.
+    #[arg(long)]
+    pub replays: Option<crate::replay::ReplaySelection>,
+}
+
+/// Arguments of `ferret slurm`.
+#[derive(Args, Debug, Clone)]
+pub struct SlurmArgs {
+    /// Suite: `default`, `smoke` or a RON file.
+    pub suite: String,
+    /// Number of shards (array tasks).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub shards: u32,
+    /// Folder of the scripts, logs, shard folders and the merged results.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Slurm partition.
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// Time limit per task (Slurm's format, e.g. `02:00:00`).
+    #[arg(long, default_value = "01:00:00")]
+    pub time: String,
+    /// CPUs per task (ferret's worker threads).
+    #[arg(long, default_value_t = 2)]
+    pub cpus: u32,
+    /// The ferret binary the jobs run (default: this one).
+    #[arg(long)]
+    pub ferret: Option<PathBuf>,
 }
 
 /// The VLM settings of `ferret run`: a profile by name or file, with the command line's
@@ -383,8 +443,24 @@ pub enum EpisodesCommand {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Run one episode with one strategy and draw what the agent ended with: its map,
-    /// frontiers, value layer as a heat map, trajectory, last goal and the true target.
+    /// Run one episode with one strategy and write an animated GIF: per step the agent's
+    /// view beside its map as it grows, with step, action and VLM captions.
+    Replay {
+        /// Suite: `default`, `smoke` or a RON file.
+        suite: String,
+        /// Episode id (`scene_id:index`, as in `episodes.jsonl`).
+        #[arg(long)]
+        episode: String,
+        /// Strategy label in the suite, or any built-in strategy name (default parameters).
+        #[arg(long)]
+        strategy: String,
+        /// Output GIF.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Run one episode with one strategy and draw what the agent ended with (the replay's
+    /// last frame): its view, map, frontiers, value layer, trajectory, last goal, the true
+    /// target, a title with the outcome, a legend and a scale bar.
     Render {
         /// Suite: `default`, `smoke` or a RON file.
         suite: String,
@@ -506,6 +582,55 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(args) => crate::cli::run_command(&args),
         Command::Sweep(args) => crate::cli::sweep_command(&args),
+        Command::Report { runs, out } => {
+            let out = match (out, runs.as_slice()) {
+                (Some(o), _) => o,
+                (None, [one]) => one.join("report"),
+                (None, _) => anyhow::bail!("report: several run folders need --out"),
+            };
+            let files = crate::report::write_report(&runs, &out)?;
+            println!(
+                "wrote {} ({} charts) and {}",
+                files.html.display(),
+                files.charts.len(),
+                files.markdown.display()
+            );
+            Ok(())
+        }
+        Command::Merge {
+            out,
+            shards,
+            no_report,
+        } => {
+            let m = crate::shard::merge(&out, &shards)?;
+            println!("{}", m.table);
+            if m.duplicates > 0 {
+                println!("{} repeated (episode, strategy) lines dropped", m.duplicates);
+            }
+            if !m.missing_shards.is_empty() {
+                eprintln!("warning: shards {:?} are missing", m.missing_shards);
+            }
+            if !m.missing_jobs.is_empty() {
+                let list: Vec<String> = m
+                    .missing_jobs
+                    .iter()
+                    .take(10)
+                    .map(|(e, s)| format!("{e} {s}"))
+                    .collect();
+                eprintln!(
+                    "warning: {} jobs missing ({}{})",
+                    m.missing_jobs.len(),
+                    list.join(", "),
+                    if m.missing_jobs.len() > 10 { ", …" } else { "" }
+                );
+            }
+            if !no_report {
+                crate::report::write_report(std::slice::from_ref(&out), &out.join("report"))?;
+            }
+            println!("merged {} episodes into {}", m.episodes, out.display());
+            Ok(())
+        }
+        Command::Slurm(args) => crate::slurm::write_scripts(&args),
         Command::Fidelity { run, seed } => {
             print!("{}", crate::fidelity::compare(&run, seed)?.report());
             Ok(())
@@ -517,8 +642,19 @@ pub fn run(cli: Cli) -> Result<()> {
             out,
         }) => {
             let suite = crate::suite::Suite::load(&suite)?;
-            crate::render_episode::render_episode(&suite, &episode, &strategy, &out)?;
+            crate::replay::render_episode(&suite, &episode, &strategy, &out)?;
             println!("wrote {}", out.display());
+            Ok(())
+        }
+        Command::Episodes(EpisodesCommand::Replay {
+            suite,
+            episode,
+            strategy,
+            out,
+        }) => {
+            let suite = crate::suite::Suite::load(&suite)?;
+            let frames = crate::replay::replay_episode(&suite, &episode, &strategy, &out)?;
+            println!("wrote {} ({frames} frames)", out.display());
             Ok(())
         }
         Command::Episodes(EpisodesCommand::Generate { suite, out }) => {
@@ -769,6 +905,7 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
         progress: true,
         profile: args.profile,
         vlm: vlm_options(args)?,
+        shard: args.shard,
         ..Default::default()
     };
     let t = std::time::Instant::now();
@@ -797,6 +934,14 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
     );
     if let Some(p) = &report.profile {
         println!("{}", profile_table(p));
+    }
+    if let Some(selection) = args.replays {
+        let written = crate::replay::write_run_replays(&suite, &out, selection, &options.vlm)?;
+        println!("{} replays in {}", written.len(), out.join(crate::report::REPLAY_DIR).display());
+    }
+    if !args.no_report {
+        let files = crate::report::write_report(std::slice::from_ref(&out), &out.join("report"))?;
+        println!("report {}", files.html.display());
     }
     Ok(())
 }

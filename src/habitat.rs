@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 /// Where a suite's episodes come from.
-#[derive(Deserialize, Clone, Debug, PartialEq, Default)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq, Default)]
 pub enum EpisodeSource {
     /// Sampled on the suite's scenes (docs/TASK.md §2.4), `episodes_per_scene` each.
     #[default]

@@ -291,6 +291,38 @@ pub fn summarise(results: &[EpisodeResult], seed: u64) -> BTreeMap<String, Strat
         .collect()
 }
 
+/// Writes `summary.json` of a results folder: the suite, the per-strategy summaries and VLM
+/// totals of `results`, plus the fields of `extra` (an object) that say how they were made.
+pub fn write_summary(
+    dir: &Path,
+    suite: &str,
+    seed: u64,
+    success_rule: &str,
+    results: &[EpisodeResult],
+    summaries: &BTreeMap<String, StrategySummary>,
+    extra: serde_json::Value,
+) -> Result<()> {
+    let mut summary = serde_json::json!({
+        "suite": suite,
+        "seed": seed,
+        "success_rule": success_rule,
+        "episodes": results.len(),
+        "strategies": summaries,
+        "vlm_calls": summaries.values().map(|s| s.vlm_calls).sum::<u64>(),
+        "vlm_failures": summaries.values().map(|s| s.vlm_failures).sum::<u64>(),
+        // An empty float sum is −0.0; + 0.0 makes it 0.
+        "vlm_latency_s": summaries.values().map(|s| s.vlm_latency_s).sum::<f64>() + 0.0,
+        "vlm_tokens_in": summaries.values().map(|s| s.vlm_tokens.0).sum::<u64>(),
+        "vlm_tokens_out": summaries.values().map(|s| s.vlm_tokens.1).sum::<u64>(),
+    });
+    if let (Some(all), serde_json::Value::Object(more)) = (summary.as_object_mut(), extra) {
+        all.extend(more);
+    }
+    let path = dir.join("summary.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&summary)?)
+        .with_context(|| format!("{}: cannot write", path.display()))
+}
+
 /// The table printed at the end of a run.
 pub fn format_table(summaries: &BTreeMap<String, StrategySummary>) -> String {
     let w = summaries

@@ -2,7 +2,6 @@
 //! `max_live_episodes` alive; results written as each episode finishes.
 
 use std::collections::VecDeque;
-use std::io::IsTerminal;
 use std::path::Path;
 
 use anyhow::{Result, anyhow};
@@ -203,6 +202,10 @@ pub struct RunOptions {
     pub on_step: Option<fn(usize)>,
     /// Which VLM answers the strategies' requests.
     pub vlm: VlmOptions,
+    /// Run only this shard's jobs (`--shard K/N`).
+    pub shard: Option<crate::shard::Shard>,
+    /// Run only these (episode id, strategy label) jobs (replays re-run a few of a suite's).
+    pub jobs: Option<std::sync::Arc<std::collections::HashSet<(String, String)>>>,
 }
 
 /// The VLM of a run: its profile, an optional answer cache and picture folder.
@@ -286,10 +289,7 @@ fn run_in(
     .map_err(|e| anyhow!("{e}"))?;
     app.insert_resource(service);
     let _claim = crate::run_folder::claim(out, suite)?;
-    let results_path = out.join(crate::results::EPISODES_FILE);
-    let previous = drop_duplicates(&results_path, read_finished(&results_path)?)?;
-    let done = finished_keys(&previous);
-    let mut queue: VecDeque<Job> = episodes
+    let jobs: Vec<Job> = episodes
         .iter()
         .flat_map(|e| {
             suite.strategies.iter().map(move |s| Job {
@@ -297,23 +297,44 @@ fn run_in(
                 strategy: s.clone(),
             })
         })
-        .filter(|j| !done.contains(&(j.episode.key.id(), j.strategy.label().to_string())))
+        .filter(|j| {
+            let (id, label) = (j.episode.key.id(), j.strategy.label());
+            options.shard.is_none_or(|s| s.takes(&id, label))
+                && options
+                    .jobs
+                    .as_ref()
+                    .is_none_or(|jobs| jobs.contains(&(id.clone(), label.to_string())))
+        })
+        .collect();
+    let keys: Vec<(String, String)> = jobs
+        .iter()
+        .map(|j| (j.episode.key.id(), j.strategy.label().to_string()))
+        .collect();
+    crate::shard::claim_shard(
+        out,
+        options.shard,
+        &crate::run_folder::suite_hash(suite),
+        &keys,
+    )?;
+    let record = crate::run_meta::RunRecord::start(
+        out,
+        suite,
+        options.shard.map(|s| s.to_string()),
+    )?;
+    let results_path = out.join(crate::results::EPISODES_FILE);
+    let previous = drop_duplicates(&results_path, read_finished(&results_path)?)?;
+    let done = finished_keys(&previous);
+    let mut queue: VecDeque<Job> = jobs
+        .into_iter()
+        .zip(keys)
+        .filter(|(_, k)| !done.contains(k))
+        .map(|(j, _)| j)
         .collect();
     let total = queue.len();
     let mut writer = ResultsWriter::open(out)?;
     let max_live = options.parallel.unwrap_or(suite.max_live_episodes).max(1);
-    let bar = (options.progress && std::io::stderr().is_terminal()).then(|| {
-        let b = indicatif::ProgressBar::new(total as u64);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} episodes {elapsed_precise} eta {eta}",
-            )
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        b
-    });
+    let mut progress = crate::progress::Progress::for_stderr(total, options.progress);
     let (mut live, mut finished_now, mut ticks, mut agent_steps) = (0usize, 0usize, 0u64, 0u64);
-    let mut last_logged = 0;
     let mut ended = app
         .world_mut()
         .query_filtered::<(Entity, &Outcome), With<EpisodeEnded>>();
@@ -334,6 +355,7 @@ fn run_in(
         }
         app.world_mut().run_schedule(Step);
         ticks += 1;
+        progress.step(live, std::time::Instant::now());
         if let Some(f) = options.on_step {
             f(live);
         }
@@ -354,17 +376,13 @@ fn run_in(
         }
         live -= batch.len();
         finished_now += batch.len();
-        if let Some(b) = &bar {
-            b.inc(batch.len() as u64);
-        } else if options.progress && finished_now * 10 / total.max(1) > last_logged {
-            last_logged = finished_now * 10 / total.max(1);
-            eprintln!("{finished_now}/{total} episodes");
+        let now = std::time::Instant::now();
+        for r in &results {
+            progress.finished(r, now);
         }
     }
     let step_seconds = stepping.elapsed().as_secs_f64();
-    if let Some(b) = bar {
-        b.finish_and_clear();
-    }
+    progress.finish();
     let (service_name, cache_hits, backend_calls) = {
         let s = app.world().resource::<ferret_systems::vlm::VlmService>();
         (s.backend_name().to_string(), s.cache_hits, s.backend_calls)
@@ -372,29 +390,24 @@ fn run_in(
     let all = read_finished(&out.join(crate::results::EPISODES_FILE))?;
     let summaries = summarise(&all, suite.seed);
     let table = format_table(&summaries);
-    let summary = json!({
-        "suite": suite.name,
-        "seed": suite.seed,
-        "success_rule": suite.task.success.name(),
-        "episodes": all.len(),
-        "strategies": summaries,
-        "vlm_backend": service_name,
-        "vlm_model": options.vlm.profile.model,
-        "vlm_calls": summaries.values().map(|s| s.vlm_calls).sum::<u64>(),
-        "vlm_failures": summaries.values().map(|s| s.vlm_failures).sum::<u64>(),
-        // An empty float sum is −0.0; + 0.0 makes it 0.
-        "vlm_latency_s": summaries.values().map(|s| s.vlm_latency_s).sum::<f64>() + 0.0,
-        "vlm_tokens_in": summaries.values().map(|s| s.vlm_tokens.0).sum::<u64>(),
-        "vlm_tokens_out": summaries.values().map(|s| s.vlm_tokens.1).sum::<u64>(),
-        "vlm_cache_hits_this_run": cache_hits,
-        "vlm_backend_calls_this_run": backend_calls,
-        "problems": problems,
-        "setup_s": setup,
-        "stepping_s": step_seconds,
-    });
-    let path = out.join("summary.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&summary)?)
-        .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    crate::results::write_summary(
+        out,
+        &suite.name,
+        suite.seed,
+        &suite.task.success.name(),
+        &all,
+        &summaries,
+        json!({
+            "vlm_backend": service_name,
+            "vlm_model": options.vlm.profile.model,
+            "vlm_cache_hits_this_run": cache_hits,
+            "vlm_backend_calls_this_run": backend_calls,
+            "problems": problems,
+            "setup_s": setup,
+            "stepping_s": step_seconds,
+        }),
+    )?;
+    record.finish(finished_now)?;
     Ok(RunReport {
         finished_now,
         resumed: previous.len(),

@@ -9,10 +9,10 @@ use ferret_components::sensors::CameraRig;
 use ferret_components::strategy::StrategyRegistry;
 use ferret_scenes::Category;
 use ferret_scenes::generate::HouseConfig;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Where a suite's scenes come from.
-#[derive(Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub enum SceneSource {
     /// Procedural houses `0..count` of the batch seeded `seed`.
     Generated {
@@ -31,7 +31,7 @@ pub enum SceneSource {
 }
 
 /// One strategy entry of a suite.
-#[derive(Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct StrategySpec {
     /// Registered strategy name.
@@ -64,6 +64,25 @@ pub enum SensorSpec {
     Rig(CameraRig),
 }
 
+/// Writes a unit-variant enum as the string `by_name` reads back (its serde name).
+fn as_name<S: serde::Serializer, T: Serialize>(value: &T, serializer: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::Error;
+    match serde_json::to_value(value).map_err(S::Error::custom)? {
+        serde_json::Value::String(name) => serializer.serialize_str(&name),
+        other => Err(S::Error::custom(format!("{other} is not a unit variant"))),
+    }
+}
+
+/// A preset is written as its name, a rig field by field (what [`SensorSpec`]'s reader takes).
+impl Serialize for SensorSpec {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            SensorSpec::Preset(name) => s.serialize_str(name),
+            SensorSpec::Rig(rig) => rig.serialize(s),
+        }
+    }
+}
+
 /// A string is a preset, anything else a rig read field by field (so a bad field is named,
 /// which an untagged enum cannot do).
 impl<'de> Deserialize<'de> for SensorSpec {
@@ -91,7 +110,7 @@ impl<'de> Deserialize<'de> for SensorSpec {
 }
 
 /// A suite.
-#[derive(Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Suite {
     /// Name; the default output folder is `runs/<name>/`.
@@ -127,7 +146,11 @@ pub struct Suite {
     pub comparison: bool,
     /// How camera frames are cast: `columns` (default) or `reference` (every ray through the
     /// BVH); the same pixels either way.
-    #[serde(default, deserialize_with = "ferret_components::strategy::by_name")]
+    #[serde(
+        default,
+        deserialize_with = "ferret_components::strategy::by_name",
+        serialize_with = "as_name"
+    )]
     pub renderer: ferret_scenes::Renderer,
     /// What separates ferret's worlds from HM3D's scans for every detector (docs/FIDELITY.md);
     /// 1 × 1 (the profiles as written) unless set; the default and paper suites carry the

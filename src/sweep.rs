@@ -217,6 +217,8 @@ fn chart_axis(axes: &[Axis], i: usize, rows: &[Row]) -> Vec<Series> {
             points.sort_by(|a, b| a.0.total_cmp(&b.0));
             Series {
                 label: label.to_string(),
+                strategy: label.to_string(),
+                dashed: false,
                 points,
             }
         })
@@ -242,6 +244,7 @@ fn write_axis_chart(series: &[Series], path: &Path, axes: &[Axis], i: usize) -> 
         y_label: "success rate (%), 95 % Wilson interval",
         y_range: (0.0, 100.0),
         series,
+        markers: true,
     }
     .write_png(path)
 }

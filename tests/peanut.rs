@@ -271,14 +271,16 @@ fn a_comparison_suite_refuses_privileged_strategies() {
     assert!(Suite::load("config/suites/paper.ron").unwrap().comparison);
 }
 
-/// Share of an image's pixels in the heat map's blue end (value near 0).
-fn blue_share(path: &Path) -> f64 {
+/// Share of the map panel's pixels drawn in the value heat map's colours.
+fn heat_share(path: &Path) -> f64 {
     let img = image::open(path).unwrap().to_rgb8();
-    let blue = img
-        .pixels()
-        .filter(|p| p[2] > 180 && p[0] < 90 && p[1] < 90)
-        .count();
-    blue as f64 / (img.width() * img.height()) as f64
+    let map: Vec<[u8; 3]> = img
+        .enumerate_pixels()
+        .filter(|(x, _, _)| *x >= ferret::replay::MAP_PANEL_X)
+        .map(|(_, _, p)| p.0)
+        .collect();
+    let heat = map.iter().filter(|p| ferret::replay::is_heat(**p)).count();
+    heat as f64 / map.len() as f64
 }
 
 #[test]
@@ -300,7 +302,7 @@ fn the_episode_picture_shows_the_prediction_as_the_value_heat_map() {
             .status()
             .unwrap();
         assert!(status.success());
-        shares.push(blue_share(&out));
+        shares.push(heat_share(&out));
     }
     // PEANUT paints its prediction over the whole window; FBE has no value layer.
     assert!(shares[0] > 0.2 && shares[1] < 0.02, "{shares:?}");

@@ -754,26 +754,25 @@ fn an_episode_picture_shows_the_agents_map_path_and_value_layer() {
         String::from_utf8_lossy(&out.stderr)
     );
     let img = image::open(&png).unwrap().to_rgb8();
-    assert!(img.width() > 40 && img.height() > 40);
-    // The trajectory's green and the explored floor's colour are both drawn.
-    let has = |c: [u8; 3]| img.pixels().any(|p| p.0 == c);
-    assert!(has([0, 160, 80]) && has(ferret::systems::vlm::topview::FREE));
-    // HuLE-Nav's direction map and TopV-Nav's marker scores are drawn as a heat map (blue →
-    // red: red + blue = 255, little green; not the red of objects and the agent); FBE keeps no
-    // value layer.
-    let heat_pixels = |img: &image::RgbImage| {
-        img.pixels()
-            .filter(|p| {
-                let [r, g, b] = p.0;
-                (253..=255).contains(&(r as u16 + b as u16))
-                    && g <= 80
-                    && r > 0
-                    && b > 0
-                    && p.0 != ferret::systems::vlm::topview::OBJECT
-            })
-            .count()
+    assert!(img.width() > 400 && img.height() > 300);
+    // In the map panel: the trajectory's colour and the explored floor's are both drawn.
+    let map_pixels = |img: &image::RgbImage| -> Vec<[u8; 3]> {
+        img.enumerate_pixels()
+            .filter(|(x, _, _)| *x >= ferret::replay::MAP_PANEL_X)
+            .map(|(_, _, p)| p.0)
+            .collect()
     };
+    let map = map_pixels(&img);
+    assert!(map.contains(&ferret::replay::PATH));
+    assert!(map.contains(&ferret::systems::vlm::topview::FREE));
+    // HuLE-Nav's direction map and TopV-Nav's marker scores are drawn as a heat map; FBE
+    // keeps no value layer.
+    let heat_pixels =
+        |img: &image::RgbImage| map_pixels(img).into_iter().filter(|p| ferret::replay::is_heat(*p)).count();
     assert_eq!(heat_pixels(&img), 0);
+    // The title says the episode, the strategy and the outcome; the text is dark ink.
+    let ink = img.pixels().filter(|p| p.0.iter().all(|&v| v < 60)).count();
+    assert!(ink > 500, "{ink} dark pixels");
     // Their value layers appear once they have decided; the `noisy` profile keeps TopV-Nav
     // from stopping at a GroundingDINO false target before it does.
     let noisy_suite = dir.path().join("smoke_noisy.ron");

@@ -176,7 +176,7 @@ pub enum FailureMode {
 }
 
 /// One finished episode: a line of `episodes.jsonl` (docs/TASK.md §3, §5).
-#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq, Default)]
 pub struct EpisodeResult {
     /// `scene_id:index`.
     pub episode_id: String,
