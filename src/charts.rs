@@ -107,7 +107,7 @@ pub fn run_shade(label: &str, run: usize) -> RGBColor {
 }
 
 /// An axis number with at most three decimals and no trailing zeros (`20`, `0.05`).
-fn trim_number(v: f64) -> String {
+pub(crate) fn trim_number(v: f64) -> String {
     let s = format!("{v:.3}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s == "-0" { "0".into() } else { s.into() }

@@ -446,14 +446,9 @@ pub enum EpisodesCommand {
     /// Run one episode with one strategy and write an animated GIF: per step the agent's
     /// view beside its map as it grows, with step, action and VLM captions.
     Replay {
-        /// Suite: `default`, `smoke` or a RON file.
-        suite: String,
-        /// Episode id (`scene_id:index`, as in `episodes.jsonl`).
-        #[arg(long)]
-        episode: String,
-        /// Strategy label in the suite, or any built-in strategy name (default parameters).
-        #[arg(long)]
-        strategy: String,
+        /// Which episode.
+        #[command(flatten)]
+        pick: EpisodePick,
         /// Output GIF.
         #[arg(long)]
         out: PathBuf,
@@ -462,18 +457,26 @@ pub enum EpisodesCommand {
     /// last frame): its view, map, frontiers, value layer, trajectory, last goal, the true
     /// target, a title with the outcome, a legend and a scale bar.
     Render {
-        /// Suite: `default`, `smoke` or a RON file.
-        suite: String,
-        /// Episode id (`scene_id:index`, as in `episodes.jsonl`).
-        #[arg(long)]
-        episode: String,
-        /// Strategy label in the suite, or any built-in strategy name (default parameters).
-        #[arg(long)]
-        strategy: String,
+        /// Which episode.
+        #[command(flatten)]
+        pick: EpisodePick,
         /// Output PNG.
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+/// One episode of a suite with one strategy.
+#[derive(Args, Debug)]
+pub struct EpisodePick {
+    /// Suite: `default`, `smoke` or a RON file.
+    pub suite: String,
+    /// Episode id (`scene_id:index`, as in `episodes.jsonl`).
+    #[arg(long)]
+    pub episode: String,
+    /// Strategy label in the suite, or any built-in strategy name (default parameters).
+    #[arg(long)]
+    pub strategy: String,
 }
 
 /// Arguments of `ferret scenes generate`.
@@ -605,7 +608,10 @@ pub fn run(cli: Cli) -> Result<()> {
             let m = crate::shard::merge(&out, &shards)?;
             println!("{}", m.table);
             if m.duplicates > 0 {
-                println!("{} repeated (episode, strategy) lines dropped", m.duplicates);
+                println!(
+                    "{} repeated (episode, strategy) lines dropped",
+                    m.duplicates
+                );
             }
             if !m.missing_shards.is_empty() {
                 eprintln!("warning: shards {:?} are missing", m.missing_shards);
@@ -621,7 +627,11 @@ pub fn run(cli: Cli) -> Result<()> {
                     "warning: {} jobs missing ({}{})",
                     m.missing_jobs.len(),
                     list.join(", "),
-                    if m.missing_jobs.len() > 10 { ", …" } else { "" }
+                    if m.missing_jobs.len() > 10 {
+                        ", …"
+                    } else {
+                        ""
+                    }
                 );
             }
             if !no_report {
@@ -635,25 +645,16 @@ pub fn run(cli: Cli) -> Result<()> {
             print!("{}", crate::fidelity::compare(&run, seed)?.report());
             Ok(())
         }
-        Command::Episodes(EpisodesCommand::Render {
-            suite,
-            episode,
-            strategy,
-            out,
-        }) => {
-            let suite = crate::suite::Suite::load(&suite)?;
-            crate::replay::render_episode(&suite, &episode, &strategy, &out)?;
+        Command::Episodes(EpisodesCommand::Render { pick, out }) => {
+            let suite = crate::suite::Suite::load(&pick.suite)?;
+            crate::replay::render_episode(&suite, &pick.episode, &pick.strategy, &out)?;
             println!("wrote {}", out.display());
             Ok(())
         }
-        Command::Episodes(EpisodesCommand::Replay {
-            suite,
-            episode,
-            strategy,
-            out,
-        }) => {
-            let suite = crate::suite::Suite::load(&suite)?;
-            let frames = crate::replay::replay_episode(&suite, &episode, &strategy, &out)?;
+        Command::Episodes(EpisodesCommand::Replay { pick, out }) => {
+            let suite = crate::suite::Suite::load(&pick.suite)?;
+            let frames =
+                crate::replay::replay_episode(&suite, &pick.episode, &pick.strategy, &out)?;
             println!("wrote {} ({frames} frames)", out.display());
             Ok(())
         }
@@ -937,7 +938,11 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
     }
     if let Some(selection) = args.replays {
         let written = crate::replay::write_run_replays(&suite, &out, selection, &options.vlm)?;
-        println!("{} replays in {}", written.len(), out.join(crate::report::REPLAY_DIR).display());
+        println!(
+            "{} replays in {}",
+            written.len(),
+            out.join(crate::report::REPLAY_DIR).display()
+        );
     }
     if !args.no_report {
         let files = crate::report::write_report(std::slice::from_ref(&out), &out.join("report"))?;

@@ -212,8 +212,20 @@ mod tests {
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), 5, "{text}");
         // Each line says how far, how fast, how long and the SR per strategy.
-        assert!(lines[0].starts_with("progress: 545/3000 episodes"), "{}", lines[0]);
-        assert!(lines[0].contains("SR fbe 0.50 · random 0.00"), "{}", lines[0]);
-        assert!(lines[0].contains("1m00s elapsed, eta 4m30s"), "{}", lines[0]);
+        assert!(
+            lines[0].starts_with("progress: 545/3000 episodes"),
+            "{}",
+            lines[0]
+        );
+        assert!(
+            lines[0].contains("SR fbe 0.50 · random 0.00"),
+            "{}",
+            lines[0]
+        );
+        assert!(
+            lines[0].contains("1m00s elapsed, eta 4m30s"),
+            "{}",
+            lines[0]
+        );
     }
 }

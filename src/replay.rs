@@ -54,9 +54,10 @@ impl FromStr for ReplaySelection {
         match text {
             "failures" => Ok(ReplaySelection::Failures),
             "all" => Ok(ReplaySelection::All),
-            n => n.parse().map(ReplaySelection::First).map_err(|_| {
-                format!("`{text}` is not `failures`, `all` or a number of episodes")
-            }),
+            n => n
+                .parse()
+                .map(ReplaySelection::First)
+                .map_err(|_| format!("`{text}` is not `failures`, `all` or a number of episodes")),
         }
     }
 }
@@ -90,6 +91,8 @@ enum Output {
     Gif(PathBuf),
     /// A PNG of the last frame only.
     LastFrame(PathBuf),
+    /// Writing failed (reported once); nothing more is drawn.
+    Failed,
 }
 
 /// Pixel layout of one episode's frames, fixed at its start so every frame has one size.
@@ -117,13 +120,16 @@ struct Recording {
     caption: String,
 }
 
+/// What recording wrote: (file, frames) per episode, or the error naming it.
+type Written = std::sync::Arc<Mutex<Vec<Result<(PathBuf, u32), String>>>>;
+
 /// The recorder: the episodes to record, their recordings, and what was written.
 #[derive(Resource, Default)]
 struct Recorder {
     wanted: HashMap<(String, String), Output>,
     recordings: HashMap<Entity, Recording>,
     /// (file, frames) written, and errors by episode.
-    written: std::sync::Arc<Mutex<Vec<Result<(PathBuf, u32), String>>>>,
+    written: Written,
 }
 
 /// Picture pixels of the longer side of the map panel.
@@ -189,10 +195,9 @@ impl Layout {
             }
             None => {
                 let px_per_m = px_per_cell as f32 / MAP_CELL_M;
-                let mut plan =
-                    ferret_scenes::render::render_top_down(scene, geometry, px_per_m);
+                let mut plan = ferret_scenes::render::render_top_down(scene, geometry, px_per_m);
                 // The floor plan's own legend strip is left off: the frame has a legend.
-                let h = (((hi.y - lo.y) * px_per_m).ceil() as u32).min(plan.height());
+                let h = plan.height() - ferret_scenes::render::LEGEND_PX;
                 plan = image::imageops::crop_imm(&plan, 0, 0, plan.width(), h).to_image();
                 Layout {
                     window: GridWindow {
@@ -222,12 +227,15 @@ impl Layout {
 
     /// Frame size (px).
     fn frame_size(&self, rig: &CameraRig) -> (u32, u32) {
-        let (mw, mh) = self.map_size();
+        let (mw, _) = self.map_size();
+        (VIEW_PANEL_PX + mw + 30, self.caption_y(rig) + CAPTION_PX)
+    }
+
+    /// Top of the caption lines: below the map's scale bar and the view's legend (px).
+    fn caption_y(&self, rig: &CameraRig) -> u32 {
+        let (_, mh) = self.map_size();
         let view_h = VIEW_PANEL_PX * rig.height / rig.width.max(1);
-        (
-            VIEW_PANEL_PX + mw + 30,
-            TITLE_PX + mh.max(view_h + 120) + CAPTION_PX + 10,
-        )
+        TITLE_PX + mh.max(view_h + 120) + 30
     }
 
     /// Metres per map pixel.
@@ -276,7 +284,10 @@ fn draw_map(
                     areas.push((c.members.clone(), FRONTIER));
                 }
             }
-            areas.push((trajectory.iter().map(|p| m.frame.cell_of(*p)).collect(), PATH));
+            areas.push((
+                trajectory.iter().map(|p| m.frame.cell_of(*p)).collect(),
+                PATH,
+            ));
             if let Some(g) = m.goal {
                 areas.push((g.cells.clone(), GOAL));
             }
@@ -294,7 +305,9 @@ fn draw_map(
                     (category, cells)
                 })
                 .collect();
-            let agent = trajectory.last().map_or(Cell::new(0, 0), |p| m.frame.cell_of(*p));
+            let agent = trajectory
+                .last()
+                .map_or(Cell::new(0, 0), |p| m.frame.cell_of(*p));
             let map = draw_top_view(&TopViewSpec {
                 explored: m.explored,
                 obstacle: m.obstacle,
@@ -338,7 +351,12 @@ fn dot(img: &mut RgbImage, c: Vec2, r: f32, colour: [u8; 3]) {
     for y in y0..=y1 {
         for x in x0..=x1 {
             let d = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) - c;
-            if d.length() <= r && x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
+            if d.length() <= r
+                && x >= 0
+                && y >= 0
+                && (x as u32) < img.width()
+                && (y as u32) < img.height()
+            {
                 img.put_pixel(x as u32, y as u32, Rgb(colour));
             }
         }
@@ -433,19 +451,16 @@ fn compose(
                 [(10, y), (24, y + 12)],
                 RGBColor(c[0], c[1], c[2]).filled(),
             ));
-            let _ = root.draw(&Rectangle::new([(10, y), (24, y + 12)], BLACK.stroke_width(1)));
+            let _ = root.draw(&Rectangle::new(
+                [(10, y), (24, y + 12)],
+                BLACK.stroke_width(1),
+            ));
             let _ = root.draw_text(label, &font(13).color(&BLACK), (30, y - 1));
             y += 16;
         }
-        // Scale bar under the map: 1, 2 or 5 m, whichever is nearest a fifth of the panel.
+        // Scale bar under the map, at most a third of its width.
         let px_per_m = 1.0 / layout.metres_per_px();
-        let metres = [1.0f32, 2.0, 5.0, 10.0]
-            .into_iter()
-            .min_by(|a, b| {
-                let err = |m: f32| (m * px_per_m - mw as f32 / 5.0).abs();
-                err(*a).total_cmp(&err(*b))
-            })
-            .unwrap_or(1.0);
+        let metres = ferret_scenes::render::scale_bar_m(px_per_m, mw as f32 / 3.0);
         let (x0, yb) = (map_x as i32 + 4, (TITLE_PX + mh) as i32 + 8);
         let x1 = x0 + (metres * px_per_m).round() as i32;
         let _ = root.draw(&Rectangle::new([(x0, yb), (x1, yb + 5)], BLACK.filled()));
@@ -454,9 +469,17 @@ fn compose(
             &font(13).color(&BLACK),
             (x1 + 6, yb - 4),
         );
-        let cap_y = (h - CAPTION_PX) as i32;
-        for (k, line) in wrap(&text.caption, (w as usize - 20) / 7).iter().take(3).enumerate() {
-            let _ = root.draw_text(line, &font(13).color(&RGBColor(40, 40, 40)), (10, cap_y + 18 * k as i32));
+        let cap_y = layout.caption_y(rig) as i32;
+        for (k, line) in wrap(&text.caption, (w as usize - 20) / 7)
+            .iter()
+            .take(3)
+            .enumerate()
+        {
+            let _ = root.draw_text(
+                line,
+                &font(13).color(&RGBColor(40, 40, 40)),
+                (10, cap_y + 18 * k as i32),
+            );
         }
         let _ = root.present();
     }
@@ -509,7 +532,11 @@ fn palette_index(c: [u8; 3]) -> u8 {
 /// Short text of a VLM exchange: the question's kind and the answer (or why there is none).
 fn exchange_caption(step: u32, request: &VlmRequest, reply: &VlmReply) -> String {
     let kind = format!("{:?}", request.query);
-    let kind = kind.split(['(', ' ', '{']).next().unwrap_or("question").to_string();
+    let kind = kind
+        .split(['(', ' ', '{'])
+        .next()
+        .unwrap_or("question")
+        .to_string();
     let answer = match (&reply.answer, &reply.error) {
         (Some(a), _) => format!("{a:?}"),
         (None, Some(e)) => format!("no answer ({e})"),
@@ -534,7 +561,13 @@ fn record_vlm_captions(
 type FrameQuery<'a> = (
     Entity,
     &'a Episode,
-    (&'a AgentPose, &'a CameraPitch, &'a Odometry, &'a Trajectory, &'a NextAction),
+    (
+        &'a AgentPose,
+        &'a CameraPitch,
+        &'a Odometry,
+        &'a Trajectory,
+        &'a NextAction,
+    ),
     Option<(&'a MapFrame, &'a ExploredMap, &'a ObstacleMap)>,
     (
         Option<&'a Frontiers>,
@@ -553,8 +586,13 @@ fn frame_of(
     suite_rig: &CameraRig,
     outcome: Option<&EpisodeResult>,
 ) -> RgbImage {
-    let (_, episode, (pose, pitch, odo, trajectory, next), maps, (frontiers, values, goal, peanut, rig)) =
-        item;
+    let (
+        _,
+        episode,
+        (pose, pitch, odo, trajectory, next),
+        maps,
+        (frontiers, values, goal, peanut, rig),
+    ) = item;
     let entry = library.get(episode.spec.scene);
     let rig = rig.copied().unwrap_or(*suite_rig);
     let layers = maps.map(|(frame, explored, obstacle)| MapLayers {
@@ -664,7 +702,8 @@ impl Recording {
             let indices: Vec<u8> = img.pixels().map(|p| palette_index(p.0)).collect();
             let mut frame = gif::Frame::from_indexed_pixels(w as u16, h as u16, indices, None);
             frame.delay = FRAME_DELAY_CS;
-            enc.write_frame(&frame).map_err(|e| format!("GIF frame: {e}"))?;
+            enc.write_frame(&frame)
+                .map_err(|e| format!("GIF frame: {e}"))?;
         }
         self.frames += 1;
         Ok(())
@@ -706,7 +745,7 @@ fn record_step_frames(
         };
         if next.0.is_none()
             || rec.last_step.is_some_and(|s| s >= odo.steps)
-            || matches!(rec.output, Output::LastFrame(_))
+            || !matches!(rec.output, Output::Gif(_))
         {
             continue;
         }
@@ -718,15 +757,10 @@ fn record_step_frames(
                 .lock()
                 .expect("recorder lock")
                 .push(Err(format!("episode {}: {e}", key.0)));
-            rec_drop(rec);
+            rec.encoder = None;
+            rec.output = Output::Failed;
         }
     }
-}
-
-/// Stops writing a recording that failed.
-fn rec_drop(rec: &mut Recording) {
-    rec.encoder = None;
-    rec.output = Output::LastFrame(PathBuf::new());
 }
 
 /// Writes the last frame (the state after the last action, with the outcome) of agents whose
@@ -742,13 +776,16 @@ fn record_final_frames(
         let Some(mut rec) = recorder.recordings.remove(&item.0) else {
             continue;
         };
+        if matches!(rec.output, Output::Failed) {
+            continue;
+        }
         let img = frame_of(&mut rec, &item, &library, &camera.0, Some(&outcome.0));
         let result = match rec.output.clone() {
             Output::Gif(path) => rec.push(&img).map(|_| {
                 drop(rec.encoder.take());
                 (path, rec.frames)
             }),
-            Output::LastFrame(path) if path.as_os_str().is_empty() => continue,
+            Output::Failed => unreachable!("failed recordings are skipped above"),
             Output::LastFrame(path) => img
                 .save(&path)
                 .map(|_| (path.clone(), 1))
@@ -760,9 +797,6 @@ fn record_final_frames(
             .push(result.map_err(|e| format!("episode {}: {e}", item.1.spec.key.id())));
     }
 }
-
-/// What recording wrote: (file, frames) per episode, or the error naming it.
-type Written = std::sync::Arc<Mutex<Vec<Result<(PathBuf, u32), String>>>>;
 
 /// Adds the recorder and its systems to an app.
 fn add_recorder(app: &mut App, recorder: Recorder) {
@@ -850,14 +884,14 @@ fn record(
     Ok(std::mem::take(&mut *out))
 }
 
-/// `ferret episodes replay`: runs one episode with one strategy (a suite label, or any
-/// registered strategy with default parameters) and writes its GIF; returns the frame count.
-pub fn replay_episode(suite: &Suite, episode_id: &str, strategy: &str, out: &Path) -> Result<u32> {
+/// Records one (episode, strategy) — a suite label, or any registered strategy with default
+/// parameters — as `output`; returns the frames written.
+fn record_one(suite: &Suite, episode_id: &str, strategy: &str, output: Output) -> Result<u32> {
     let key = (episode_id.to_string(), strategy.to_string());
     let written = record(
         suite,
         std::slice::from_ref(&key),
-        |_| Output::Gif(out.to_path_buf()),
+        |_| output.clone(),
         &Default::default(),
     )?;
     match written.into_iter().next() {
@@ -869,22 +903,20 @@ pub fn replay_episode(suite: &Suite, episode_id: &str, strategy: &str, out: &Pat
     }
 }
 
+/// `ferret episodes replay`: one episode's GIF; returns its frame count.
+pub fn replay_episode(suite: &Suite, episode_id: &str, strategy: &str, out: &Path) -> Result<u32> {
+    record_one(suite, episode_id, strategy, Output::Gif(out.to_path_buf()))
+}
+
 /// `ferret episodes render`: the last frame of one episode, as PNG.
 pub fn render_episode(suite: &Suite, episode_id: &str, strategy: &str, out: &Path) -> Result<()> {
-    let key = (episode_id.to_string(), strategy.to_string());
-    let written = record(
+    record_one(
         suite,
-        std::slice::from_ref(&key),
-        |_| Output::LastFrame(out.to_path_buf()),
-        &Default::default(),
-    )?;
-    match written.into_iter().next() {
-        Some(Ok(_)) => Ok(()),
-        Some(Err(e)) => Err(anyhow!(e)),
-        None => Err(anyhow!(
-            "episode {episode_id} ({strategy}) did not run to its end; nothing drawn"
-        )),
-    }
+        episode_id,
+        strategy,
+        Output::LastFrame(out.to_path_buf()),
+    )
+    .map(|_| ())
 }
 
 /// `ferret run --replays`: replays of the selected episodes of a finished run folder, into
@@ -898,8 +930,7 @@ pub fn write_run_replays(
     let results = crate::results::read_finished(&run_dir.join(crate::results::EPISODES_FILE))?;
     let keys = selection.select(&results);
     let dir = run_dir.join(crate::report::REPLAY_DIR);
-    std::fs::create_dir_all(&dir)
-        .map_err(|e| anyhow!("{}: cannot create ({e})", dir.display()))?;
+    std::fs::create_dir_all(&dir).map_err(|e| anyhow!("{}: cannot create ({e})", dir.display()))?;
     // Already written replays are kept (a resumed run does not redo them).
     let todo: Vec<(String, String)> = keys
         .into_iter()
@@ -908,7 +939,12 @@ pub fn write_run_replays(
     if todo.is_empty() {
         return Ok(Vec::new());
     }
-    let written = record(suite, &todo, |(e, s)| Output::Gif(dir.join(replay_file_name(e, s))), vlm)?;
+    let written = record(
+        suite,
+        &todo,
+        |(e, s)| Output::Gif(dir.join(replay_file_name(e, s))),
+        vlm,
+    )?;
     let mut files = Vec::new();
     for w in written {
         match w {

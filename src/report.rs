@@ -14,7 +14,7 @@ use plotters::coord::ranged1d::{KeyPointHint, NoDefaultFormatting, Ranged, Value
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use crate::charts::{Drawing, DrawResult, LineChart, Series, run_shade, write_png, write_svg};
+use crate::charts::{DrawResult, Drawing, LineChart, Series, run_shade, write_png, write_svg};
 use crate::results::{Estimate, StrategySummary, bootstrap, summarise};
 
 /// Folder of a run's replays (GIFs named `<episode>__<strategy>.gif`), linked by the report.
@@ -86,7 +86,10 @@ pub struct ReportData {
 impl ReportData {
     /// Loads the folders; names that repeat get their parent folder prefixed.
     pub fn load(dirs: &[PathBuf]) -> Result<ReportData> {
-        let mut runs: Vec<RunData> = dirs.iter().map(|d| RunData::load(d)).collect::<Result<_>>()?;
+        let mut runs: Vec<RunData> = dirs
+            .iter()
+            .map(|d| RunData::load(d))
+            .collect::<Result<_>>()?;
         let names: Vec<String> = runs.iter().map(|r| r.name.clone()).collect();
         for (k, run) in runs.iter_mut().enumerate() {
             if names.iter().filter(|n| **n == names[k]).count() > 1 {
@@ -125,6 +128,13 @@ impl ReportData {
         rows
     }
 
+    /// Every row's label and the label area's width (px) that holds the longest.
+    fn row_labels(&self) -> (Vec<String>, u32) {
+        let labels: Vec<String> = self.rows().into_iter().map(|r| self.row_label(r)).collect();
+        let px = labels.iter().map(|l| l.len()).max().unwrap_or(8) as u32 * 8 + 16;
+        (labels, px)
+    }
+
     /// Row label: the strategy, and the run when several are compared.
     fn row_label(&self, (s, r): (usize, usize)) -> String {
         if self.runs.len() > 1 {
@@ -140,7 +150,10 @@ impl ReportData {
 
     fn episodes(&self, (s, r): (usize, usize)) -> impl Iterator<Item = &EpisodeResult> {
         let label = &self.strategies[s];
-        self.runs[r].results.iter().filter(move |e| e.strategy == *label)
+        self.runs[r]
+            .results
+            .iter()
+            .filter(move |e| e.strategy == *label)
     }
 
     /// The goal categories of all runs, by name.
@@ -213,17 +226,29 @@ fn row_axis(n: usize) -> Ticks {
     ticks(n)
 }
 
+/// The label of the row at axis value `y` (rows top to bottom at y = n-1 … 0).
+fn row_name(names: &[String], y: f64) -> String {
+    let k = names.len() as i64 - 1 - y.round() as i64;
+    names.get(k.max(0) as usize).cloned().unwrap_or_default()
+}
+
 /// y of row `k` of `n` (the first at the top).
 fn row_y(k: usize, n: usize) -> f64 {
     (n - 1 - k) as f64
 }
 
+/// A bar panel: axis label, x range, and the value of a row (mean, interval) in its unit.
+type Panel<'a> = (
+    String,
+    (f64, f64),
+    Box<dyn Fn((usize, usize)) -> Estimate + 'a>,
+);
+
 /// Horizontal bars with 95 % intervals: one panel per measure, rows shared.
 struct Bars<'a> {
     data: &'a ReportData,
     title: &'a str,
-    /// Per panel: axis label, x range, value of a row (mean, interval) in the panel's unit.
-    panels: Vec<(String, (f64, f64), Box<dyn Fn((usize, usize)) -> Estimate + 'a>)>,
+    panels: Vec<Panel<'a>>,
 }
 
 impl Drawing for Bars<'_> {
@@ -233,8 +258,7 @@ impl Drawing for Bars<'_> {
     {
         let rows = self.data.rows();
         let n = rows.len().max(1);
-        let labels: Vec<String> = rows.iter().map(|&r| self.data.row_label(r)).collect();
-        let label_px = labels.iter().map(|l| l.len()).max().unwrap_or(8) as u32 * 8 + 16;
+        let (labels, label_px) = self.data.row_labels();
         let area = root.titled(self.title, font(24))?;
         let panels = area.split_evenly((1, self.panels.len()));
         for (p, (panel, (x_label, range, value))) in panels.iter().zip(&self.panels).enumerate() {
@@ -248,12 +272,11 @@ impl Drawing for Bars<'_> {
                 .configure_mesh()
                 .disable_y_mesh()
                 .x_desc(x_label.as_str())
-                .x_label_formatter(&|x: &f64| format_value(*x))
+                .x_label_formatter(&|x: &f64| crate::charts::trim_number(*x))
                 .max_light_lines(1)
                 .y_label_formatter(&move |y: &f64| {
-                    let k = n as i64 - 1 - y.round() as i64;
-                    if p == 0 && k >= 0 && (k as usize) < names.len() {
-                        names[k as usize].clone()
+                    if p == 0 {
+                        row_name(&names, *y)
                     } else {
                         String::new()
                     }
@@ -317,8 +340,7 @@ impl Drawing for Heat<'_> {
         let rows = self.data.rows();
         let cats = self.data.categories();
         let (n, m) = (rows.len().max(1), cats.len().max(1));
-        let labels: Vec<String> = rows.iter().map(|&r| self.data.row_label(r)).collect();
-        let label_px = labels.iter().map(|l| l.len()).max().unwrap_or(8) as u32 * 8 + 16;
+        let (labels, label_px) = self.data.row_labels();
         let area = root.titled(
             "SR per goal category (%; episodes below; darker is higher)",
             font(24),
@@ -340,10 +362,7 @@ impl Drawing for Heat<'_> {
                     .cloned()
                     .unwrap_or_default()
             })
-            .y_label_formatter(&move |y: &f64| {
-                let k = n as i64 - 1 - y.round() as i64;
-                names.get(k.max(0) as usize).cloned().unwrap_or_default()
-            })
+            .y_label_formatter(&move |y: &f64| row_name(&names, *y))
             .label_style(font(14))
             .axis_desc_style(font(16))
             .draw()?;
@@ -376,12 +395,12 @@ impl Drawing for Heat<'_> {
                 let ink = if sr > 0.6 { WHITE } else { BLACK };
                 chart.draw_series(std::iter::once(Text::new(
                     format!("{:.0}", 100.0 * sr),
-                    (x - 0.1, y + 0.25),
+                    (x - 0.1, y + 0.4),
                     font(15).into_font().color(&ink),
                 )))?;
                 chart.draw_series(std::iter::once(Text::new(
                     format!("n={}", eps.len()),
-                    (x - 0.1, y - 0.05),
+                    (x - 0.1, y - 0.08),
                     font(11).into_font().color(&ink),
                 )))?;
             }
@@ -414,8 +433,7 @@ impl Drawing for Outcomes<'_> {
     {
         let rows = self.data.rows();
         let n = rows.len().max(1);
-        let labels: Vec<String> = rows.iter().map(|&r| self.data.row_label(r)).collect();
-        let label_px = labels.iter().map(|l| l.len()).max().unwrap_or(8) as u32 * 8 + 16;
+        let (labels, label_px) = self.data.row_labels();
         let area = root.titled("How episodes ended (share of episodes)", font(24))?;
         let (w, _) = area.dim_in_pixel();
         let (plot, key) = area.split_horizontally(w.saturating_sub(170));
@@ -429,12 +447,9 @@ impl Drawing for Outcomes<'_> {
             .configure_mesh()
             .disable_y_mesh()
             .x_desc("episodes (%)")
-            .x_label_formatter(&|x: &f64| format_value(*x))
+            .x_label_formatter(&|x: &f64| crate::charts::trim_number(*x))
             .max_light_lines(1)
-            .y_label_formatter(&move |y: &f64| {
-                let k = n as i64 - 1 - y.round() as i64;
-                names.get(k.max(0) as usize).cloned().unwrap_or_default()
-            })
+            .y_label_formatter(&move |y: &f64| row_name(&names, *y))
             .label_style(font(14))
             .axis_desc_style(font(16))
             .light_line_style(RGBColor(235, 235, 235))
@@ -457,7 +472,10 @@ impl Drawing for Outcomes<'_> {
                 let start: f64 = sh[..o].iter().sum();
                 let y = row_y(k, n);
                 (sh[o] > 0.0).then(|| {
-                    Rectangle::new([(start, y - 0.36), (start + sh[o], y + 0.36)], colour.filled())
+                    Rectangle::new(
+                        [(start, y - 0.36), (start + sh[o], y + 0.36)],
+                        colour.filled(),
+                    )
                 })
             });
             chart.draw_series(bars)?;
@@ -533,34 +551,49 @@ fn success_by_step(data: &ReportData) -> Vec<Series> {
     })
 }
 
-/// Width of a start-distance bin, m.
-const DISTANCE_BIN_M: f64 = 2.0;
+/// Start-distance bins of the SPL chart: quintiles of all the report's episodes.
+const DISTANCE_BINS: usize = 5;
 
-/// Mean SPL (%) per 2 m bin of start geodesic distance with bootstrap 95 % intervals.
+/// Mean SPL (%) per quintile of start geodesic distance (pooled over every run, so all rows
+/// share the bins) with bootstrap 95 % intervals, at the bin's median distance.
 fn spl_by_distance(data: &ReportData) -> Vec<Series> {
+    let mut all: Vec<f64> = data
+        .runs
+        .iter()
+        .flat_map(|r| r.results.iter().map(|e| e.start_geodesic_distance))
+        .collect();
+    all.sort_by(f64::total_cmp);
+    let at = |q: f64| all[((q * all.len() as f64) as usize).min(all.len().saturating_sub(1))];
+    let edges: Vec<f64> = (1..DISTANCE_BINS)
+        .map(|k| at(k as f64 / DISTANCE_BINS as f64))
+        .collect();
+    let centres: Vec<f64> = (0..DISTANCE_BINS)
+        .map(|k| at((k as f64 + 0.5) / DISTANCE_BINS as f64))
+        .collect();
+    let bin = |d: f64| edges.iter().filter(|e| d >= **e).count();
     row_series(data, |row| {
-        let mut bins: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
+        let mut bins: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
         for e in data.episodes(row) {
-            let b = (e.start_geodesic_distance / DISTANCE_BIN_M).floor().max(0.0) as u32;
-            bins.entry(b).or_default().push(e.spl);
+            bins.entry(bin(e.start_geodesic_distance))
+                .or_default()
+                .push(e.spl);
         }
         let seed = data.runs[row.1].seed;
         bins.into_iter()
             .map(|(b, v)| {
                 let e = bootstrap(&v, 1000, seed ^ b as u64);
-                (
-                    (b as f64 + 0.5) * DISTANCE_BIN_M,
-                    100.0 * e.mean,
-                    100.0 * e.lo,
-                    100.0 * e.hi,
-                )
+                (centres[b], 100.0 * e.mean, 100.0 * e.lo, 100.0 * e.hi)
             })
             .collect()
     })
 }
 
 /// Mean and bootstrap 95 % interval of a per-episode number of a row.
-fn per_episode(data: &ReportData, row: (usize, usize), f: impl Fn(&EpisodeResult) -> f64) -> Estimate {
+fn per_episode(
+    data: &ReportData,
+    row: (usize, usize),
+    f: impl Fn(&EpisodeResult) -> f64,
+) -> Estimate {
     let v: Vec<f64> = data.episodes(row).map(f).collect();
     bootstrap(&v, 1000, data.runs[row.1].seed ^ 7)
 }
@@ -598,11 +631,13 @@ pub fn write_charts(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
         ],
     };
     let calls_max = axis_max(
-        rows.iter().map(|&r| per_episode(data, r, |e| e.vlm_calls as f64).hi),
+        rows.iter()
+            .map(|&r| per_episode(data, r, |e| e.vlm_calls as f64).hi),
         1.0,
     );
     let latency_max = axis_max(
-        rows.iter().map(|&r| per_episode(data, r, |e| e.vlm_latency_s).hi),
+        rows.iter()
+            .map(|&r| per_episode(data, r, |e| e.vlm_latency_s).hi),
         1.0,
     );
     let vlm = Bars {
@@ -649,8 +684,8 @@ pub fn write_charts(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
             )?,
             "spl_by_distance" => both(
                 &LineChart {
-                    title: "SPL against start geodesic distance (2 m bins, bootstrap 95 % intervals)",
-                    x_label: "start geodesic distance (m, bin centre)",
+                    title: "SPL against start geodesic distance (quintile bins, bootstrap 95 % intervals)",
+                    x_label: "start geodesic distance (m, median of the bin)",
                     y_label: "SPL (%)",
                     y_range: (0.0, 100.0),
                     series: &distance,
@@ -775,7 +810,9 @@ fn relative(path: &Path, base: &Path) -> String {
 }
 
 fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 /// The HTML page: provenance, table, charts as embedded PNGs, replay links.
@@ -785,7 +822,10 @@ fn html_page(data: &ReportData, charts: &[PathBuf], out: &Path) -> Result<String
     );
     h.push_str("<h2>Runs</h2>\n<ul>\n");
     for run in &data.runs {
-        h.push_str(&format!("<li><code>{}</code></li>\n", escape(&provenance(run))));
+        h.push_str(&format!(
+            "<li><code>{}</code></li>\n",
+            escape(&provenance(run))
+        ));
     }
     h.push_str("</ul>\n<h2>Results (95 % intervals)</h2>\n<table><tr><th>strategy</th><th>run</th><th>episodes</th><th>SR %</th><th>SPL %</th><th>SoftSPL %</th></tr>\n");
     for r in table_rows(data) {
@@ -816,7 +856,9 @@ fn html_page(data: &ReportData, charts: &[PathBuf], out: &Path) -> Result<String
     if !replays.is_empty() {
         h.push_str("<h2>Replays</h2>\n<ul>\n");
         for (run, p) in replays {
-            let name = p.file_stem().map_or(String::new(), |s| s.to_string_lossy().into());
+            let name = p
+                .file_stem()
+                .map_or(String::new(), |s| s.to_string_lossy().into());
             h.push_str(&format!(
                 "<li><a href=\"{}\">{}</a> ({})</li>\n",
                 escape(&relative(p, out)),
@@ -841,14 +883,23 @@ fn markdown_page(data: &ReportData, charts: &[PathBuf], out: &Path) -> String {
         m.push_str(&format!("| {} |\n", r.join(" | ")));
     }
     for ((_, title), png) in CHARTS.iter().zip(charts) {
-        m.push_str(&format!("\n## {title}\n\n![{title}]({})\n", relative(png, out)));
+        m.push_str(&format!(
+            "\n## {title}\n\n![{title}]({})\n",
+            relative(png, out)
+        ));
     }
     let replays: Vec<&PathBuf> = data.runs.iter().flat_map(|r| &r.replays).collect();
     if !replays.is_empty() {
         m.push_str("\n## Replays\n\n");
         for p in replays {
-            let name = p.file_stem().map_or(String::new(), |s| s.to_string_lossy().into());
-            m.push_str(&format!("- [{}]({})\n", name.replace("__", " · "), relative(p, out)));
+            let name = p
+                .file_stem()
+                .map_or(String::new(), |s| s.to_string_lossy().into());
+            m.push_str(&format!(
+                "- [{}]({})\n",
+                name.replace("__", " · "),
+                relative(p, out)
+            ));
         }
     }
     m

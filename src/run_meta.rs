@@ -34,7 +34,11 @@ pub struct Machine {
 impl Machine {
     /// This machine.
     pub fn this() -> Machine {
-        let read = |p: &str| std::fs::read_to_string(p).ok().map(|t| t.trim().to_string());
+        let read = |p: &str| {
+            std::fs::read_to_string(p)
+                .ok()
+                .map(|t| t.trim().to_string())
+        };
         Machine {
             host: read("/etc/hostname")
                 .or_else(|| std::env::var("HOSTNAME").ok())

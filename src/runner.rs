@@ -289,7 +289,7 @@ fn run_in(
     .map_err(|e| anyhow!("{e}"))?;
     app.insert_resource(service);
     let _claim = crate::run_folder::claim(out, suite)?;
-    let jobs: Vec<Job> = episodes
+    let mut jobs: Vec<Job> = episodes
         .iter()
         .flat_map(|e| {
             suite.strategies.iter().map(move |s| Job {
@@ -297,30 +297,32 @@ fn run_in(
                 strategy: s.clone(),
             })
         })
-        .filter(|j| {
-            let (id, label) = (j.episode.key.id(), j.strategy.label());
-            options.shard.is_none_or(|s| s.takes(&id, label))
-                && options
-                    .jobs
-                    .as_ref()
-                    .is_none_or(|jobs| jobs.contains(&(id.clone(), label.to_string())))
-        })
         .collect();
-    let keys: Vec<(String, String)> = jobs
+    let mut keys: Vec<(String, String)> = jobs
         .iter()
         .map(|j| (j.episode.key.id(), j.strategy.label().to_string()))
         .collect();
+    let mut take: Vec<bool> = match options.shard {
+        Some(s) => s.select(&keys),
+        None => vec![true; keys.len()],
+    };
+    if let Some(only) = &options.jobs {
+        for (t, k) in take.iter_mut().zip(&keys) {
+            *t &= only.contains(k);
+        }
+    }
+    let mut t = take.iter();
+    jobs.retain(|_| *t.next().expect("one flag per job"));
+    let mut t = take.iter();
+    keys.retain(|_| *t.next().expect("one flag per job"));
     crate::shard::claim_shard(
         out,
         options.shard,
         &crate::run_folder::suite_hash(suite),
         &keys,
     )?;
-    let record = crate::run_meta::RunRecord::start(
-        out,
-        suite,
-        options.shard.map(|s| s.to_string()),
-    )?;
+    let record =
+        crate::run_meta::RunRecord::start(out, suite, options.shard.map(|s| s.to_string()))?;
     let results_path = out.join(crate::results::EPISODES_FILE);
     let previous = drop_duplicates(&results_path, read_finished(&results_path)?)?;
     let done = finished_keys(&previous);

@@ -47,13 +47,34 @@ impl std::fmt::Display for Shard {
 }
 
 impl Shard {
-    /// Whether this shard runs the job: a stable hash of (episode id, strategy label) mod N,
-    /// so the split does not depend on job order, threads or machine.
-    pub fn takes(&self, episode_id: &str, label: &str) -> bool {
-        crate::runner::stable_hash(&[episode_id.as_bytes(), label.as_bytes()])
-            % self.count as u64
-            == self.index as u64
+    /// Which of a suite's jobs (episode id, strategy label) this shard runs: the jobs ordered
+    /// by a mixed stable hash of their key, then dealt out in turn, so every shard gets
+    /// ⌊J/N⌋ or ⌈J/N⌉ jobs with strategies and scenes mixed, whatever the order, threads
+    /// or machine.
+    pub fn select(&self, jobs: &[(String, String)]) -> Vec<bool> {
+        let mut order: Vec<(u64, usize)> = jobs
+            .iter()
+            .enumerate()
+            .map(|(k, (id, label))| {
+                let h = crate::runner::stable_hash(&[id.as_bytes(), label.as_bytes()]);
+                (mix(h), k)
+            })
+            .collect();
+        // Ties (equal hashes) fall back on the key, so the order is total.
+        order.sort_by(|a, b| a.0.cmp(&b.0).then_with(|| jobs[a.1].cmp(&jobs[b.1])));
+        let mut take = vec![false; jobs.len()];
+        for (rank, (_, k)) in order.into_iter().enumerate() {
+            take[k] = rank as u64 % self.count as u64 == self.index as u64;
+        }
+        take
     }
+}
+
+/// SplitMix64's finaliser: FNV-1a's low bits depend only on the inputs' low bits.
+fn mix(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
 }
 
 /// What `shard.json` holds.
@@ -151,7 +172,12 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<MergeReport> {
         let path = dir.join(HASH_FILE);
         let h = std::fs::read_to_string(&path)
             .map(|t| t.trim().to_string())
-            .map_err(|_| anyhow!("{}: not a ferret run folder (no {HASH_FILE})", dir.display()))?;
+            .map_err(|_| {
+                anyhow!(
+                    "{}: not a ferret run folder (no {HASH_FILE})",
+                    dir.display()
+                )
+            })?;
         match &hash {
             None => hash = Some((h, dir)),
             Some((first, first_dir)) if *first != h => bail!(
@@ -192,11 +218,11 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<MergeReport> {
         let results = crate::results::read_finished(&path)?;
         let text = std::fs::read_to_string(&path).unwrap_or_default();
         for (line, r) in text.lines().zip(&results) {
-            let key = (r.episode_id.clone(), r.strategy.clone());
-            if lines.contains_key(&key) {
-                duplicates += 1;
-            } else {
-                lines.insert(key, line.to_string());
+            match lines.entry((r.episode_id.clone(), r.strategy.clone())) {
+                std::collections::btree_map::Entry::Occupied(_) => duplicates += 1,
+                std::collections::btree_map::Entry::Vacant(v) => {
+                    v.insert(line.to_string());
+                }
             }
         }
     }
@@ -299,14 +325,52 @@ mod tests {
         for bad in ["3/3", "1", "a/2", "0/0", "-1/2"] {
             assert!(bad.parse::<Shard>().is_err(), "{bad}");
         }
-        let shards: Vec<Shard> = (0..3).map(|k| Shard { index: k, count: 3 }).collect();
-        let mut sizes = [0usize; 3];
-        for e in 0..200 {
-            let id = format!("house_{}:{}", e / 10, e % 10);
-            let owners: Vec<usize> = (0..3).filter(|&k| shards[k].takes(&id, "fbe")).collect();
-            assert_eq!(owners.len(), 1, "{id}");
-            sizes[owners[0]] += 1;
+        let jobs: Vec<(String, String)> = (0..8)
+            .map(|e| {
+                (
+                    format!("house-s7-0000{}:{}", e / 2, e % 2),
+                    "oracle".to_string(),
+                )
+            })
+            .chain((0..8).map(|e| (format!("house-s7-0000{}:{}", e / 2, e % 2), "random".into())))
+            .collect();
+        for n in [1u32, 3, 4, 7] {
+            let picks: Vec<Vec<bool>> = (0..n)
+                .map(|k| Shard { index: k, count: n }.select(&jobs))
+                .collect();
+            for j in 0..jobs.len() {
+                assert_eq!(
+                    picks.iter().filter(|p| p[j]).count(),
+                    1,
+                    "job {j} of {n} shards"
+                );
+            }
+            let sizes: Vec<usize> = picks
+                .iter()
+                .map(|p| p.iter().filter(|t| **t).count())
+                .collect();
+            let (lo, hi) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+            assert!(hi - lo <= 1, "{n} shards: {sizes:?}");
+            // The split does not depend on the order the jobs are listed in.
+            let mut reversed = jobs.clone();
+            reversed.reverse();
+            let back = Shard { index: 0, count: n }.select(&reversed);
+            let fwd: Vec<&(String, String)> = jobs
+                .iter()
+                .zip(&picks[0])
+                .filter(|x| *x.1)
+                .map(|x| x.0)
+                .collect();
+            let rev: Vec<&(String, String)> = reversed
+                .iter()
+                .zip(&back)
+                .filter(|x| *x.1)
+                .map(|x| x.0)
+                .collect();
+            let (mut fwd, mut rev) = (fwd, rev);
+            fwd.sort();
+            rev.sort();
+            assert_eq!(fwd, rev);
         }
-        assert!(sizes.iter().all(|&n| n > 40), "{sizes:?}");
     }
 }

@@ -56,11 +56,14 @@ pub fn scripts(args: &SlurmArgs) -> Result<SlurmScripts> {
         Some(p) => absolute(p)?,
         None => std::env::current_exe().context("cannot tell this binary's path")?,
     };
-    let (n, ferret, out_s) = (args.shards, quote(&ferret.display().to_string()), out.display().to_string());
-    let partition = args
-        .partition
-        .as_ref()
-        .map_or(String::new(), |p| format!("#SBATCH --partition={}\n", quote(p)));
+    let (n, ferret, out_s) = (
+        args.shards,
+        quote(&ferret.display().to_string()),
+        out.display().to_string(),
+    );
+    let partition = args.partition.as_ref().map_or(String::new(), |p| {
+        format!("#SBATCH --partition={}\n", quote(p))
+    });
     let array = format!(
         "#!/bin/bash\n\
          # ferret: suite `{name}` in {n} shards, one array task each (written by `ferret slurm`).\n\
@@ -111,7 +114,10 @@ pub fn scripts(args: &SlurmArgs) -> Result<SlurmScripts> {
     for (path, text) in [
         (&array_path, array),
         (&merge_path, merge),
-        (&out.join("submit.sh"), format!("#!/bin/sh\nset -e\n{submit}\n")),
+        (
+            &out.join("submit.sh"),
+            format!("#!/bin/sh\nset -e\n{submit}\n"),
+        ),
     ] {
         std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))?;
     }
@@ -165,10 +171,16 @@ mod tests {
         let merge = std::fs::read_to_string(&s.merge).unwrap();
         let out = dir.path().join("job").display().to_string();
         assert!(
-            merge.contains(&format!("merge {out}/merged {out}/shards/0 {out}/shards/1 {out}/shards/2 {out}/shards/3\n")),
+            merge.contains(&format!(
+                "merge {out}/merged {out}/shards/0 {out}/shards/1 {out}/shards/2 {out}/shards/3\n"
+            )),
             "{merge}"
         );
-        assert!(s.submit.contains("sbatch --dependency=afterok:"), "{}", s.submit);
+        assert!(
+            s.submit.contains("sbatch --dependency=afterok:"),
+            "{}",
+            s.submit
+        );
         assert!(quote("a b'c") == r"'a b'\''c'");
     }
 }

@@ -65,7 +65,10 @@ pub enum SensorSpec {
 }
 
 /// Writes a unit-variant enum as the string `by_name` reads back (its serde name).
-fn as_name<S: serde::Serializer, T: Serialize>(value: &T, serializer: S) -> Result<S::Ok, S::Error> {
+fn as_name<S: serde::Serializer, T: Serialize>(
+    value: &T,
+    serializer: S,
+) -> Result<S::Ok, S::Error> {
     use serde::ser::Error;
     match serde_json::to_value(value).map_err(S::Error::custom)? {
         serde_json::Value::String(name) => serializer.serialize_str(&name),

@@ -35,7 +35,11 @@ fn assert_chart(path: &Path) -> image::RgbImage {
     let img = image::open(path)
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
         .to_rgb8();
-    assert!(img.width() >= 600 && img.height() >= 300, "{}", path.display());
+    assert!(
+        img.width() >= 600 && img.height() >= 300,
+        "{}",
+        path.display()
+    );
     let inked = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
     let colours: std::collections::HashSet<[u8; 3]> = img.pixels().map(|p| p.0).collect();
     assert!(
@@ -60,14 +64,7 @@ fn a_run_writes_its_report_and_replays_and_two_runs_compare_on_the_same_axes() {
         dir.path().join("both"),
     );
     let s = |p: &PathBuf| p.to_str().unwrap().to_string();
-    ok(ferret(&[
-        "run",
-        "smoke",
-        "--replays",
-        "1",
-        "--out",
-        &s(&a),
-    ]));
+    ok(ferret(&["run", "smoke", "--replays", "1", "--out", &s(&a)]));
     ok(ferret(&["run", "smoke", "--seed", "11", "--out", &s(&b)]));
     let oracle = ferret::charts::strategy_colour("oracle");
     for run in [&a, &b] {
@@ -83,7 +80,10 @@ fn a_run_writes_its_report_and_replays_and_two_runs_compare_on_the_same_axes() {
         .collect();
     assert_eq!(replays.len(), 1, "{replays:?}");
     let html = std::fs::read_to_string(a.join("report/report.html")).unwrap();
-    assert!(html.contains(&format!("../replays/{}", replays[0])), "no link to the replay");
+    assert!(
+        html.contains(&format!("../replays/{}", replays[0])),
+        "no link to the replay"
+    );
     assert_eq!(html.matches("src=\"data:image/png;base64,").count(), 6);
     // Side by side: every chart again; the second run's bars are the lighter shade.
     let out = ok(ferret(&["report", &s(&a), &s(&b), "--out", &s(&both)]));
@@ -97,7 +97,10 @@ fn a_run_writes_its_report_and_replays_and_two_runs_compare_on_the_same_axes() {
         }
     }
     let md = std::fs::read_to_string(both.join("report.md")).unwrap();
-    assert!(md.contains("| oracle | a |") && md.contains("| oracle | b |"), "{md}");
+    assert!(
+        md.contains("| oracle | a |") && md.contains("| oracle | b |"),
+        "{md}"
+    );
     assert_eq!(md.matches("![").count(), 6, "{md}");
     assert!(md.contains("(../a/replays/"), "{md}");
     // Several folders need an output folder.
@@ -127,13 +130,14 @@ fn a_replay_has_one_frame_per_step_and_one_for_the_end() {
     for strategy in ["fbe", "random"] {
         let r = results.iter().find(|r| r.strategy == strategy).unwrap();
         let gif = dir.path().join(format!("{strategy}.gif"));
-        let frames =
-            ferret::replay::replay_episode(&suite, &r.episode_id, strategy, &gif).unwrap();
+        let frames = ferret::replay::replay_episode(&suite, &r.episode_id, strategy, &gif).unwrap();
         assert_eq!(frames, r.num_steps + 1, "{strategy}");
         // The file holds that many frames, all of one size.
         let mut options = gif::DecodeOptions::new();
         options.set_color_output(gif::ColorOutput::RGBA);
-        let mut decoder = options.read_info(std::fs::File::open(&gif).unwrap()).unwrap();
+        let mut decoder = options
+            .read_info(std::fs::File::open(&gif).unwrap())
+            .unwrap();
         let (w, h) = (decoder.width(), decoder.height());
         let mut n = 0;
         while let Some(frame) = decoder.read_next_frame().unwrap() {
@@ -148,7 +152,13 @@ fn a_replay_has_one_frame_per_step_and_one_for_the_end() {
 fn shards_merge_into_the_single_process_run_and_mixed_suites_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
-    ok(ferret(&["run", "smoke", "--no-report", "--out", &p("single")]));
+    ok(ferret(&[
+        "run",
+        "smoke",
+        "--no-report",
+        "--out",
+        &p("single"),
+    ]));
     let mut shard_lines = 0;
     for k in 0..3 {
         ok(ferret(&[
@@ -164,15 +174,27 @@ fn shards_merge_into_the_single_process_run_and_mixed_suites_are_refused() {
     }
     let single = sorted_lines(&dir.path().join("single/episodes.jsonl"));
     assert_eq!(shard_lines, single.len(), "the shards split the jobs");
-    ok(ferret(&["merge", &p("merged"), &p("s0"), &p("s1"), &p("s2")]));
-    assert_eq!(sorted_lines(&dir.path().join("merged/episodes.jsonl")), single);
+    ok(ferret(&[
+        "merge",
+        &p("merged"),
+        &p("s0"),
+        &p("s1"),
+        &p("s2"),
+    ]));
+    assert_eq!(
+        sorted_lines(&dir.path().join("merged/episodes.jsonl")),
+        single
+    );
     let summary = |d: &str| -> serde_json::Value {
         serde_json::from_str(
             &std::fs::read_to_string(dir.path().join(d).join("summary.json")).unwrap(),
         )
         .unwrap()
     };
-    assert_eq!(summary("merged")["strategies"], summary("single")["strategies"]);
+    assert_eq!(
+        summary("merged")["strategies"],
+        summary("single")["strategies"]
+    );
     assert!(dir.path().join("merged/report/report.html").exists());
     // A shard resumes in its own folder; another shard there is refused.
     let out = ok(ferret(&[
@@ -188,7 +210,14 @@ fn shards_merge_into_the_single_process_run_and_mixed_suites_are_refused() {
     let out = ferret(&["run", "smoke", "--shard", "2/3", "--out", &p("s1")]);
     assert_eq!(out.status.code(), Some(2));
     // Repeated folders: duplicates dropped, the same lines. A missing shard: reported.
-    let out = ok(ferret(&["merge", &p("m2"), &p("s0"), &p("s1"), &p("s2"), &p("s1")]));
+    let out = ok(ferret(&[
+        "merge",
+        &p("m2"),
+        &p("s0"),
+        &p("s1"),
+        &p("s2"),
+        &p("s1"),
+    ]));
     assert!(String::from_utf8_lossy(&out.stdout).contains("repeated"));
     assert_eq!(sorted_lines(&dir.path().join("m2/episodes.jsonl")), single);
     let out = ok(ferret(&["merge", &p("m3"), &p("s0"), &p("s1")]));
@@ -233,17 +262,21 @@ fn progress_in_a_log_stays_under_a_line_per_minute_and_a_folder_says_how_it_was_
     let minutes = start.elapsed().as_secs_f64() / 60.0;
     let err = String::from_utf8_lossy(&out.stderr);
     let progress = err.lines().filter(|l| l.starts_with("progress:")).count();
-    assert!(progress as f64 <= minutes + 1.0, "{progress} lines in {minutes:.1} min:\n{err}");
+    assert!(
+        progress as f64 <= minutes + 1.0,
+        "{progress} lines in {minutes:.1} min:\n{err}"
+    );
     // Nothing per episode.
     assert!(err.lines().count() < 8, "{err}");
     // run.json: version, commit, command line, machine, times; suite.ron the suite as run.
     let meta: ferret::run_meta::RunMeta =
-        serde_json::from_str(&std::fs::read_to_string(out_dir.join("run.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("run.json")).unwrap()).unwrap();
     assert_eq!(meta.suite, "smoke");
     assert_eq!(
         meta.suite_hash,
-        std::fs::read_to_string(out_dir.join("suite.hash")).unwrap().trim()
+        std::fs::read_to_string(out_dir.join("suite.hash"))
+            .unwrap()
+            .trim()
     );
     let inv = &meta.invocations[0];
     assert_eq!(inv.ferret_version, env!("CARGO_PKG_VERSION"));
@@ -278,8 +311,7 @@ fn progress_in_a_log_stays_under_a_line_per_minute_and_a_folder_says_how_it_was_
         out_dir.to_str().unwrap(),
     ]));
     let meta: ferret::run_meta::RunMeta =
-        serde_json::from_str(&std::fs::read_to_string(out_dir.join("run.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("run.json")).unwrap()).unwrap();
     assert_eq!(meta.invocations.len(), 2);
     assert_eq!(meta.invocations[1].episodes_run, Some(0));
 }

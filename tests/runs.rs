@@ -767,8 +767,12 @@ fn an_episode_picture_shows_the_agents_map_path_and_value_layer() {
     assert!(map.contains(&ferret::systems::vlm::topview::FREE));
     // HuLE-Nav's direction map and TopV-Nav's marker scores are drawn as a heat map; FBE
     // keeps no value layer.
-    let heat_pixels =
-        |img: &image::RgbImage| map_pixels(img).into_iter().filter(|p| ferret::replay::is_heat(*p)).count();
+    let heat_pixels = |img: &image::RgbImage| {
+        map_pixels(img)
+            .into_iter()
+            .filter(|p| ferret::replay::is_heat(*p))
+            .count()
+    };
     assert_eq!(heat_pixels(&img), 0);
     // The title says the episode, the strategy and the outcome; the text is dark ink.
     let ink = img.pixels().filter(|p| p.0.iter().all(|&v| v < 60)).count();

@@ -349,6 +349,16 @@ fn cli_generate_writes_byte_identical_files_and_renders() {
         pic.pixels().any(|p| p.0 == sofa),
         "the sofa is drawn in its category colour"
     );
+    // The scale bar: a black run of its length in pixels along the legend strip's second row.
+    let metres = ferret::scenes::render::scale_bar_m(40.0, pic.width() as f32 / 3.0);
+    let y = pic.height() - ferret::scenes::render::LEGEND_PX + 19;
+    let run = (0..pic.width())
+        .take_while(|&x| x < 4 || pic.get_pixel(x, y).0 == [0, 0, 0])
+        .count() as u32;
+    assert!(
+        metres >= 1.0 && run == 4 + (metres * 40.0) as u32,
+        "bar {run} px for {metres} m"
+    );
     let wall = ferret::scenes::render::surface_colour(ferret::scenes::solid::Surface::Wall);
     assert!(
         pic.pixels().filter(|p| p.0 == wall).count() > 500,

@@ -105,12 +105,25 @@ pub fn draw_label(img: &mut RgbImage, x: i64, y: i64, text: &str) {
     }
 }
 
-/// Renders the top-down picture at `px_per_m` pixels per metre; +X right, +Z down.
+/// Length of a scale bar (m): the longest of 1, 2, 5, 10, 20, 50 m that fits in `max_px`
+/// pixels at `px_per_m` (1 m when none does).
+pub fn scale_bar_m(px_per_m: f32, max_px: f32) -> f32 {
+    [50.0, 20.0, 10.0, 5.0, 2.0, 1.0]
+        .into_iter()
+        .find(|m| m * px_per_m <= max_px)
+        .unwrap_or(1.0)
+}
+
+/// Height of the top-down picture's legend strip (px): room types, then the scale bar.
+pub const LEGEND_PX: u32 = 28;
+
+/// Renders the top-down picture at `px_per_m` pixels per metre; +X right, +Z down; room
+/// types and a scale bar in a strip along the bottom.
 pub fn render_top_down(scene: &Scene, geometry: &SceneGeometry, px_per_m: f32) -> RgbImage {
     let (lo, hi) = scene.bounds_xz();
     let margin = 0.5;
     let origin = lo - Vec2::splat(margin);
-    let legend_h = 14u32;
+    let legend_h = LEGEND_PX;
     let w = (((hi.x - lo.x) + 2.0 * margin) * px_per_m).ceil() as u32;
     let h = (((hi.y - lo.y) + 2.0 * margin) * px_per_m).ceil() as u32 + legend_h;
     let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
@@ -216,6 +229,21 @@ pub fn render_top_down(scene: &Scene, geometry: &SceneGeometry, px_per_m: f32) -
         draw_label(&mut img, x + 11, y0, t.name());
         x += 11 + 8 * t.name().len() as i64 + 12;
     }
+    // Scale bar on the second row: a black bar of a round length, its length beside it.
+    let metres = scale_bar_m(px_per_m, (w as f32 / 3.0).max(px_per_m));
+    let bar_px = (metres * px_per_m).round() as u32;
+    let y0 = h - legend_h + 17;
+    for py in y0..y0 + 5 {
+        for px in 4..(4 + bar_px).min(w) {
+            img.put_pixel(px, py, Rgb([0, 0, 0]));
+        }
+    }
+    draw_label(
+        &mut img,
+        4 + bar_px as i64 + 6,
+        y0 as i64 - 2,
+        &format!("{metres:.0} m"),
+    );
     img
 }
 

@@ -127,7 +127,7 @@ echo "slurm check: array tasks and merge finished; logs:"
 for f in "$W/job/logs/"*.log; do echo "  $(basename "$f"): $(grep -c . "$f") lines"; done
 sort "$W/single/episodes.jsonl" >"$W/single.sorted"
 sort "$W/job/merged/episodes.jsonl" >"$W/merged.sorted"
-shards="$(for k in 0 1 2 3; do [ -f "$W/job/shards/$k/episodes.jsonl" ] && grep -c . "$W/job/shards/$k/episodes.jsonl" || echo 0; done | tr '\n' ' ')"
+shards="$(for k in 0 1 2 3; do f="$W/job/shards/$k/episodes.jsonl"; if [ -f "$f" ]; then wc -l <"$f"; else echo 0; fi; done | tr '\n' ' ')"
 if cmp -s "$W/single.sorted" "$W/merged.sorted"; then
     echo "slurm check: PASSED — merged results of 4 array tasks (episodes per shard: ${shards% }) equal the single-process run ($(grep -c . "$W/single.sorted") episodes, md5 $(md5sum <"$W/merged.sorted" | cut -c1-12))"
 else
