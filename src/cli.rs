@@ -937,12 +937,15 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
         println!("{}", profile_table(p));
     }
     if let Some(selection) = args.replays {
-        let written = crate::replay::write_run_replays(&suite, &out, selection, &options.vlm)?;
-        println!(
-            "{} replays in {}",
-            written.len(),
-            out.join(crate::report::REPLAY_DIR).display()
-        );
+        // Results are written by now: a replay that cannot be made is a warning, not a failure.
+        match crate::replay::write_run_replays(&suite, &out, selection, &options.vlm) {
+            Ok(written) => println!(
+                "{} replays in {}",
+                written.len(),
+                out.join(crate::report::REPLAY_DIR).display()
+            ),
+            Err(e) => eprintln!("warning: replays: {e:#}"),
+        }
     }
     if !args.no_report {
         let files = crate::report::write_report(std::slice::from_ref(&out), &out.join("report"))?;

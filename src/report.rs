@@ -49,7 +49,11 @@ impl RunData {
         if all.is_empty() {
             bail!("{}: no finished episodes to report", path.display());
         }
-        let meta = crate::run_meta::read(dir)?;
+        // Without a readable record the report still draws; it only lacks the provenance.
+        let meta = crate::run_meta::read(dir).unwrap_or_else(|e| {
+            eprintln!("warning: {e:#}");
+            None
+        });
         let seed = meta.as_ref().map_or(0, |m| m.seed);
         let summaries = summarise(&all, seed);
         let results = all.into_iter().filter(|r| r.status == "ok").collect();

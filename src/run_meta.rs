@@ -140,7 +140,14 @@ impl RunRecord {
             .with_context(|| format!("{}: cannot write", suite_path.display()))?;
         let path = dir.join(META_FILE);
         let hash = crate::run_folder::suite_hash(suite);
-        let mut meta = read(dir)?.unwrap_or(RunMeta {
+        // A damaged record must not stop a resume: it is kept aside and a new one begun.
+        let old = read(dir).unwrap_or_else(|e| {
+            let aside = path.with_extension("json.damaged");
+            eprintln!("warning: {e:#}; kept as {} and a new record begun", aside.display());
+            let _ = std::fs::rename(&path, &aside);
+            None
+        });
+        let mut meta = old.unwrap_or(RunMeta {
             suite: suite.name.clone(),
             seed: suite.seed,
             suite_hash: hash.clone(),

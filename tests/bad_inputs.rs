@@ -370,7 +370,10 @@ fn a_dead_vlm_server_is_warned_about_given_up_and_the_run_finishes() {
             <= 4,
         "{err}"
     );
-    let run_line = out.lines().last().unwrap_or_default();
+    let run_line = out
+        .lines()
+        .find(|l| l.contains("episodes run now"))
+        .unwrap_or_default();
     assert!(
         run_line.contains("4 episodes run now") && run_line.contains("failed"),
         "{out}"
