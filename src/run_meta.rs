@@ -143,7 +143,10 @@ impl RunRecord {
         // A damaged record must not stop a resume: it is kept aside and a new one begun.
         let old = read(dir).unwrap_or_else(|e| {
             let aside = path.with_extension("json.damaged");
-            eprintln!("warning: {e:#}; kept as {} and a new record begun", aside.display());
+            eprintln!(
+                "warning: {e:#}; kept as {} and a new record begun",
+                aside.display()
+            );
             let _ = std::fs::rename(&path, &aside);
             None
         });

@@ -316,9 +316,17 @@ fn progress_in_a_log_stays_under_a_line_per_minute_and_a_folder_says_how_it_was_
     assert_eq!(meta.invocations[1].episodes_run, Some(0));
     // A damaged record neither stops a resume nor a report: it is kept aside, named.
     std::fs::write(out_dir.join("run.json"), "{ not json").unwrap();
-    let out = ok(ferret(&["run", "smoke", "--out", out_dir.to_str().unwrap()]));
+    let out = ok(ferret(&[
+        "run",
+        "smoke",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("run.json") && err.contains("run.json.damaged"), "{err}");
+    assert!(
+        err.contains("run.json") && err.contains("run.json.damaged"),
+        "{err}"
+    );
     assert!(out_dir.join("run.json.damaged").exists());
     assert!(out_dir.join("report/report.html").exists());
 }

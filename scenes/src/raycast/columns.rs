@@ -356,6 +356,7 @@ struct Packet {
 
 impl Packet {
     /// The rays `g + lift` (the column's horizontal part plus each row's vertical part).
+    #[inline]
     fn new(g: Vec3, lifts: &[Vec3]) -> Packet {
         let lane = |k: usize| f32x8::new(std::array::from_fn(|l| lifts[l][k]));
         let (x, y, z) = (
