@@ -19,17 +19,25 @@ pub trait Drawing {
         DB::ErrorType: 'static;
 }
 
+/// Fills `root` white, draws `d` and presents it.
+fn paint<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, d: &impl Drawing) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    register_font();
+    root.fill(&WHITE)
+        .map_err(|e| anyhow!("cannot draw ({e})"))?;
+    d.draw(&root).map_err(|e| anyhow!("cannot draw ({e})"))?;
+    root.present().map_err(|e| anyhow!("cannot draw ({e})"))
+}
+
 /// Draws `d` into an RGB buffer of `size` (px).
 pub fn draw_rgb(d: &impl Drawing, size: (u32, u32)) -> Result<image::RgbImage> {
-    register_font();
     let mut buf = vec![255u8; (size.0 * size.1 * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
-        root.fill(&WHITE)
-            .map_err(|e| anyhow!("cannot draw ({e})"))?;
-        d.draw(&root).map_err(|e| anyhow!("cannot draw ({e})"))?;
-        root.present().map_err(|e| anyhow!("cannot draw ({e})"))?;
-    }
+    paint(
+        BitMapBackend::with_buffer(&mut buf, size).into_drawing_area(),
+        d,
+    )?;
     Ok(image::RgbImage::from_raw(size.0, size.1, buf).expect("buffer of the image's size"))
 }
 
@@ -43,17 +51,12 @@ pub fn write_png(d: &impl Drawing, size: (u32, u32), path: &Path) -> Result<()> 
 
 /// Draws `d` as an SVG of `size` (px) at `path`.
 pub fn write_svg(d: &impl Drawing, size: (u32, u32), path: &Path) -> Result<()> {
-    register_font();
     let mut text = String::new();
-    {
-        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
-        root.fill(&WHITE)
-            .map_err(|e| anyhow!("{}: cannot draw ({e})", path.display()))?;
-        d.draw(&root)
-            .map_err(|e| anyhow!("{}: cannot draw ({e})", path.display()))?;
-        root.present()
-            .map_err(|e| anyhow!("{}: cannot draw ({e})", path.display()))?;
-    }
+    paint(
+        SVGBackend::with_string(&mut text, size).into_drawing_area(),
+        d,
+    )
+    .map_err(|e| anyhow!("{}: {e}", path.display()))?;
     std::fs::write(path, text).map_err(|e| anyhow!("{}: cannot write ({e})", path.display()))
 }
 

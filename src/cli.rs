@@ -588,7 +588,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Report { runs, out } => {
             let out = match (out, runs.as_slice()) {
                 (Some(o), _) => o,
-                (None, [one]) => one.join("report"),
+                (None, [one]) => one.join(crate::report::REPORT_DIR),
                 (None, _) => anyhow::bail!("report: several run folders need --out"),
             };
             let files = crate::report::write_report(&runs, &out)?;
@@ -635,7 +635,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 );
             }
             if !no_report {
-                crate::report::write_report(std::slice::from_ref(&out), &out.join("report"))?;
+                crate::report::write_folder_report(&out)?;
             }
             println!("merged {} episodes into {}", m.episodes, out.display());
             Ok(())
@@ -948,7 +948,7 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
         }
     }
     if !args.no_report {
-        let files = crate::report::write_report(std::slice::from_ref(&out), &out.join("report"))?;
+        let files = crate::report::write_folder_report(&out)?;
         println!("report {}", files.html.display());
     }
     Ok(())

@@ -17,7 +17,7 @@ use anyhow::{Result, anyhow};
 use bevy_app::App;
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::IntoScheduleConfigs;
-use ferret_components::agent::{Action, AgentPose, CameraPitch, NextAction, Odometry, Trajectory};
+use ferret_components::agent::{AgentPose, CameraPitch, NextAction, Odometry, Trajectory};
 use ferret_components::episode::{Episode, EpisodeEnded, EpisodeResult};
 use ferret_components::grid::{Cell, GridFrame, GridWindow, MAP_CELL_M, TiledGrid};
 use ferret_components::maps::{ExploredMap, Frontiers, MapFrame, ObstacleMap, ValueLayers};
@@ -95,16 +95,21 @@ enum Output {
     Failed,
 }
 
+/// What the map panel draws on.
+enum MapPanel {
+    /// The agent's own map: the map cells shown (the whole house with a margin).
+    AgentMap(GridWindow),
+    /// The ground-truth floor plan at the map's scale, for agents that keep no map, and the
+    /// world XZ of its pixel (0, 0) corner.
+    FloorPlan(RgbImage, Vec2),
+}
+
 /// Pixel layout of one episode's frames, fixed at its start so every frame has one size.
 struct Layout {
-    /// Map cells the map panel shows (the whole house with a margin).
-    window: GridWindow,
+    /// The map panel.
+    panel: MapPanel,
     /// Picture pixels per map cell.
     px_per_cell: u32,
-    /// The ground-truth floor plan at the map's scale, for agents that keep no map.
-    floor_plan: Option<RgbImage>,
-    /// World XZ of the floor plan's pixel (0, 0) corner.
-    plan_origin: Vec2,
 }
 
 /// One episode being recorded.
@@ -177,50 +182,36 @@ impl Layout {
         let (lo, hi) = (lo - Vec2::splat(0.5), hi + Vec2::splat(0.5));
         let side_cells = ((hi - lo).max_element() / MAP_CELL_M).ceil() as u32;
         let px_per_cell = (MAP_PANEL_PX / side_cells.max(1)).max(1);
-        match frame {
+        let panel = match frame {
             Some(f) => {
                 let a = f.cell_of(Vec3::new(lo.x, 0.0, lo.y));
                 let b = f.cell_of(Vec3::new(hi.x, 0.0, hi.y));
-                Layout {
-                    window: GridWindow {
-                        r0: a.r,
-                        c0: a.c,
-                        rows: b.r - a.r + 1,
-                        cols: b.c - a.c + 1,
-                    },
-                    px_per_cell,
-                    floor_plan: None,
-                    plan_origin: lo,
-                }
+                MapPanel::AgentMap(GridWindow {
+                    r0: a.r,
+                    c0: a.c,
+                    rows: b.r - a.r + 1,
+                    cols: b.c - a.c + 1,
+                })
             }
             None => {
                 let px_per_m = px_per_cell as f32 / MAP_CELL_M;
-                let mut plan = ferret_scenes::render::render_top_down(scene, geometry, px_per_m);
+                let plan = ferret_scenes::render::render_top_down(scene, geometry, px_per_m);
                 // The floor plan's own legend strip is left off: the frame has a legend.
                 let h = plan.height() - ferret_scenes::render::LEGEND_PX;
-                plan = image::imageops::crop_imm(&plan, 0, 0, plan.width(), h).to_image();
-                Layout {
-                    window: GridWindow {
-                        r0: 0,
-                        c0: 0,
-                        rows: plan.height() as i32,
-                        cols: plan.width() as i32,
-                    },
-                    px_per_cell,
-                    floor_plan: Some(plan),
-                    plan_origin: lo,
-                }
+                let plan = image::imageops::crop_imm(&plan, 0, 0, plan.width(), h).to_image();
+                MapPanel::FloorPlan(plan, lo)
             }
-        }
+        };
+        Layout { panel, px_per_cell }
     }
 
     /// Map panel size (px).
     fn map_size(&self) -> (u32, u32) {
-        match &self.floor_plan {
-            Some(p) => (p.width(), p.height()),
-            None => (
-                self.window.cols as u32 * self.px_per_cell,
-                self.window.rows as u32 * self.px_per_cell,
+        match &self.panel {
+            MapPanel::FloorPlan(p, _) => (p.width(), p.height()),
+            MapPanel::AgentMap(w) => (
+                w.cols as u32 * self.px_per_cell,
+                w.rows as u32 * self.px_per_cell,
             ),
         }
     }
@@ -268,9 +259,9 @@ fn draw_map(
     trajectory: &[Vec3],
     layers: Option<&MapLayers>,
 ) -> RgbImage {
-    match (layers, &layout.floor_plan) {
-        (Some(m), _) => {
-            let w = layout.window;
+    match (&layout.panel, layers) {
+        (MapPanel::AgentMap(w), Some(m)) => {
+            let w = *w;
             let mut areas: Vec<(Vec<Cell>, [u8; 3])> = Vec::new();
             if let Some(value) = &m.value {
                 value.for_each_in_window(&w, |c, v| {
@@ -321,10 +312,10 @@ fn draw_map(
             });
             RgbImage::from_raw(map.width, map.height, map.rgb).expect("top view of its size")
         }
-        (None, Some(plan)) => {
+        (MapPanel::FloorPlan(plan, origin), _) => {
             let mut img = plan.clone();
             let px_per_m = 1.0 / layout.metres_per_px();
-            let to_px = |p: Vec2| (p - layout.plan_origin) * px_per_m;
+            let to_px = |p: Vec2| (p - *origin) * px_per_m;
             for o in scene.objects.iter().filter(|o| o.category == category) {
                 let fp = o.bounds.footprint();
                 let (a, b) = fp.iter().fold(
@@ -341,7 +332,11 @@ fn draw_map(
             }
             img
         }
-        (None, None) => RgbImage::new(1, 1),
+        // An agent that kept a map when its recording began keeps it.
+        (MapPanel::AgentMap(w), None) => RgbImage::new(
+            w.cols as u32 * layout.px_per_cell,
+            w.rows as u32 * layout.px_per_cell,
+        ),
     }
 }
 
@@ -578,9 +573,9 @@ type FrameQuery<'a> = (
     ),
 );
 
-/// A recorded agent's state as one frame (`last`: the episode's end).
+/// A recorded agent's state as one frame (with `outcome`: the episode's end).
 fn frame_of(
-    rec: &mut Recording,
+    rec: &Recording,
     item: &FrameQuery,
     library: &SceneLibrary,
     suite_rig: &CameraRig,
@@ -626,13 +621,7 @@ fn frame_of(
             if r.success > 0.5 {
                 "success".to_string()
             } else {
-                format!(
-                    "failure ({})",
-                    r.failure_mode
-                        .and_then(|m| serde_json::to_value(m).ok())
-                        .and_then(|v| v.as_str().map(String::from))
-                        .unwrap_or_else(|| "—".into())
-                )
+                format!("failure ({})", r.failure_mode.map_or("—", |m| m.name()))
             },
             r.num_steps,
             r.spl
@@ -640,7 +629,10 @@ fn frame_of(
         None => format!(
             "{head} · step {} · action {}",
             odo.steps,
-            next.0.map_or("—".to_string(), action_name)
+            next.0.map_or(
+                "—",
+                ferret_systems::vlm::protocol::escape_plan::habitat_name
+            )
         ),
     };
     let caption = if rec.caption.is_empty() {
@@ -656,18 +648,6 @@ fn frame_of(
         &FrameText { title, caption },
         layers.is_some(),
     )
-}
-
-fn action_name(a: Action) -> String {
-    match a {
-        Action::Stop => "STOP",
-        Action::MoveForward => "MOVE_FORWARD",
-        Action::TurnLeft => "TURN_LEFT",
-        Action::TurnRight => "TURN_RIGHT",
-        Action::LookUp => "LOOK_UP",
-        Action::LookDown => "LOOK_DOWN",
-    }
-    .to_string()
 }
 
 /// PEANUT's last prediction of the target as a value layer on its map cells, scaled to its
@@ -779,7 +759,7 @@ fn record_final_frames(
         if matches!(rec.output, Output::Failed) {
             continue;
         }
-        let img = frame_of(&mut rec, &item, &library, &camera.0, Some(&outcome.0));
+        let img = frame_of(&rec, &item, &library, &camera.0, Some(&outcome.0));
         let result = match rec.output.clone() {
             Output::Gif(path) => rec.push(&img).map(|_| {
                 drop(rec.encoder.take());

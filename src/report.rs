@@ -171,15 +171,58 @@ impl ReportData {
     }
 }
 
-/// The charts of a report: file stem, title, what each shows.
-pub const CHARTS: [(&str, &str); 6] = [
-    ("sr_spl", "SR and SPL per strategy"),
-    ("sr_by_category", "SR per goal category"),
-    ("failure_modes", "How episodes ended"),
-    ("success_by_step", "Success against step budget"),
-    ("spl_by_distance", "SPL against start geodesic distance"),
-    ("vlm", "VLM calls and simulated latency per episode"),
-];
+/// The charts of a report.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Chart {
+    /// SR and SPL per strategy with their intervals.
+    SrSpl,
+    /// SR per goal category, a heat map.
+    SrByCategory,
+    /// Success and the failure labels, stacked.
+    FailureModes,
+    /// Share of episodes succeeded by step t.
+    SuccessByStep,
+    /// SPL per quintile of start geodesic distance.
+    SplByDistance,
+    /// VLM calls and simulated latency per episode.
+    Vlm,
+}
+
+impl Chart {
+    /// Every chart, in the report's order.
+    pub const ALL: [Chart; 6] = [
+        Chart::SrSpl,
+        Chart::SrByCategory,
+        Chart::FailureModes,
+        Chart::SuccessByStep,
+        Chart::SplByDistance,
+        Chart::Vlm,
+    ];
+
+    /// File stem of its PNG and SVG.
+    pub fn stem(self) -> &'static str {
+        match self {
+            Chart::SrSpl => "sr_spl",
+            Chart::SrByCategory => "sr_by_category",
+            Chart::FailureModes => "failure_modes",
+            Chart::SuccessByStep => "success_by_step",
+            Chart::SplByDistance => "spl_by_distance",
+            Chart::Vlm => "vlm",
+        }
+    }
+
+    /// Heading in the report pages.
+    pub fn heading(self) -> &'static str {
+        match self {
+            Chart::SrSpl => "SR and SPL per strategy",
+            Chart::SrByCategory => "SR per goal category",
+            Chart::FailureModes => "How episodes ended",
+            Chart::SuccessByStep => "Success against step budget",
+            Chart::SplByDistance => "SPL against start geodesic distance",
+            Chart::Vlm => "VLM calls and simulated latency per episode",
+        }
+    }
+}
 
 /// Pixel height of one bar row in the horizontal bar charts.
 const ROW_PX: u32 = 26;
@@ -499,14 +542,11 @@ impl Drawing for Outcomes<'_> {
 }
 
 /// `success` or the failure label of an episode.
-fn outcome(e: &EpisodeResult) -> String {
+fn outcome(e: &EpisodeResult) -> &'static str {
     if e.success > 0.5 {
-        return "success".into();
+        return "success";
     }
-    e.failure_mode
-        .and_then(|m| serde_json::to_value(m).ok())
-        .and_then(|v| v.as_str().map(String::from))
-        .unwrap_or_else(|| "explore".into())
+    e.failure_mode.map_or("explore", |m| m.name())
 }
 
 /// The line series of every row: `points(row)` gives its points; later runs are dashed.
@@ -608,7 +648,7 @@ fn axis_max(values: impl Iterator<Item = f64>, floor: f64) -> f64 {
 }
 
 /// Draws every chart of `data` into `dir` as PNG and SVG; returns the PNG paths in
-/// [`CHARTS`] order.
+/// [`Chart::ALL`] order.
 pub fn write_charts(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     let rows = data.rows();
@@ -663,17 +703,17 @@ pub fn write_charts(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
     let budget = success_by_step(data);
     let distance = spl_by_distance(data);
     let mut paths = Vec::new();
-    for (stem, _) in CHARTS {
-        let png = dir.join(format!("{stem}.png"));
-        let svg = dir.join(format!("{stem}.svg"));
-        match stem {
-            "sr_spl" => both(&sr_spl, (1200, bar_height), &png, &svg)?,
-            "sr_by_category" => {
+    for chart in Chart::ALL {
+        let png = dir.join(format!("{}.png", chart.stem()));
+        let svg = dir.join(format!("{}.svg", chart.stem()));
+        match chart {
+            Chart::SrSpl => both(&sr_spl, (1200, bar_height), &png, &svg)?,
+            Chart::SrByCategory => {
                 let width = 300 + 110 * data.categories().len() as u32;
                 both(&Heat { data }, (width.max(900), bar_height), &png, &svg)?
             }
-            "failure_modes" => both(&Outcomes { data }, (1100, bar_height + 60), &png, &svg)?,
-            "success_by_step" => both(
+            Chart::FailureModes => both(&Outcomes { data }, (1100, bar_height + 60), &png, &svg)?,
+            Chart::SuccessByStep => both(
                 &LineChart {
                     title: "Episodes succeeded by step t (a step budget of t)",
                     x_label: "step budget t (actions)",
@@ -686,7 +726,7 @@ pub fn write_charts(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
                 &png,
                 &svg,
             )?,
-            "spl_by_distance" => both(
+            Chart::SplByDistance => both(
                 &LineChart {
                     title: "SPL against start geodesic distance (quintile bins, bootstrap 95 % intervals)",
                     x_label: "start geodesic distance (m, median of the bin)",
@@ -699,8 +739,7 @@ pub fn write_charts(data: &ReportData, dir: &Path) -> Result<Vec<PathBuf>> {
                 &png,
                 &svg,
             )?,
-            "vlm" => both(&vlm, (1200, bar_height), &png, &svg)?,
-            other => unreachable!("chart {other} has no drawing"),
+            Chart::Vlm => both(&vlm, (1200, bar_height), &png, &svg)?,
         }
         paths.push(png);
     }
@@ -721,6 +760,14 @@ pub struct ReportFiles {
     pub markdown: PathBuf,
     /// The chart PNGs (SVGs beside them).
     pub charts: Vec<PathBuf>,
+}
+
+/// Folder of a run's own report.
+pub const REPORT_DIR: &str = "report";
+
+/// Writes a run folder's own report into `RUN_DIR/report/`.
+pub fn write_folder_report(dir: &Path) -> Result<ReportFiles> {
+    write_report(&[dir.to_path_buf()], &dir.join(REPORT_DIR))
 }
 
 /// Writes the report of `dirs` into `out`.
@@ -840,7 +887,8 @@ fn html_page(data: &ReportData, charts: &[PathBuf], out: &Path) -> Result<String
         h.push_str("</tr>\n");
     }
     h.push_str("</table>\n");
-    for ((_, title), png) in CHARTS.iter().zip(charts) {
+    for (chart, png) in Chart::ALL.iter().zip(charts) {
+        let title = chart.heading();
         let bytes =
             std::fs::read(png).map_err(|e| anyhow!("{}: cannot read ({e})", png.display()))?;
         let b64 = base64::engine::general_purpose::STANDARD.encode(bytes);
@@ -886,7 +934,8 @@ fn markdown_page(data: &ReportData, charts: &[PathBuf], out: &Path) -> String {
     for r in table_rows(data) {
         m.push_str(&format!("| {} |\n", r.join(" | ")));
     }
-    for ((_, title), png) in CHARTS.iter().zip(charts) {
+    for (chart, png) in Chart::ALL.iter().zip(charts) {
+        let title = chart.heading();
         m.push_str(&format!(
             "\n## {title}\n\n![{title}]({})\n",
             relative(png, out)

@@ -18,6 +18,15 @@ pub const EPISODES_FILE: &str = "episodes.jsonl";
 /// Reads finished episodes from a results file, dropping a torn last line (a run killed
 /// mid-write) by truncating the file back to the last complete line.
 pub fn read_finished(path: &Path) -> Result<Vec<EpisodeResult>> {
+    Ok(read_finished_lines(path)?
+        .into_iter()
+        .map(|(r, _)| r)
+        .collect())
+}
+
+/// [`read_finished`] with each result's line as written (without its newline), for copies
+/// that must keep the bytes (re-serialised floats need not print the same).
+pub fn read_finished_lines(path: &Path) -> Result<Vec<(EpisodeResult, String)>> {
     let Ok(file) = File::open(path) else {
         return Ok(Vec::new());
     };
@@ -33,9 +42,10 @@ pub fn read_finished(path: &Path) -> Result<Vec<EpisodeResult>> {
         if n == 0 || !line.ends_with('\n') {
             break;
         }
-        match serde_json::from_str::<EpisodeResult>(line.trim_end()) {
+        let text = line.trim_end_matches('\n');
+        match serde_json::from_str::<EpisodeResult>(text) {
             Ok(r) => {
-                results.push(r);
+                results.push((r, text.to_string()));
                 good_bytes += n as u64;
             }
             Err(e) => {
@@ -259,11 +269,7 @@ pub fn summarise(results: &[EpisodeResult], seed: u64) -> BTreeMap<String, Strat
             let mut modes = BTreeMap::new();
             for r in &ok {
                 if let Some(m) = r.failure_mode {
-                    let name = serde_json::to_value(m)
-                        .ok()
-                        .and_then(|v| v.as_str().map(String::from))
-                        .unwrap_or_default();
-                    *modes.entry(name).or_insert(0) += 1;
+                    *modes.entry(m.name().to_string()).or_insert(0) += 1;
                 }
             }
             let summary = StrategySummary {
@@ -452,6 +458,14 @@ mod tests {
             table.contains("fbe              explore 2, plateau 3"),
             "{table}"
         );
+    }
+
+    #[test]
+    fn failure_labels_are_named_as_the_results_file_writes_them() {
+        use ferret_components::episode::FailureMode;
+        for m in FailureMode::ALL {
+            assert_eq!(serde_json::to_value(m).unwrap(), m.name());
+        }
     }
 
     #[test]

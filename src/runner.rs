@@ -289,7 +289,7 @@ fn run_in(
     .map_err(|e| anyhow!("{e}"))?;
     app.insert_resource(service);
     let _claim = crate::run_folder::claim(out, suite)?;
-    let mut jobs: Vec<Job> = episodes
+    let jobs: Vec<Job> = episodes
         .iter()
         .flat_map(|e| {
             suite.strategies.iter().map(move |s| Job {
@@ -298,29 +298,24 @@ fn run_in(
             })
         })
         .collect();
-    let mut keys: Vec<(String, String)> = jobs
+    let keys: Vec<(String, String)> = jobs
         .iter()
         .map(|j| (j.episode.key.id(), j.strategy.label().to_string()))
         .collect();
-    let mut take: Vec<bool> = match options.shard {
+    let in_shard: Vec<bool> = match options.shard {
         Some(s) => s.select(&keys),
         None => vec![true; keys.len()],
     };
-    if let Some(only) = &options.jobs {
-        for (t, k) in take.iter_mut().zip(&keys) {
-            *t &= only.contains(k);
-        }
-    }
-    let mut t = take.iter();
-    jobs.retain(|_| *t.next().expect("one flag per job"));
-    let mut t = take.iter();
-    keys.retain(|_| *t.next().expect("one flag per job"));
-    crate::shard::claim_shard(
-        out,
-        options.shard,
-        &crate::run_folder::suite_hash(suite),
-        &keys,
-    )?;
+    let (jobs, keys): (Vec<Job>, Vec<(String, String)>) = jobs
+        .into_iter()
+        .zip(keys)
+        .zip(in_shard)
+        .filter(|((_, k), taken)| {
+            *taken && options.jobs.as_ref().is_none_or(|only| only.contains(k))
+        })
+        .map(|(job_key, _)| job_key)
+        .unzip();
+    crate::shard::claim_shard(out, options.shard, &keys)?;
     let record =
         crate::run_meta::RunRecord::start(out, suite, options.shard.map(|s| s.to_string()))?;
     let results_path = out.join(crate::results::EPISODES_FILE);

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::results::EPISODES_FILE;
 use crate::run_folder::HASH_FILE;
+use ferret_components::episode::EpisodeResult;
 
 /// File listing a shard's jobs.
 pub const SHARD_FILE: &str = "shard.json";
@@ -82,20 +83,13 @@ fn mix(mut z: u64) -> u64 {
 pub struct ShardFile {
     /// `K/N`.
     pub shard: String,
-    /// The suite's results hash.
-    pub suite_hash: String,
     /// The (episode id, strategy label) jobs of this shard.
     pub jobs: Vec<(String, String)>,
 }
 
 /// Records the shard a folder runs, or checks that a resumed folder ran the same one (a
 /// folder of one shard, or of a whole run, never takes another's jobs).
-pub fn claim_shard(
-    dir: &Path,
-    shard: Option<Shard>,
-    suite_hash: &str,
-    jobs: &[(String, String)],
-) -> Result<()> {
+pub fn claim_shard(dir: &Path, shard: Option<Shard>, jobs: &[(String, String)]) -> Result<()> {
     let path = dir.join(SHARD_FILE);
     let old = read_shard(dir)?;
     let has_results = dir.join(EPISODES_FILE).exists();
@@ -119,7 +113,6 @@ pub fn claim_shard(
         (Some(s), _) => {
             let file = ShardFile {
                 shard: s.to_string(),
-                suite_hash: suite_hash.to_string(),
                 jobs: jobs.to_vec(),
             };
             std::fs::write(&path, serde_json::to_string(&file)?)
@@ -158,6 +151,10 @@ pub struct MergeReport {
 /// different suites or shard counts, drops repeated jobs (first folder wins), reports missing
 /// ones, writes sorted `episodes.jsonl`, `summary.json`, `suite.hash`, `suite.ron`, `run.json`.
 pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<MergeReport> {
+    let (started, invocation) = (
+        std::time::Instant::now(),
+        crate::run_meta::Invocation::begin(None),
+    );
     if dirs.is_empty() {
         bail!("merge: no run folders given");
     }
@@ -211,17 +208,14 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<MergeReport> {
         .map(|&n| (0..n).filter(|k| !ran.contains(k)).collect())
         .unwrap_or_default();
     // Lines are kept byte for byte: floats re-serialised need not print the same.
-    let mut lines: BTreeMap<(String, String), String> = BTreeMap::new();
+    let mut lines: BTreeMap<(String, String), (String, EpisodeResult)> = BTreeMap::new();
     let mut duplicates = 0;
     for dir in dirs {
-        let path = dir.join(EPISODES_FILE);
-        let results = crate::results::read_finished(&path)?;
-        let text = std::fs::read_to_string(&path).unwrap_or_default();
-        for (line, r) in text.lines().zip(&results) {
+        for (r, line) in crate::results::read_finished_lines(&dir.join(EPISODES_FILE))? {
             match lines.entry((r.episode_id.clone(), r.strategy.clone())) {
                 std::collections::btree_map::Entry::Occupied(_) => duplicates += 1,
                 std::collections::btree_map::Entry::Vacant(v) => {
-                    v.insert(line.to_string());
+                    v.insert((line, r));
                 }
             }
         }
@@ -242,10 +236,11 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<MergeReport> {
             old.trim()
         );
     }
-    let mut sorted: Vec<&String> = lines.values().collect();
-    sorted.sort();
+    // Sorted by line, as `sort episodes.jsonl` orders them.
+    let mut sorted: Vec<(String, EpisodeResult)> = lines.into_values().collect();
+    sorted.sort_by(|a, b| a.0.cmp(&b.0));
     let mut text = String::new();
-    for l in &sorted {
+    for (l, _) in &sorted {
         text.push_str(l);
         text.push('\n');
     }
@@ -254,6 +249,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<MergeReport> {
     std::fs::write(&tmp, text)
         .and_then(|_| std::fs::rename(&tmp, &episodes_path))
         .with_context(|| format!("{}: cannot write", episodes_path.display()))?;
+    let results: Vec<EpisodeResult> = sorted.into_iter().map(|(_, r)| r).collect();
     std::fs::write(&out_hash, format!("{hash}\n"))
         .with_context(|| format!("{}: cannot write", out_hash.display()))?;
     let suite_ron = first_dir.join(crate::run_meta::SUITE_FILE);
@@ -263,7 +259,6 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<MergeReport> {
     }
     let meta = crate::run_meta::read(first_dir)?
         .ok_or_else(|| anyhow!("{}: no {}", first_dir.display(), crate::run_meta::META_FILE))?;
-    let results = crate::results::read_finished(&episodes_path)?;
     let summaries = crate::results::summarise(&results, meta.seed);
     let merged_from: Vec<String> = dirs.iter().map(|d| d.display().to_string()).collect();
     crate::results::write_summary(
@@ -280,7 +275,7 @@ pub fn merge(out: &Path, dirs: &[PathBuf]) -> Result<MergeReport> {
             "missing_shards": missing_shards,
         }),
     )?;
-    write_merge_meta(out, &meta, dirs, results.len())?;
+    write_merge_meta(out, &meta, dirs, (invocation, started), results.len())?;
     Ok(MergeReport {
         episodes: results.len(),
         duplicates,
@@ -295,9 +290,9 @@ fn write_merge_meta(
     out: &Path,
     first: &crate::run_meta::RunMeta,
     dirs: &[PathBuf],
+    (mut merge, started): (crate::run_meta::Invocation, std::time::Instant),
     episodes: usize,
 ) -> Result<()> {
-    let started = std::time::Instant::now();
     let mut meta = crate::run_meta::RunMeta {
         invocations: Vec::new(),
         ..first.clone()
@@ -307,7 +302,6 @@ fn write_merge_meta(
             meta.invocations.extend(m.invocations);
         }
     }
-    let mut merge = crate::run_meta::Invocation::begin(None);
     merge.ended = Some(crate::run_meta::utc_now());
     merge.wall_s = Some(started.elapsed().as_secs_f64());
     merge.episodes_run = Some(episodes);

@@ -68,7 +68,8 @@ fn a_run_writes_its_report_and_replays_and_two_runs_compare_on_the_same_axes() {
     ok(ferret(&["run", "smoke", "--seed", "11", "--out", &s(&b)]));
     let oracle = ferret::charts::strategy_colour("oracle");
     for run in [&a, &b] {
-        for (stem, _) in ferret::report::CHARTS {
+        for chart in ferret::report::Chart::ALL {
+            let stem = chart.stem();
             assert_chart(&run.join("report").join(format!("{stem}.png")));
             assert!(run.join("report").join(format!("{stem}.svg")).exists());
         }
@@ -88,7 +89,8 @@ fn a_run_writes_its_report_and_replays_and_two_runs_compare_on_the_same_axes() {
     // Side by side: every chart again; the second run's bars are the lighter shade.
     let out = ok(ferret(&["report", &s(&a), &s(&b), "--out", &s(&both)]));
     assert!(String::from_utf8_lossy(&out.stdout).contains("6 charts"));
-    for (stem, _) in ferret::report::CHARTS {
+    for chart in ferret::report::Chart::ALL {
+        let stem = chart.stem();
         let img = assert_chart(&both.join(format!("{stem}.png")));
         if stem == "sr_spl" {
             assert!(has_colour(&img, [oracle.0, oracle.1, oracle.2]));

@@ -175,6 +175,32 @@ pub enum FailureMode {
     Explore,
 }
 
+impl FailureMode {
+    /// Every label.
+    pub const ALL: [FailureMode; 7] = [
+        FailureMode::Stairs,
+        FailureMode::Localization,
+        FailureMode::Misidentify,
+        FailureMode::Plateau,
+        FailureMode::Detection,
+        FailureMode::Loop,
+        FailureMode::Explore,
+    ];
+
+    /// The label as `episodes.jsonl` writes it (its serde name).
+    pub fn name(self) -> &'static str {
+        match self {
+            FailureMode::Stairs => "stairs",
+            FailureMode::Localization => "localization",
+            FailureMode::Misidentify => "misidentify",
+            FailureMode::Plateau => "plateau",
+            FailureMode::Detection => "detection",
+            FailureMode::Loop => "loop",
+            FailureMode::Explore => "explore",
+        }
+    }
+}
+
 /// One finished episode: a line of `episodes.jsonl` (docs/TASK.md §3, §5).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq, Default)]
 pub struct EpisodeResult {
