@@ -1,6 +1,7 @@
 //! Command-line interface (clap): `ferret run`, `ferret episodes …`, `ferret scenes …`,
 //! `ferret bench …`, `ferret train …`.
 
+use ferret_scenes::mesh::UpAxis;
 use std::path::PathBuf;
 
 use anyhow::Result;
@@ -200,11 +201,17 @@ pub enum ScenesCommand {
     Import(ImportCommand),
     /// Write the navigability grid as PNG (one pixel per 5 cm cell) with a JSON sidecar.
     Navmap {
-        /// Scene RON file, or the name of a hand-made scene.
+        /// Scene RON file, a hand-made scene's name, or a `.glb` mesh (docs/SCENES.md §5).
         scene: String,
         /// Output PNG; the sidecar is the same path with `.json`.
         #[arg(long)]
         out: PathBuf,
+        /// A mesh's floor height (world Y, m); found from the mesh when absent.
+        #[arg(long)]
+        floor_y: Option<f32>,
+        /// The mesh is written +Z up, +Y forward.
+        #[arg(long)]
+        z_up: bool,
     },
 }
 
@@ -680,8 +687,14 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Scenes(ScenesCommand::Export { scene, out }) => {
             crate::scenes_cmd::export_glb(&scene, &out)
         }
-        Command::Scenes(ScenesCommand::Navmap { scene, out }) => {
-            crate::scenes_cmd::navmap(&scene, &out)
+        Command::Scenes(ScenesCommand::Navmap {
+            scene,
+            out,
+            floor_y,
+            z_up,
+        }) => {
+            let up = if z_up { UpAxis::Z } else { UpAxis::Y };
+            crate::scenes_cmd::navmap(&scene, &out, floor_y, up)
         }
         Command::Scenes(ScenesCommand::Generate(args)) => crate::scenes_cmd::generate(&args),
         Command::Scenes(ScenesCommand::Render(args)) => crate::scenes_cmd::render(&args),
@@ -849,6 +862,7 @@ pub fn apply_overrides(suite: &mut crate::suite::Suite, args: &RunArgs) -> Resul
             SceneSource::Generated { count, .. } => *count = n,
             SceneSource::Files(files) => files.truncate(n as usize),
             SceneSource::HandMade(names) => names.truncate(n as usize),
+            SceneSource::Mesh(meshes) => meshes.truncate(n as usize),
             // The first n houses the patterns match, not the first n patterns.
             SceneSource::ProcThor(patterns) => {
                 let files = crate::episodes::procthor_paths(&suite.base_dir, patterns);
@@ -894,9 +908,28 @@ fn parse_renderer(name: &str) -> Result<ferret_scenes::Renderer, String> {
 
 /// `ferret run`.
 pub fn run_command(args: &RunArgs) -> Result<()> {
+    run_command_with(args, Default::default()).map(|_| ())
+}
+
+/// `ferret run` with outside policies by strategy label (the Python package's `ferret.run`): a
+/// label the suite does not list joins it as an `external` strategy observing every sensor.
+/// Returns the output folder.
+pub fn run_command_with(
+    args: &RunArgs,
+    policies: std::collections::BTreeMap<String, Box<dyn ferret_components::external::ExternalPolicy>>,
+) -> Result<PathBuf> {
     crate::runner::init_thread_pools(args.threads);
     let mut suite = crate::suite::Suite::load(&args.suite)?;
     apply_overrides(&mut suite, args)?;
+    for label in policies.keys() {
+        if !suite.strategies.iter().any(|s| s.label() == label) {
+            suite.strategies.push(crate::suite::StrategySpec {
+                name: "external".into(),
+                label: Some(label.clone()),
+                params: ron::Value::Unit,
+            });
+        }
+    }
     let out = args
         .out
         .clone()
@@ -910,7 +943,12 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
         ..Default::default()
     };
     let t = std::time::Instant::now();
-    let report = crate::runner::run_suite(&suite, &out, &options, |_| {})?;
+    let report = crate::runner::run_suite(&suite, &out, &options, move |app| {
+        app.world_mut()
+            .resource_mut::<ferret_components::external::ExternalPolicies>()
+            .0
+            .extend(policies);
+    })?;
     println!("{}", report.table);
     let s = &report.setup;
     println!(
@@ -951,7 +989,7 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
         let files = crate::report::write_folder_report(&out)?;
         println!("report {}", files.html.display());
     }
-    Ok(())
+    Ok(out)
 }
 
 /// The per-phase profile as a table: ms per agent-step and share of the step.

@@ -12,7 +12,8 @@ use ferret_scenes::generate::{generate_house, house_rng};
 use ferret_scenes::goals::{StartRules, sample_start};
 use ferret_scenes::import::{AssetDatabase, import_procthor_checked};
 use ferret_scenes::solid::CompileOptions;
-use ferret_scenes::{Category, Scene, SceneGeometry, assets, load_scene};
+use ferret_scenes::mesh::{MeshScene, load_mesh_scene};
+use ferret_scenes::{AgentBody, Category, Scene, SceneGeometry, assets, load_scene};
 use rand::Rng;
 use rayon::prelude::*;
 use serde_json::{Value, json};
@@ -58,8 +59,49 @@ impl SetupTimings {
     }
 }
 
-/// The suite's scene models, in order; a scene that cannot be had is reported and skipped.
-pub fn suite_scenes(suite: &Suite) -> (Vec<Scene>, Vec<String>) {
+/// A suite's scene: a model compiled from its boxes, or one read from a mesh file with its
+/// triangles.
+#[derive(Clone, Debug)]
+pub enum SuiteScene {
+    /// Generated, hand-made, RON or ProcTHOR scenes: geometry from the model's boxes.
+    Model(Scene),
+    /// A mesh scene: geometry from its triangles.
+    Mesh(MeshScene),
+}
+
+impl SuiteScene {
+    /// The scene model.
+    pub fn scene(&self) -> &Scene {
+        match self {
+            SuiteScene::Model(s) => s,
+            SuiteScene::Mesh(m) => &m.scene,
+        }
+    }
+
+    /// Compiles the scene for simulation (a mesh the colliders reject is an error line).
+    pub fn compile(self, options: CompileOptions, body: AgentBody) -> Result<LoadedScene> {
+        match self {
+            SuiteScene::Model(scene) => {
+                let geometry = SceneGeometry::build(&scene, options, body);
+                Ok(LoadedScene::new(scene, geometry))
+            }
+            SuiteScene::Mesh(mesh) => {
+                let geometry = mesh.geometry(body)?;
+                Ok(LoadedScene::new(mesh.scene, geometry))
+            }
+        }
+    }
+}
+
+/// The suite's scenes, in order; a scene that cannot be had is reported and skipped.
+pub fn suite_scenes(suite: &Suite) -> (Vec<SuiteScene>, Vec<String>) {
+    if let SceneSource::Mesh(sources) = &suite.scenes {
+        let results: Vec<Result<SuiteScene>> = sources
+            .par_iter()
+            .map(|m| Ok(SuiteScene::Mesh(load_mesh_scene(m, &suite.base_dir)?)))
+            .collect();
+        return split_problems(results);
+    }
     let results: Vec<Result<Scene>> = match &suite.scenes {
         SceneSource::Generated { count, seed } => (0..*count)
             .into_par_iter()
@@ -82,7 +124,13 @@ pub fn suite_scenes(suite: &Suite) -> (Vec<Scene>, Vec<String>) {
                     .map_err(Into::into)
             })
             .collect(),
+        SceneSource::Mesh(_) => unreachable!("read above"),
     };
+    split_problems(results.into_iter().map(|r| r.map(SuiteScene::Model)).collect())
+}
+
+/// The scenes that could be had, and one line for each that could not.
+fn split_problems(results: Vec<Result<SuiteScene>>) -> (Vec<SuiteScene>, Vec<String>) {
     let mut scenes = Vec::new();
     let mut problems = Vec::new();
     for r in results {
@@ -143,13 +191,17 @@ pub fn prepare(suite: &Suite) -> PreparedSuite {
         renderer: suite.renderer,
         ..Default::default()
     };
-    let loaded: Vec<LoadedScene> = scenes
+    let compiled: Vec<Result<LoadedScene>> = scenes
         .into_par_iter()
-        .map(|scene| {
-            let geometry = SceneGeometry::build(&scene, options, suite.house.body);
-            LoadedScene::new(scene, geometry)
-        })
+        .map(|scene| scene.compile(options, suite.house.body))
         .collect();
+    let mut loaded = Vec::with_capacity(compiled.len());
+    for c in compiled {
+        match c {
+            Ok(l) => loaded.push(l),
+            Err(e) => problems.push(format!("{e:#}")),
+        }
+    }
     timings.geometry_s = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
     loaded.par_iter().for_each(|l| {

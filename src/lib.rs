@@ -4,6 +4,7 @@
 //! runner, results and benchmarks. The static world is [`ferret_scenes`], the ECS data
 //! [`ferret_components`], the behaviour [`ferret_systems`].
 
+pub mod batch_env;
 pub mod bench;
 pub mod charts;
 pub mod cli;

@@ -206,6 +206,9 @@ pub struct RunOptions {
     pub shard: Option<crate::shard::Shard>,
     /// Run only these (episode id, strategy label) jobs (replays re-run a few of a suite's).
     pub jobs: Option<std::sync::Arc<std::collections::HashSet<(String, String)>>>,
+    /// Set from outside to stop: the run ends after the current step without writing the
+    /// episodes still live (a closed batched environment).
+    pub cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 /// The VLM of a run: its profile, an optional answer cache and picture folder.
@@ -351,6 +354,13 @@ fn run_in(
             break;
         }
         app.world_mut().run_schedule(Step);
+        if options
+            .cancel
+            .as_ref()
+            .is_some_and(|c| c.load(std::sync::atomic::Ordering::SeqCst))
+        {
+            break;
+        }
         ticks += 1;
         progress.step(live, std::time::Instant::now());
         if let Some(f) = options.on_step {

@@ -1,5 +1,6 @@
 //! `ferret scenes …`: generate houses in parallel, import, render, validate.
 
+use ferret_scenes::mesh::{MeshSource, UpAxis, load_mesh_scene};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -215,11 +216,24 @@ pub fn export_glb(scene: &str, out: &Path) -> Result<()> {
 }
 
 /// `ferret scenes navmap`: the navigability grid as PNG (white navigable, grey walkable floor
-/// eroded away, black elsewhere; +x right, +z down) and a JSON sidecar with the frame.
-pub fn navmap(name: &str, out: &Path) -> Result<()> {
-    let scene = load_scene_arg(name)?;
-    let geometry =
-        SceneGeometry::build_for_validation(&scene, CompileOptions::default(), Default::default());
+/// eroded away, black elsewhere; +x right, +z down) and a JSON sidecar with the frame and the
+/// floor height. A `.glb` is read as a suite's `Mesh` entry reads it, so an imported mesh can
+/// be checked before it is run.
+pub fn navmap(name: &str, out: &Path, floor_y: Option<f32>, up: UpAxis) -> Result<()> {
+    let (scene, geometry) = if name.ends_with(".glb") {
+        let source = MeshSource {
+            floor_y,
+            up,
+            ..MeshSource::new(name)
+        };
+        let mesh = load_mesh_scene(&source, Path::new(""))?;
+        let geometry = mesh.geometry(Default::default())?;
+        (mesh.scene, geometry)
+    } else {
+        let scene = load_scene_arg(name)?;
+        let g = SceneGeometry::build_for_validation(&scene, CompileOptions::default(), Default::default());
+        (scene, g)
+    };
     let nav = &geometry.nav;
     let mut img = image::GrayImage::new(nav.width as u32, nav.depth as u32);
     for j in 0..nav.depth {
@@ -239,6 +253,7 @@ pub fn navmap(name: &str, out: &Path) -> Result<()> {
         .with_context(|| format!("{}: cannot write PNG", out.display()))?;
     let sidecar = serde_json::json!({
         "scene_id": scene.id,
+        "floor_y_m": scene.storeys.first().map_or(0.0, |s| s.floor_height),
         "origin_xz_m": [nav.origin.x, nav.origin.y],
         "cell_m": nav.cell_m,
         "width_cells": nav.width,

@@ -28,6 +28,9 @@ pub enum SceneSource {
     /// ProcTHOR house JSONs, as paths or glob patterns (relative to the suite file's folder),
     /// imported with the shipped asset database (docs/SCENES.md §3).
     ProcThor(Vec<String>),
+    /// Binary glTF meshes, each `(glb: "house.glb")` with optional `semantics`, `floor_y` and
+    /// `up` (docs/SCENES.md §5); paths relative to the suite file's folder.
+    Mesh(Vec<ferret_scenes::mesh::MeshSource>),
 }
 
 /// One strategy entry of a suite.

@@ -292,7 +292,7 @@ fn a_suite_goes_on_past_a_house_that_cannot_be_used() {
     suite.scenes = SceneSource::ProcThor(vec!["*.json".into(), "missing/*.json".into()]);
     let (scenes, problems) = ferret::episodes::suite_scenes(&suite);
     assert_eq!(scenes.len(), 1);
-    assert_eq!(scenes[0].id, "good");
+    assert_eq!(scenes[0].scene().id, "good");
     assert_eq!(problems.len(), 2, "{problems:?}");
     assert!(
         problems
@@ -421,4 +421,128 @@ fn a_scene_exports_as_glb_with_one_named_node_per_instance() {
         "{lo} {hi}"
     );
     assert!(lo.y < 0.0 && hi.y > 2.0);
+}
+
+/// SR and SPL (percent) of an `episodes.jsonl`.
+fn sr_spl(path: &Path) -> (f64, f64, usize) {
+    let lines: Vec<Value> = std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let n = lines.len() as f64;
+    let mean = |k: &str| 100.0 * lines.iter().map(|l| l[k].as_f64().unwrap()).sum::<f64>() / n;
+    (mean("success"), mean("spl"), lines.len())
+}
+
+#[test]
+fn generated_houses_exported_and_read_back_as_meshes_take_the_same_episodes_and_results() {
+    use ferret::habitat::EpisodeSource;
+    use ferret::scenes::mesh::MeshSource;
+    let dir = tempfile::tempdir().unwrap();
+    let mut boxes = Suite::load("smoke").unwrap();
+    boxes.scenes = SceneSource::Generated { count: 3, seed: 11 };
+    boxes.episodes_per_scene = 4;
+    boxes.strategies = vec![StrategySpec {
+        name: "oracle".into(),
+        label: None,
+        params: ron::Value::Unit,
+    }];
+    boxes.base_dir = dir.path().to_owned();
+    // The box scenes' episodes in Habitat's layout, and each scene as `<scene id>.glb`.
+    let prepared = ferret::episodes::prepare(&boxes);
+    assert!(prepared.problems.is_empty(), "{:?}", prepared.problems);
+    ferret::episodes::write_habitat_dataset(&boxes, &prepared, &dir.path().join("dataset")).unwrap();
+    let mut meshes = Vec::new();
+    for l in &prepared.library.scenes {
+        let file = format!("{}.glb", l.scene.id);
+        ferret::scenes::export::write_glb(&l.scene, &dir.path().join(&file)).unwrap();
+        meshes.push(MeshSource::new(file));
+    }
+    let mut mesh = boxes.clone();
+    mesh.scenes = SceneSource::Mesh(meshes);
+    mesh.episodes = EpisodeSource::Habitat {
+        dir: "dataset".into(),
+        split: "smoke".into(),
+    };
+    let read = ferret::episodes::prepare(&mesh);
+    assert!(read.problems.is_empty(), "{:?}", read.problems);
+    let check = read.habitat.clone().unwrap();
+    assert_eq!((check.read, check.used), (12, 12), "{}", check.summary());
+    assert_eq!(check.goals_agree, 12, "{}", check.summary());
+    assert!(check.view_point_agreement() >= 0.99, "{}", check.summary());
+    assert!(check.geodesic_max_abs_diff_m < 0.05, "{}", check.summary());
+    // Objects and rooms come back with their records.
+    for (a, b) in prepared.library.scenes.iter().zip(&read.library.scenes) {
+        assert_eq!(a.scene.objects, b.scene.objects);
+        assert_eq!(a.scene.rooms, b.scene.rooms);
+    }
+    // The oracle on the same episodes: SR and SPL within 1 point.
+    let run = |suite: &Suite, name: &str| {
+        let out = dir.path().join(name);
+        run_suite(suite, &out, &RunOptions::default(), |_| {}).unwrap();
+        sr_spl(&out.join("episodes.jsonl"))
+    };
+    let (sr_a, spl_a, n_a) = run(&boxes, "boxes");
+    let (sr_b, spl_b, n_b) = run(&mesh, "mesh");
+    assert_eq!((n_a, n_b), (12, 12));
+    eprintln!(
+        "{}; oracle boxes SR {sr_a:.2} SPL {spl_a:.2}, meshes SR {sr_b:.2} SPL {spl_b:.2}",
+        check.summary()
+    );
+    assert!(sr_a >= 90.0, "the oracle succeeds on box scenes: {sr_a}");
+    assert!(
+        (sr_a - sr_b).abs() <= 1.0 && (spl_a - spl_b).abs() <= 1.0,
+        "boxes SR {sr_a:.2} SPL {spl_a:.2}, meshes SR {sr_b:.2} SPL {spl_b:.2}"
+    );
+    // Mesh scenes sample episodes of their own too.
+    let mut own = mesh.clone();
+    own.episodes = EpisodeSource::Sampled;
+    let sampled = ferret::episodes::prepare(&own);
+    assert_eq!(sampled.episodes.len(), 12, "{:?}", sampled.problems);
+}
+
+#[test]
+fn a_run_past_a_broken_glb_goes_on_and_a_run_of_only_broken_ones_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = ferret::scenes::generate_house(&Default::default(), 11, 0).unwrap().scene;
+    ferret::scenes::export::write_glb(&good, &dir.path().join("good.glb")).unwrap();
+    let bytes = std::fs::read(dir.path().join("good.glb")).unwrap();
+    std::fs::write(dir.path().join("cut.glb"), &bytes[..bytes.len() / 3]).unwrap();
+    let suite = |entries: &str| {
+        let text = format!(
+            "(name: \"m\", seed: 1, scenes: Mesh([{entries}]), episodes_per_scene: 1, strategies: [(name: \"oracle\")], task: (step_limit: 60), sensor: \"fast\", max_live_episodes: 4)"
+        );
+        let p = dir.path().join("m.ron");
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let out = dir.path().join("run");
+    let o = ferret()
+        .arg("run")
+        .arg(suite("(glb: \"cut.glb\"), (glb: \"good.glb\")"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("cut.glb: not a readable glTF file"), "{stderr}");
+    let lines = std::fs::read_to_string(out.join("episodes.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), 1);
+    let only_bad = dir.path().join("run2");
+    let o = ferret()
+        .arg("run")
+        .arg(suite("(glb: \"cut.glb\")"))
+        .arg("--out")
+        .arg(&only_bad)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        error_lines(&stderr).iter().any(|l| l.contains("cut.glb: not a readable glTF file")),
+        "{stderr}"
+    );
+    assert!(!only_bad.join("episodes.jsonl").exists());
 }

@@ -265,4 +265,7 @@ pub struct EpisodeResult {
     pub vlm_tokens_in: u64,
     /// Completion tokens.
     pub vlm_tokens_out: u64,
+    /// Why a `failed_run` failed, when something said (an external policy's error).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }

@@ -3,6 +3,7 @@
 //!
 //! - [`agent`]: the body, its pose, the chosen action, odometry and trajectory.
 //! - [`episode`]: what an episode is, its RNG, the task rules and the result it ends with.
+//! - [`external`]: agents acted for from outside the schedule (Python policies, batched environments).
 //! - [`grid`]: the tiled, sparse grid every map layer is stored in, and world ↔ cell frames.
 //! - [`maps`]: an agent's own map layers and mapping settings.
 //! - [`objects`]: object-instance beliefs (entities, children of the agent) with their evidence.
@@ -17,6 +18,7 @@
 
 pub mod agent;
 pub mod episode;
+pub mod external;
 pub mod grid;
 pub mod maps;
 pub mod objects;

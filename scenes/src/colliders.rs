@@ -1,9 +1,11 @@
-//! rapier3d static colliders for the agent body: one fixed cuboid per solid box.
+//! rapier3d static colliders for the agent body: one fixed cuboid per solid box, or one fixed
+//! triangle mesh for a scene read from a mesh file.
 
 use glam::Vec3;
 use rapier3d::parry::query::ShapeCastOptions;
 use rapier3d::prelude::*;
 
+use crate::raycast::MeshTriangle;
 use crate::solid::{SolidBox, Surface};
 
 /// The scene's static colliders and the broad phase that answers queries against them.
@@ -29,6 +31,29 @@ impl StaticColliders {
         // One collision pass brings the broad-phase tree up to date for queries.
         world.detect_collisions(&(), &());
         StaticColliders { world }
+    }
+
+    /// One fixed trimesh collider of the triangles that reach above `below_m` (world Y, m):
+    /// the floor and what lies on it lower than a step are left out, as floor slabs are.
+    /// An error when rapier rejects the mesh.
+    pub fn from_triangles(triangles: &[MeshTriangle], below_m: f32) -> Result<StaticColliders, String> {
+        let mut vertices = Vec::new();
+        let mut indices = Vec::new();
+        for t in triangles
+            .iter()
+            .filter(|t| t.corners.iter().any(|p| p.y > below_m))
+        {
+            let base = vertices.len() as u32;
+            vertices.extend_from_slice(&t.corners);
+            indices.push([base, base + 1, base + 2]);
+        }
+        let mut world = PhysicsWorld::default();
+        if !indices.is_empty() {
+            let collider = ColliderBuilder::trimesh(vertices, indices).map_err(|e| e.to_string())?;
+            world.insert_collider(collider, None);
+        }
+        world.detect_collisions(&(), &());
+        Ok(StaticColliders { world })
     }
 
     /// Number of colliders.

@@ -2,7 +2,8 @@
 //! against, one node per instance named `<category>_<id>` (rooms `<room type>_<id>`, walls
 //! `wall_<id>`), one material per surface kind coloured as the top-down pictures are, metres,
 //! +Y up, vertices in world coordinates (node transforms are the identity). Node `extras`
-//! carry `instance_id` and `kind` so a reader need not parse names.
+//! carry `instance_id` and `kind` so a reader need not parse names, and objects' and rooms'
+//! own records (`object`, `room`) so [`crate::mesh`] reads the model back whole.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -33,6 +34,26 @@ pub fn surface_name(s: Surface) -> String {
     }
 }
 
+/// The surface kind a material name written by [`surface_name`] stands for.
+pub fn surface_from_name(name: &str) -> Option<Surface> {
+    use crate::model::{Category, RoomType};
+    match name {
+        "ceiling" => Some(Surface::Ceiling),
+        "wall" => Some(Surface::Wall),
+        "window" => Some(Surface::Window),
+        "door" => Some(Surface::Door),
+        _ => {
+            if let Some(room) = name.strip_prefix("floor_") {
+                RoomType::ALL.into_iter().find(|t| t.name() == room).map(Surface::Floor)
+            } else {
+                name.strip_prefix("object_")
+                    .and_then(Category::from_name)
+                    .map(Surface::Object)
+            }
+        }
+    }
+}
+
 /// sRGB 8-bit → linear (glTF's `baseColorFactor` is linear).
 fn linear(c: u8) -> f32 {
     let c = c as f32 / 255.0;
@@ -57,15 +78,17 @@ fn node_name(scene: &Scene, id: InstanceId, surface: Surface) -> (String, &'stat
     }
 }
 
-/// Appends one box's 24 vertices (4 per face, flat normals) and 36 indices.
-fn push_box(b: &SolidBox, pos: &mut Vec<f32>, nrm: &mut Vec<f32>, idx: &mut Vec<u32>) {
+/// Appends one box's 24 vertices (4 per face, flat normals) and 36 indices, numbered from
+/// the primitive's first vertex at `pos[first..]` (glTF indices are relative to the
+/// primitive's own POSITION accessor).
+fn push_box(b: &SolidBox, first: usize, pos: &mut Vec<f32>, nrm: &mut Vec<f32>, idx: &mut Vec<u32>) {
     let h = b.obb.half_extents;
     for axis in 0..3 {
         let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
         for sign in [-1.0f32, 1.0] {
             let mut n = Vec3::ZERO;
             n[axis] = sign;
-            let base = (pos.len() / 3) as u32;
+            let base = ((pos.len() - first) / 3) as u32;
             for (su, sv) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
                 let mut p = Vec3::ZERO;
                 p[axis] = sign * h[axis];
@@ -124,7 +147,7 @@ pub fn scene_to_glb(scene: &Scene, options: CompileOptions) -> Vec<u8> {
             });
             let (p0, i0) = (pos.len(), idx.len());
             for b in list {
-                push_box(b, &mut pos, &mut nrm, &mut idx);
+                push_box(b, p0, &mut pos, &mut nrm, &mut idx);
             }
             let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
             for p in pos[p0..].chunks_exact(3) {
@@ -153,8 +176,14 @@ pub fn scene_to_glb(scene: &Scene, options: CompileOptions) -> Vec<u8> {
         let surface = first_surface.expect("an instance has a box");
         let (name, kind) = node_name(scene, InstanceId(id), surface);
         let mut extras = json!({"instance_id": id, "kind": kind});
+        // The model's own record rides along, so a mesh read back is the scene it was
+        // (oriented bounds, room, parts), not boxes guessed from triangles.
         if let Some(o) = scene.object(InstanceId(id)) {
             extras["category"] = json!(o.category.name());
+            extras["object"] = serde_json::to_value(o).expect("a plain record");
+        }
+        if let Some(r) = scene.room(InstanceId(id)) {
+            extras["room"] = serde_json::to_value(r).expect("a plain record");
         }
         meshes.push(json!({"name": name, "primitives": primitives}));
         nodes.push(json!({"name": name, "mesh": meshes.len() - 1, "extras": extras}));
@@ -194,7 +223,7 @@ pub fn scene_to_glb(scene: &Scene, options: CompileOptions) -> Vec<u8> {
 
 /// Packs a JSON and a binary chunk into a GLB container (glTF 2.0 §4.4), each padded to 4
 /// bytes (JSON with spaces, binary with zeros).
-fn glb(mut json: Vec<u8>, mut bin: Vec<u8>) -> Vec<u8> {
+pub(crate) fn glb(mut json: Vec<u8>, mut bin: Vec<u8>) -> Vec<u8> {
     while !json.len().is_multiple_of(4) {
         json.push(b' ');
     }

@@ -4,6 +4,7 @@
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
+use crate::raycast::{MeshTriangle, RayCaster};
 use crate::solid::{SolidBox, Surface};
 
 /// Navigability cell size: Habitat's navmesh cell (m).
@@ -78,10 +79,168 @@ fn square_overlaps_footprint(lo: Vec2, hi: Vec2, b: &SolidBox) -> bool {
     d.dot(ax).abs() < hx + sq_on(ax) - TOUCH && d.dot(az).abs() < hz + sq_on(az) - TOUCH
 }
 
+/// Whether the cell square `[lo, hi]` overlaps the convex polygon `poly` (floor plane) by more
+/// than float noise: separating axes are the grid's and the polygon's edge normals, and a
+/// segment (a vertical face seen from above) is a polygon too.
+fn square_overlaps_polygon(lo: Vec2, hi: Vec2, poly: &[Vec2]) -> bool {
+    const TOUCH: f32 = 1e-4;
+    let corners = [lo, Vec2::new(hi.x, lo.y), hi, Vec2::new(lo.x, hi.y)];
+    let separated = |axis: Vec2| {
+        let span = |pts: &mut dyn Iterator<Item = Vec2>| {
+            pts.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| {
+                let d = p.dot(axis);
+                (a.min(d), b.max(d))
+            })
+        };
+        let (a0, a1) = span(&mut corners.iter().copied());
+        let (b0, b1) = span(&mut poly.iter().copied());
+        a1 - b0 <= TOUCH || b1 - a0 <= TOUCH
+    };
+    if separated(Vec2::X) || separated(Vec2::Y) {
+        return false;
+    }
+    for k in 0..poly.len() {
+        let e = poly[(k + 1) % poly.len()] - poly[k];
+        if e.length_squared() > 1e-12 && separated(e.perp().normalize()) {
+            return false;
+        }
+    }
+    true
+}
+
+/// The part of a triangle with `lo ≤ y ≤ hi` (a convex polygon, empty when none).
+fn clip_to_band(corners: [Vec3; 3], lo: f32, hi: f32) -> Vec<Vec3> {
+    let mut poly = corners.to_vec();
+    for (bound, keep_below) in [(lo, false), (hi, true)] {
+        let inside = |p: Vec3| if keep_below { p.y <= bound } else { p.y >= bound };
+        let mut out = Vec::with_capacity(poly.len() + 2);
+        for k in 0..poly.len() {
+            let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
+            if inside(a) {
+                out.push(a);
+            }
+            if inside(a) != inside(b) {
+                out.push(a + (b - a) * ((bound - a.y) / (b.y - a.y)));
+            }
+        }
+        poly = out;
+    }
+    poly
+}
+
 impl NavGrid {
+    /// An empty grid (no floor) covering the floor-plane rectangle `[lo, hi]` with a margin.
+    fn covering(lo: Vec2, hi: Vec2) -> NavGrid {
+        let cell = NAV_CELL_M;
+        let (lo, hi) = if lo.is_finite() && hi.is_finite() {
+            (lo, hi)
+        } else {
+            (Vec2::ZERO, Vec2::ZERO)
+        };
+        // A margin of non-walkable cells keeps every neighbour look-up inside the grid.
+        let margin = 6.0 * cell;
+        let origin = ((lo - margin) / cell).floor() * cell;
+        let width = (((hi.x + margin - origin.x) / cell).ceil() as usize).max(1);
+        let depth = (((hi.y + margin - origin.y) / cell).ceil() as usize).max(1);
+        let n = width * depth;
+        NavGrid {
+            origin,
+            cell_m: cell,
+            width,
+            depth,
+            floor_y: vec![f32::NAN; n],
+            navigable: vec![false; n],
+            component: vec![0; n],
+            component_cells: Vec::new(),
+        }
+    }
+
+    /// Builds the grid of the storey whose floor is at `floor_y` from a mesh scene's triangles
+    /// and their caster (docs/SCENES.md §5): a cell is floor where a downward cast from just
+    /// above the step height meets an upward-facing surface, and blocked where an upward cast
+    /// from there meets anything below the body's top (or meets a surface from behind: the
+    /// cell is inside a solid), or where a triangle's part inside the body's band overlaps the
+    /// cell's square; then the same erosion and components as [`NavGrid::build`].
+    pub fn build_from_mesh(
+        rays: &RayCaster,
+        triangles: &[MeshTriangle],
+        floor_y: f32,
+        body: AgentBody,
+    ) -> NavGrid {
+        let (band_lo, band_hi) = (floor_y + body.max_step_m, floor_y + body.height_m);
+        // Floor candidates: upward-facing triangles no higher than a step above the floor.
+        let is_floorish = |t: &MeshTriangle| {
+            let [a, b, c] = t.corners;
+            let n = (b - a).cross(c - a).normalize_or_zero();
+            let (y0, y1) = (a.y.min(b.y).min(c.y), a.y.max(b.y).max(c.y));
+            n.y > 0.7 && y0 >= floor_y - 0.05 && y1 <= band_lo
+        };
+        let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+        for t in triangles.iter().filter(|t| is_floorish(t)) {
+            for p in t.corners {
+                lo = lo.min(Vec2::new(p.x, p.z));
+                hi = hi.max(Vec2::new(p.x, p.z));
+            }
+        }
+        let mut grid = NavGrid::covering(lo, hi);
+        let width = grid.width;
+        let probe_y = band_lo + 1e-3;
+        let mut walkable = vec![false; width * grid.depth];
+        for j in 0..grid.depth {
+            for i in 0..width {
+                let c = grid.cell_centre_xz(i, j);
+                let origin = Vec3::new(c.x, probe_y, c.y);
+                let Some((t, n)) = rays.cast_triangle(origin, Vec3::NEG_Y, probe_y - floor_y + 0.05)
+                else {
+                    continue;
+                };
+                if n.y <= 0.0 {
+                    continue;
+                }
+                let k = j * width + i;
+                grid.floor_y[k] = probe_y - t;
+                walkable[k] = match rays.cast_triangle(origin, Vec3::Y, f32::INFINITY) {
+                    None => true,
+                    // From behind an upward face: inside a solid.
+                    Some((_, n)) if n.y > 0.0 => false,
+                    Some((t, _)) => probe_y + t > band_hi,
+                };
+            }
+        }
+        // The body's band meets what stands in it at the cells its footprint overlaps.
+        for t in triangles {
+            let ys = t.corners.map(|p| p.y);
+            if ys.iter().all(|&y| y <= band_lo) || ys.iter().all(|&y| y > band_hi) {
+                continue;
+            }
+            let poly: Vec<Vec2> = clip_to_band(t.corners, band_lo, band_hi)
+                .into_iter()
+                .map(|p| Vec2::new(p.x, p.z))
+                .collect();
+            if poly.is_empty() {
+                continue;
+            }
+            let (plo, phi) = poly.iter().fold(
+                (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)),
+                |(a, b), &p| (a.min(p), b.max(p)),
+            );
+            let (i0, i1, j0, j1) = grid.cell_range_xz(plo, phi);
+            for j in j0..j1 {
+                for i in i0..i1 {
+                    let (sq_lo, sq_hi) = grid.cell_square(i, j);
+                    if walkable[j * width + i] && square_overlaps_polygon(sq_lo, sq_hi, &poly) {
+                        walkable[j * width + i] = false;
+                    }
+                }
+            }
+        }
+        grid.erode(&walkable, body.radius_m);
+        grid.label_components();
+        grid
+    }
+
     /// Builds the grid of the storey whose floor is at `floor_y` from the scene's boxes.
     pub fn build(boxes: &[SolidBox], floor_y: f32, body: AgentBody) -> NavGrid {
-        let cell = NAV_CELL_M;
         let mut lo = Vec2::splat(f32::INFINITY);
         let mut hi = Vec2::splat(f32::NEG_INFINITY);
         let on_storey = |b: &&SolidBox| (b.obb.y_range().1 - floor_y).abs() < 1e-3;
@@ -94,26 +253,8 @@ impl NavGrid {
             lo = lo.min(Vec2::new(a.x, a.z));
             hi = hi.max(Vec2::new(z.x, z.z));
         }
-        if !lo.is_finite() {
-            lo = Vec2::ZERO;
-            hi = Vec2::ZERO;
-        }
-        // A margin of non-walkable cells keeps every neighbour look-up inside the grid.
-        let margin = 6.0 * cell;
-        let origin = ((lo - margin) / cell).floor() * cell;
-        let width = (((hi.x + margin - origin.x) / cell).ceil() as usize).max(1);
-        let depth = (((hi.y + margin - origin.y) / cell).ceil() as usize).max(1);
-        let n = width * depth;
-        let mut grid = NavGrid {
-            origin,
-            cell_m: cell,
-            width,
-            depth,
-            floor_y: vec![f32::NAN; n],
-            navigable: vec![false; n],
-            component: vec![0; n],
-            component_cells: Vec::new(),
-        };
+        let mut grid = NavGrid::covering(lo, hi);
+        let width = grid.width;
         // Floor under each centre.
         for b in boxes
             .iter()
@@ -163,12 +304,17 @@ impl NavGrid {
     /// Cell index ranges `[i0, i1) × [j0, j1)` covering a box's footprint.
     fn cell_range(&self, b: &SolidBox) -> (usize, usize, usize, usize) {
         let (lo, hi) = b.obb.aabb();
+        self.cell_range_xz(Vec2::new(lo.x, lo.z), Vec2::new(hi.x, hi.z))
+    }
+
+    /// Cell index ranges `[i0, i1) × [j0, j1)` covering the floor-plane rectangle `[lo, hi]`.
+    fn cell_range_xz(&self, lo: Vec2, hi: Vec2) -> (usize, usize, usize, usize) {
         let f =
             |v: f32, o: f32, n: usize| (((v - o) / self.cell_m).floor().max(0.0) as usize).min(n);
         let i0 = f(lo.x, self.origin.x, self.width);
-        let j0 = f(lo.z, self.origin.y, self.depth);
+        let j0 = f(lo.y, self.origin.y, self.depth);
         let i1 = (f(hi.x, self.origin.x, self.width) + 1).min(self.width);
-        let j1 = (f(hi.z, self.origin.y, self.depth) + 1).min(self.depth);
+        let j1 = (f(hi.y, self.origin.y, self.depth) + 1).min(self.depth);
         (i0, i1, j0, j1)
     }
 

@@ -237,7 +237,12 @@ pub fn view_points(
     component: Option<u32>,
     first_only: bool,
 ) -> Vec<ViewPoint> {
-    let samples = surface_samples(object, settings.samples);
+    // A mesh scene's objects are their triangles; a box scene's, their parts.
+    let samples = if rays.is_mesh() {
+        rays.mesh_surface_samples(object.id, settings.samples)
+    } else {
+        surface_samples(object, settings.samples)
+    };
     let (lo, hi) = object.bounds.aabb();
     let grow = Vec2::splat(settings.max_distance_m);
     let (lo, hi) = (Vec2::new(lo.x, lo.z) - grow, Vec2::new(hi.x, hi.z) + grow);

@@ -23,6 +23,7 @@
 //! | [`strategies::L3mvnPlugin`] | Reason (Read), Decide | `read_relevance_l3mvn`, `decide_l3mvn` |
 //! | [`strategies::HuleNavPlugin`] | Reason (Read), Decide | `read_hule_replies`, `ask_hule_queries`, `decide_hule_nav` |
 //! | [`strategies::TopvNavPlugin`] | Reason (Read), Decide | `read_topv_replies`, `choose_topv_marker`, `ask_topv_queries`, `decide_topv_nav` |
+//! | [`strategies::ExternalPlugin`] | Decide, Measure | `decide_external`, `report_external_outcomes` |
 //! | [`strategies::StubbornPlugin`] | Map (Derive), Decide, Measure | `accumulate_stubborn_evidence`, `decide_stubborn`, `label_stubborn_candidates` (training only) |
 
 pub mod frontiers;
@@ -81,6 +82,7 @@ impl Plugin for BuiltinStrategies {
             strategies::HuleNavPlugin,
             strategies::TopvNavPlugin,
             strategies::PeanutPlugin,
+            strategies::ExternalPlugin,
         ));
     }
 }

@@ -1,6 +1,7 @@
 //! Ray casts against a scene's solid boxes: single rays through a parry3d BVH (the
 //! reference), whole camera frames column by column where the frame is level
-//! ([`columns`], the same pixels).
+//! ([`columns`], the same pixels). Scenes read from triangle meshes (docs/SCENES.md §5) are
+//! cast through the same BVH over their triangles ([`RayCaster::from_triangles`]).
 //!
 //! Built once per scene and shared across episodes behind an `Arc`.
 
@@ -225,10 +226,67 @@ impl Prim {
     }
 }
 
-/// A ray-cast acceleration structure over a scene's solid boxes.
+/// One triangle of a mesh scene prepared for casting (world frame, m).
+#[derive(Clone, Copy, Debug)]
+struct Tri {
+    a: Vec3,
+    /// `b − a` and `c − a`.
+    e1: Vec3,
+    e2: Vec3,
+    /// Unit normal of the winding `a, b, c` (counter-clockwise seen from its front).
+    normal: Vec3,
+    id: InstanceId,
+    surface: Surface,
+}
+
+impl Tri {
+    /// Distance along the unit `dir` from `origin` to the triangle, either side, within
+    /// `max_m` (Möller–Trumbore).
+    #[inline]
+    fn cast(&self, origin: Vec3, dir: Vec3, max_m: f32) -> Option<f32> {
+        let p = dir.cross(self.e2);
+        let det = self.e1.dot(p);
+        if det.abs() < 1e-12 {
+            return None;
+        }
+        let inv = 1.0 / det;
+        let s = origin - self.a;
+        let u = s.dot(p) * inv;
+        if !(0.0..=1.0).contains(&u) {
+            return None;
+        }
+        let q = s.cross(self.e1);
+        let v = dir.dot(q) * inv;
+        if v < 0.0 || u + v > 1.0 {
+            return None;
+        }
+        let t = self.e2.dot(q) * inv;
+        (t >= 0.0 && t <= max_m).then_some(t)
+    }
+
+    /// Twice the area (m²).
+    fn double_area(&self) -> f32 {
+        self.e1.cross(self.e2).length()
+    }
+}
+
+/// A triangle of a mesh scene with what it belongs to (world frame, m).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MeshTriangle {
+    /// Corners, counter-clockwise seen from the front.
+    pub corners: [Vec3; 3],
+    /// Instance id of the surface.
+    pub id: InstanceId,
+    /// What the surface is.
+    pub surface: Surface,
+}
+
+/// A ray-cast acceleration structure over a scene's solid boxes, or over a mesh scene's
+/// triangles (one or the other: `prims` or `tris` is empty).
 pub struct RayCaster {
     bvh: Bvh,
     prims: Vec<Prim>,
+    tris: Vec<Tri>,
     renderer: Renderer,
 }
 
@@ -259,8 +317,82 @@ impl RayCaster {
         RayCaster {
             bvh: Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves),
             prims,
+            tris: Vec::new(),
             renderer: Renderer::default(),
         }
+    }
+
+    /// Builds the BVH over a mesh scene's triangles (world frame); frames are cast ray by ray.
+    /// Degenerate triangles (no area) are left out: no ray can hit them.
+    pub fn from_triangles(triangles: &[MeshTriangle]) -> RayCaster {
+        let tris: Vec<Tri> = triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.corners;
+                let (e1, e2) = (b - a, c - a);
+                Tri {
+                    a,
+                    e1,
+                    e2,
+                    normal: e1.cross(e2).normalize_or_zero(),
+                    id: t.id,
+                    surface: t.surface,
+                }
+            })
+            .filter(|t| t.normal != Vec3::ZERO)
+            .collect();
+        let leaves: Vec<Aabb> = tris
+            .iter()
+            .map(|t| {
+                let (b, c) = (t.a + t.e1, t.a + t.e2);
+                Aabb::new(t.a.min(b).min(c), t.a.max(b).max(c))
+            })
+            .collect();
+        RayCaster {
+            bvh: Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves),
+            prims: Vec::new(),
+            tris,
+            renderer: Renderer::Reference,
+        }
+    }
+
+    /// Whether this caster holds a mesh scene's triangles (rather than boxes).
+    pub fn is_mesh(&self) -> bool {
+        !self.tris.is_empty()
+    }
+
+    /// Up to `n` points on the surface of instance `id` when this caster holds a mesh: spread
+    /// over its triangles in proportion to their area, on a low-discrepancy (R2) pattern
+    /// inside each (world, m); empty for box scenes or an instance with no triangle.
+    pub fn mesh_surface_samples(&self, id: InstanceId, n: usize) -> Vec<Vec3> {
+        let own: Vec<&Tri> = self.tris.iter().filter(|t| t.id == id).collect();
+        let total: f32 = own.iter().map(|t| t.double_area()).sum();
+        let mut out = Vec::with_capacity(n);
+        if total <= 0.0 {
+            return out;
+        }
+        // R2 sequence (Roberts 2018): the plastic number's powers give well-spread (u, v).
+        const A1: f32 = 0.754_877_7;
+        const A2: f32 = 0.569_840_3;
+        let mut carry = 0.0;
+        let mut k = 0u32;
+        for t in own {
+            carry += t.double_area() / total * n as f32;
+            let count = carry.floor() as usize;
+            carry -= count as f32;
+            for _ in 0..count {
+                k += 1;
+                let (mut u, mut v) = ((0.5 + A1 * k as f32).fract(), (0.5 + A2 * k as f32).fract());
+                if u + v > 1.0 {
+                    (u, v) = (1.0 - u, 1.0 - v);
+                }
+                // A hair towards the centroid keeps samples off shared edges.
+                let p = t.a + t.e1 * u + t.e2 * v;
+                let centroid = t.a + (t.e1 + t.e2) / 3.0;
+                out.push(p + (centroid - p) * 1e-3);
+            }
+        }
+        out
     }
 
     /// The same caster casting frames with `renderer`.
@@ -279,7 +411,7 @@ impl RayCaster {
         max_m: f32,
         mut pixel: impl FnMut(usize, Vec3, Option<(u32, f32)>),
     ) {
-        if self.renderer == Renderer::Columns && camera.pitch == 0.0 {
+        if self.renderer == Renderer::Columns && camera.pitch == 0.0 && !self.is_mesh() {
             return self.cast_level_frame(camera, max_m, &mut pixel);
         }
         let (w, h) = (camera.width as usize, camera.height as usize);
@@ -310,32 +442,57 @@ impl RayCaster {
         }
     }
 
-    /// Number of boxes in the structure.
+    /// Number of boxes (or triangles) in the structure.
     pub fn len(&self) -> usize {
-        self.prims.len()
+        self.prims.len() + self.tris.len()
     }
 
-    /// Whether the structure holds no box.
+    /// Whether the structure holds no box and no triangle.
     pub fn is_empty(&self) -> bool {
-        self.prims.is_empty()
+        self.len() == 0
     }
 
-    /// Instance id of a box returned by [`RayCaster::cast_distance`].
+    /// Instance id of a box (or triangle) returned by [`RayCaster::cast_distance`].
     pub fn instance_of(&self, leaf: u32) -> InstanceId {
-        self.prims[leaf as usize].id
+        match self.tris.get(leaf as usize) {
+            Some(t) => t.id,
+            None => self.prims[leaf as usize].id,
+        }
     }
 
     /// Distance to the first hit along a unit direction, within `max_m` (m).
     pub fn cast_distance(&self, origin: Vec3, dir: Vec3, max_m: f32) -> Option<(u32, f32)> {
         let ray = Ray::new(origin, dir);
+        if self.is_mesh() {
+            return self.bvh.cast_ray(&ray, max_m, |leaf, best| {
+                self.tris[leaf as usize].cast(origin, dir, best)
+            });
+        }
         self.bvh.cast_ray(&ray, max_m, |leaf, best| {
             self.prims[leaf as usize].cast(origin, dir, best)
         })
     }
 
+    /// A mesh caster's first hit: distance along the unit `dir` (m) and the triangle's own
+    /// normal (as wound, not turned towards the ray), so a caller can tell which side it met.
+    pub(crate) fn cast_triangle(&self, origin: Vec3, dir: Vec3, max_m: f32) -> Option<(f32, Vec3)> {
+        let (leaf, t) = self.cast_distance(origin, dir, max_m)?;
+        self.tris.get(leaf as usize).map(|tri| (t, tri.normal))
+    }
+
+    /// A triangle's normal facing the ray (world frame) and its surface.
+    fn triangle_surface(&self, leaf: u32, dir: Vec3) -> (Vec3, Surface) {
+        let t = &self.tris[leaf as usize];
+        let n = if t.normal.dot(dir) > 0.0 { -t.normal } else { t.normal };
+        (n, t.surface)
+    }
+
     /// The normal (world frame) and surface of box `leaf` where the ray meets it at `toi`.
     /// The column renderer takes it from the slab test written out, the reference from parry.
     pub fn surface_at(&self, leaf: u32, origin: Vec3, dir: Vec3, toi: f32) -> (Vec3, Surface) {
+        if self.is_mesh() {
+            return self.triangle_surface(leaf, dir);
+        }
         let p = &self.prims[leaf as usize];
         let ray = p.local_ray(origin, dir);
         let normal = match self.renderer {
@@ -351,6 +508,15 @@ impl RayCaster {
     /// The first surface hit from `origin` along the unit direction `dir`, within `max_m` (m).
     pub fn cast_ray(&self, origin: Vec3, dir: Vec3, max_m: f32) -> Option<RayHit> {
         let (leaf, toi) = self.cast_distance(origin, dir, max_m)?;
+        if self.is_mesh() {
+            let (normal, surface) = self.triangle_surface(leaf, dir);
+            return Some(RayHit {
+                distance_m: toi,
+                normal,
+                instance: self.tris[leaf as usize].id,
+                surface,
+            });
+        }
         let p = &self.prims[leaf as usize];
         // The winner is cast once more for its normal; the BVH closure only reports distances.
         let hit =

@@ -5,6 +5,7 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use bevy_ecs::query::QueryData;
 use ferret_components::agent::AwaitingVlm;
+use ferret_components::external::RunFailure;
 use ferret_components::agent::{AgentPose, Odometry, Trajectory};
 use ferret_components::episode::{
     Episode, EpisodeEnded, EpisodeResult, FailureMode, Measures, SuccessRule, TaskConfig,
@@ -148,6 +149,7 @@ pub fn episode_result(
         vlm_latency_s: measures.vlm.latency_s,
         vlm_tokens_in: measures.vlm.tokens_in,
         vlm_tokens_out: measures.vlm.tokens_out,
+        error: None,
     }
 }
 
@@ -166,6 +168,7 @@ pub struct EndEpisodesQuery {
     trajectory: &'static Trajectory,
     measures: &'static mut Measures,
     waiting: Has<AwaitingVlm>,
+    failure: Option<&'static RunFailure>,
 }
 
 /// Ends episodes that stopped or used up their steps, attaching their [`Outcome`].
@@ -183,15 +186,24 @@ pub fn end_episodes(
         trajectory,
         mut measures,
         waiting,
+        failure,
     } in &mut agents
     {
+        let scene = library.get(episode.spec.scene);
+        if let Some(RunFailure(why)) = failure {
+            let mut result = episode_result(
+                scene, &task, episode, pose, odometry, trajectory, &measures, "failed_run",
+            );
+            result.error = Some(why.clone());
+            commands.entity(entity).insert((EpisodeEnded, Outcome(result)));
+            continue;
+        }
         // Waiting for a model is not stalling: a slow server must not end the episode.
         measures.ticks += !waiting as u32;
         let stalled = measures.ticks >= STALL_FACTOR * task.step_limit;
         if !(odometry.stopped || odometry.steps >= task.step_limit || stalled) {
             continue;
         }
-        let scene = library.get(episode.spec.scene);
         let status = if stalled && !odometry.stopped && odometry.steps < task.step_limit {
             "failed_run"
         } else {

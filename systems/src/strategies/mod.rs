@@ -3,9 +3,11 @@
 //! et al. 2022), `vlfm` (VLFM-like value-map exploration), `chain_of_search` and `l3mvn`
 //! (L3MVN-like frontier scoring by the objects near each frontier), `hule_nav` (HuLE-Nav's
 //! multi-dimensional semantic value map), `topv_nav` (TopV-Nav's top-view map prompts) and
-//! `peanut` / `peanut_llm` (PEANUT's predicted-target goals, with PEANUT-LLM's validation).
+//! `peanut` / `peanut_llm` (PEANUT's predicted-target goals, with PEANUT-LLM's validation), and
+//! `external` (agents acted for by a policy outside the schedule, e.g. from Python).
 
 mod cos;
+mod external;
 mod fbe;
 mod hule;
 mod l3mvn;
@@ -20,6 +22,7 @@ pub use cos::{
     ChainOfSearch, ChainOfSearchPlugin, Confidence, CosState, Fusion, choose_destination,
     decide_cos, frontier_score, nearest_quarter_centroid, read_cos_verdict, verify_cos_candidate,
 };
+pub use external::{ExternalPlugin, decide_external, report_external_outcomes};
 pub use fbe::{Fbe, FbePlugin, FbeState, decide_fbe, read_fbe_verdict, verify_fbe_target};
 pub use hule::{
     HuleNav, HuleNavPlugin, HuleState, HuleTerms, add_direction_score, ask_hule_queries,
