@@ -151,7 +151,7 @@ fn unknown_strategies_and_broken_suites_are_one_line_errors_with_exit_code_2() {
     assert!(
         err.contains("teleporter")
             && err.contains(
-                "known: chain_of_search, fbe, fbe_verify, hule_nav, l3mvn, oracle, peanut, peanut_llm, random, stubborn, topv_nav, vlfm"
+                "known: chain_of_search, external, fbe, fbe_verify, hule_nav, l3mvn, oracle, peanut, peanut_llm, random, stubborn, topv_nav, vlfm"
             ),
         "{err}"
     );

@@ -19,7 +19,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 create_exception!(
-    _native,
+    ferret,
     FerretError,
     PyException,
     "ferret's one-line error: a suite file, field, scene or run that cannot be used."
@@ -35,7 +35,7 @@ fn array<'py, T: numpy::Element, const D: usize>(
     v: Vec<T>,
     shape: [usize; D],
 ) -> PyResult<Bound<'py, PyAny>> {
-    Ok(PyArray1::from_vec(py, v).reshape(shape)?.into_any())
+    Ok(PyArray1::from_vec(py, v).reshape(&shape[..])?.into_any())
 }
 
 /// Habitat's ObjectNav observation dict of a batch; depth normalised to [0, 1] over
@@ -152,7 +152,7 @@ impl ExternalPolicy for PyPolicy {
 #[pyfunction]
 #[pyo3(signature = (argv, policies=None))]
 fn run(py: Python<'_>, argv: Vec<String>, policies: Option<Bound<'_, PyDict>>) -> PyResult<String> {
-    let cli = ferret::cli::Cli::try_parse_from(std::iter::once("ferret".to_string()).chain(argv))
+    let cli = ferret::cli::Cli::try_parse_from(["ferret".to_string(), "run".to_string()].into_iter().chain(argv))
         .map_err(|e| FerretError::new_err(e.to_string().trim().to_string()))?;
     let ferret::cli::Command::Run(args) = cli.command else {
         return Err(FerretError::new_err("only `run` is available from Python"));
