@@ -149,3 +149,31 @@ fn a_failing_policy_ends_only_its_own_episodes_and_a_missing_one_is_named() {
         .collect();
     assert_eq!(builtin, sorted_lines(&dir.path().join("base")));
 }
+
+#[test]
+fn closing_an_environment_keeps_what_finished_and_a_new_one_resumes_the_rest() {
+    let dir = tempfile::tempdir().unwrap();
+    let suite = Suite::load("smoke").unwrap();
+    let forward = |env: &mut BatchEnv, steps: usize| {
+        for _ in 0..steps {
+            if env.step(&[1, 1]).unwrap().finished {
+                break;
+            }
+        }
+    };
+    let mut env = BatchEnv::new(&suite, 2, vec![Sensor::Depth], dir.path().to_owned()).unwrap();
+    env.reset().unwrap();
+    // 150 steps end the first two episodes (the step limit); close mid-way through the next two.
+    forward(&mut env, 160);
+    assert_eq!(env.episodes_done().len(), 2);
+    env.close();
+    let written = sorted_lines(dir.path());
+    assert_eq!(written.len(), 2, "the live episodes are not written");
+    let mut again = BatchEnv::new(&suite, 2, vec![Sensor::Depth], dir.path().to_owned()).unwrap();
+    again.reset().unwrap();
+    forward(&mut again, 1000);
+    assert_eq!(again.episodes_done().len(), 2, "only the two unfinished episodes run again");
+    let all = sorted_lines(dir.path());
+    assert_eq!(all.len(), 4);
+    assert!(written.iter().all(|l| all.contains(l)), "nothing written is lost");
+}

@@ -20,3 +20,4 @@ fi
 "$VENV/bin/python" -c "import ferret._native" || { echo "python check: FAILED (the package does not import)"; exit 1; }
 cargo build --locked --quiet --bin ferret
 FERRET_BIN="$CARGO_TARGET_DIR/debug/ferret" "$VENV/bin/python" -m pytest -q -p no:cacheprovider python/tests
+echo "python check: PASSED (the package built with maturin; its pytest tests passed)"
