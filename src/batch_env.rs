@@ -8,8 +8,8 @@
 //! environment's episodes are the runner's, written to `episodes.jsonl` as a run writes them.
 
 use std::path::PathBuf;
-use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
@@ -70,7 +70,11 @@ pub struct StepOutput {
 /// What the world thread hands over.
 enum Message {
     Step(StepOutput),
-    Finished(Result<RunReport, String>, Vec<bool>, Vec<Option<EpisodeResult>>),
+    Finished(
+        Result<RunReport, String>,
+        Vec<bool>,
+        Vec<Option<EpisodeResult>>,
+    ),
 }
 
 /// Episodes that ended since the last hand-over, per slot.
@@ -160,7 +164,12 @@ impl ExternalPolicy for Bridge {
                 std::mem::replace(&mut e.results, vec![None; n]),
             )
         };
-        let out = StepOutput { obs, done, results, finished: false };
+        let out = StepOutput {
+            obs,
+            done,
+            results,
+            finished: false,
+        };
         self.to_env
             .send(Message::Step(out))
             .map_err(|_| "the environment was closed".to_string())?;
@@ -186,7 +195,10 @@ impl ExternalPolicy for Bridge {
             e.done[s] = true;
             e.results[s] = Some(result.clone());
         }
-        self.finished.lock().expect("not poisoned").push(result.clone());
+        self.finished
+            .lock()
+            .expect("not poisoned")
+            .push(result.clone());
     }
 }
 
@@ -206,7 +218,12 @@ pub struct BatchEnv {
 impl BatchEnv {
     /// An environment of `num_envs` slots over `suite`'s episodes, observing `sensors`, writing
     /// its results into `out` (a run folder, resumable as any).
-    pub fn new(suite: &Suite, num_envs: usize, sensors: Vec<Sensor>, out: PathBuf) -> Result<BatchEnv> {
+    pub fn new(
+        suite: &Suite,
+        num_envs: usize,
+        sensors: Vec<Sensor>,
+        out: PathBuf,
+    ) -> Result<BatchEnv> {
         if num_envs == 0 {
             return Err(anyhow!("num_envs: must be at least 1"));
         }
@@ -214,10 +231,7 @@ impl BatchEnv {
         suite.strategies = vec![StrategySpec {
             name: "external".into(),
             label: Some(ENV_LABEL.into()),
-            params: ferret_components::external::ExternalParams {
-                sensors,
-            }
-            .to_ron(),
+            params: ferret_components::external::ExternalParams { sensors }.to_ron(),
         }];
         suite.check()?;
         let (to_env, from_world) = channel();
@@ -276,7 +290,10 @@ impl BatchEnv {
 
     /// Waits for the world's next hand-over.
     fn receive(&mut self) -> Result<StepOutput> {
-        let rx = self.from_world.as_ref().ok_or_else(|| anyhow!("the environment is closed"))?;
+        let rx = self
+            .from_world
+            .as_ref()
+            .ok_or_else(|| anyhow!("the environment is closed"))?;
         match rx.recv() {
             Ok(Message::Step(out)) => {
                 self.last_active = out.obs.active.clone();
@@ -310,10 +327,14 @@ impl BatchEnv {
     /// The first observations (the world prepares the suite's scenes first).
     pub fn reset(&mut self) -> Result<Observations> {
         if self.done {
-            return Err(anyhow!("reset: the suite is exhausted; make a new environment"));
+            return Err(anyhow!(
+                "reset: the suite is exhausted; make a new environment"
+            ));
         }
         if self.last_active.iter().any(|&a| a) {
-            return Err(anyhow!("reset: already running; make a new environment to start again"));
+            return Err(anyhow!(
+                "reset: already running; make a new environment to start again"
+            ));
         }
         Ok(self.receive()?.obs)
     }
@@ -322,20 +343,32 @@ impl BatchEnv {
     /// follows; an action that is not an id 0..5 for a live slot is an error and nothing moves.
     pub fn step(&mut self, actions: &[i64]) -> Result<StepOutput> {
         if self.done {
-            return Err(anyhow!("step: the suite is exhausted (every episode finished)"));
+            return Err(anyhow!(
+                "step: the suite is exhausted (every episode finished)"
+            ));
         }
         if !self.last_active.iter().any(|&a| a) {
             return Err(anyhow!("step: call reset() first"));
         }
         if actions.len() != self.num_envs {
-            return Err(anyhow!("actions: expected {} action ids (one per env), got {}", self.num_envs, actions.len()));
+            return Err(anyhow!(
+                "actions: expected {} action ids (one per env), got {}",
+                self.num_envs,
+                actions.len()
+            ));
         }
         for (i, (&a, &live)) in actions.iter().zip(&self.last_active).enumerate() {
             if live && Action::from_habitat_id(a).is_none() {
-                return Err(anyhow!("actions[{i}] = {a}: not a Habitat action id (0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT, 4 LOOK_UP, 5 LOOK_DOWN)"));
+                return Err(anyhow!(
+                    "actions[{i}] = {a}: not a Habitat action id (0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT, 4 LOOK_UP, 5 LOOK_DOWN)"
+                ));
             }
         }
-        let ids: Vec<i64> = actions.iter().zip(&self.last_active).map(|(&a, &live)| if live { a } else { 0 }).collect();
+        let ids: Vec<i64> = actions
+            .iter()
+            .zip(&self.last_active)
+            .map(|(&a, &live)| if live { a } else { 0 })
+            .collect();
         self.to_world
             .as_ref()
             .ok_or_else(|| anyhow!("the environment is closed"))?
@@ -395,7 +428,11 @@ impl ExternalPolicy for TurnAndWalk {
             .iter()
             .map(|v| {
                 let depth = v.depth.ok_or("turn-and-walk needs the depth sensor")?;
-                Ok(TurnAndWalk::action(depth, v.size.0 as usize, v.size.1 as usize))
+                Ok(TurnAndWalk::action(
+                    depth,
+                    v.size.0 as usize,
+                    v.size.1 as usize,
+                ))
             })
             .collect()
     }

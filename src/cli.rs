@@ -916,7 +916,10 @@ pub fn run_command(args: &RunArgs) -> Result<()> {
 /// Returns the output folder.
 pub fn run_command_with(
     args: &RunArgs,
-    policies: std::collections::BTreeMap<String, Box<dyn ferret_components::external::ExternalPolicy>>,
+    policies: std::collections::BTreeMap<
+        String,
+        Box<dyn ferret_components::external::ExternalPolicy>,
+    >,
 ) -> Result<PathBuf> {
     crate::runner::init_thread_pools(args.threads);
     let mut suite = crate::suite::Suite::load(&args.suite)?;

@@ -11,8 +11,8 @@ use ferret_components::scene_library::{LoadedScene, SceneHandle, SceneLibrary};
 use ferret_scenes::generate::{generate_house, house_rng};
 use ferret_scenes::goals::{StartRules, sample_start};
 use ferret_scenes::import::{AssetDatabase, import_procthor_checked};
-use ferret_scenes::solid::CompileOptions;
 use ferret_scenes::mesh::{MeshScene, load_mesh_scene};
+use ferret_scenes::solid::CompileOptions;
 use ferret_scenes::{AgentBody, Category, Scene, SceneGeometry, assets, load_scene};
 use rand::Rng;
 use rayon::prelude::*;
@@ -126,7 +126,12 @@ pub fn suite_scenes(suite: &Suite) -> (Vec<SuiteScene>, Vec<String>) {
             .collect(),
         SceneSource::Mesh(_) => unreachable!("read above"),
     };
-    split_problems(results.into_iter().map(|r| r.map(SuiteScene::Model)).collect())
+    split_problems(
+        results
+            .into_iter()
+            .map(|r| r.map(SuiteScene::Model))
+            .collect(),
+    )
 }
 
 /// The scenes that could be had, and one line for each that could not.

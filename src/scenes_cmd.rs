@@ -231,7 +231,11 @@ pub fn navmap(name: &str, out: &Path, floor_y: Option<f32>, up: UpAxis) -> Resul
         (mesh.scene, geometry)
     } else {
         let scene = load_scene_arg(name)?;
-        let g = SceneGeometry::build_for_validation(&scene, CompileOptions::default(), Default::default());
+        let g = SceneGeometry::build_for_validation(
+            &scene,
+            CompileOptions::default(),
+            Default::default(),
+        );
         (scene, g)
     };
     let nav = &geometry.nav;

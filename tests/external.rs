@@ -59,7 +59,10 @@ fn a_batched_environment_gives_the_same_episodes_for_any_slot_count_and_as_a_rus
     // Episodes run to the step limit (150): one slot steps them one after another.
     assert_eq!(steps_one, 4 * 150);
     assert!(steps_three < steps_one);
-    assert_eq!(sorted_lines(&dir.path().join("one")), sorted_lines(&dir.path().join("three")));
+    assert_eq!(
+        sorted_lines(&dir.path().join("one")),
+        sorted_lines(&dir.path().join("three"))
+    );
     // The same rule as a policy inside a run.
     let mut suite = Suite::load("smoke").unwrap();
     suite.strategies = vec![StrategySpec {
@@ -84,7 +87,12 @@ fn bad_actions_are_refused_and_nothing_moves() {
     let suite = Suite::load("smoke").unwrap();
     let mut env = BatchEnv::new(&suite, 2, vec![Sensor::Depth], dir.path().to_owned()).unwrap();
     let before = env.reset().unwrap();
-    assert!(env.step(&[1]).unwrap_err().to_string().contains("expected 2 action ids"));
+    assert!(
+        env.step(&[1])
+            .unwrap_err()
+            .to_string()
+            .contains("expected 2 action ids")
+    );
     let e = env.step(&[1, 7]).unwrap_err().to_string();
     assert!(e.contains("actions[1] = 7: not a Habitat action id"), "{e}");
     let after = env.step(&[4, 4]).unwrap();
@@ -107,7 +115,13 @@ impl ExternalPolicy for Broken {
 fn a_failing_policy_ends_only_its_own_episodes_and_a_missing_one_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let base = Suite::load("smoke").unwrap();
-    run_suite(&base, &dir.path().join("base"), &RunOptions::default(), |_| {}).unwrap();
+    run_suite(
+        &base,
+        &dir.path().join("base"),
+        &RunOptions::default(),
+        |_| {},
+    )
+    .unwrap();
     let mut mixed = base.clone();
     for label in ["broken", "orphan"] {
         mixed.strategies.push(StrategySpec {
@@ -120,7 +134,10 @@ fn a_failing_policy_ends_only_its_own_episodes_and_a_missing_one_is_named() {
     run_suite(&mixed, &out, &RunOptions::default(), |app| {
         let mut p: BTreeMap<String, Box<dyn ExternalPolicy>> = BTreeMap::new();
         p.insert("broken".into(), Box::new(Broken));
-        app.world_mut().resource_mut::<ExternalPolicies>().0.extend(p);
+        app.world_mut()
+            .resource_mut::<ExternalPolicies>()
+            .0
+            .extend(p);
     })
     .unwrap();
     let lines = sorted_lines(&out);
@@ -139,12 +156,19 @@ fn a_failing_policy_ends_only_its_own_episodes_and_a_missing_one_is_named() {
     }
     for v in of("orphan") {
         assert_eq!(v["status"], "failed_run");
-        assert!(v["error"].as_str().unwrap().contains("no policy is registered for strategy label `orphan`"));
+        assert!(
+            v["error"]
+                .as_str()
+                .unwrap()
+                .contains("no policy is registered for strategy label `orphan`")
+        );
     }
     // The built-in strategies' lines are the run without the outside ones, byte for byte.
     let builtin: Vec<String> = lines
         .iter()
-        .filter(|l| !l.contains("\"strategy\":\"broken\"") && !l.contains("\"strategy\":\"orphan\""))
+        .filter(|l| {
+            !l.contains("\"strategy\":\"broken\"") && !l.contains("\"strategy\":\"orphan\"")
+        })
         .cloned()
         .collect();
     assert_eq!(builtin, sorted_lines(&dir.path().join("base")));
@@ -172,8 +196,15 @@ fn closing_an_environment_keeps_what_finished_and_a_new_one_resumes_the_rest() {
     let mut again = BatchEnv::new(&suite, 2, vec![Sensor::Depth], dir.path().to_owned()).unwrap();
     again.reset().unwrap();
     forward(&mut again, 1000);
-    assert_eq!(again.episodes_done().len(), 2, "only the two unfinished episodes run again");
+    assert_eq!(
+        again.episodes_done().len(),
+        2,
+        "only the two unfinished episodes run again"
+    );
     let all = sorted_lines(dir.path());
     assert_eq!(all.len(), 4);
-    assert!(written.iter().all(|l| all.contains(l)), "nothing written is lost");
+    assert!(
+        written.iter().all(|l| all.contains(l)),
+        "nothing written is lost"
+    );
 }

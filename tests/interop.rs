@@ -452,7 +452,8 @@ fn generated_houses_exported_and_read_back_as_meshes_take_the_same_episodes_and_
     // The box scenes' episodes in Habitat's layout, and each scene as `<scene id>.glb`.
     let prepared = ferret::episodes::prepare(&boxes);
     assert!(prepared.problems.is_empty(), "{:?}", prepared.problems);
-    ferret::episodes::write_habitat_dataset(&boxes, &prepared, &dir.path().join("dataset")).unwrap();
+    ferret::episodes::write_habitat_dataset(&boxes, &prepared, &dir.path().join("dataset"))
+        .unwrap();
     let mut meshes = Vec::new();
     for l in &prepared.library.scenes {
         let file = format!("{}.glb", l.scene.id);
@@ -505,7 +506,9 @@ fn generated_houses_exported_and_read_back_as_meshes_take_the_same_episodes_and_
 #[test]
 fn a_run_past_a_broken_glb_goes_on_and_a_run_of_only_broken_ones_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let good = ferret::scenes::generate_house(&Default::default(), 11, 0).unwrap().scene;
+    let good = ferret::scenes::generate_house(&Default::default(), 11, 0)
+        .unwrap()
+        .scene;
     ferret::scenes::export::write_glb(&good, &dir.path().join("good.glb")).unwrap();
     let bytes = std::fs::read(dir.path().join("good.glb")).unwrap();
     std::fs::write(dir.path().join("cut.glb"), &bytes[..bytes.len() / 3]).unwrap();
@@ -527,7 +530,10 @@ fn a_run_past_a_broken_glb_goes_on_and_a_run_of_only_broken_ones_writes_nothing(
         .unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
-    assert!(stderr.contains("cut.glb: not a readable glTF file"), "{stderr}");
+    assert!(
+        stderr.contains("cut.glb: not a readable glTF file"),
+        "{stderr}"
+    );
     let lines = std::fs::read_to_string(out.join("episodes.jsonl")).unwrap();
     assert_eq!(lines.lines().count(), 1);
     let only_bad = dir.path().join("run2");
@@ -541,7 +547,9 @@ fn a_run_past_a_broken_glb_goes_on_and_a_run_of_only_broken_ones_writes_nothing(
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(
-        error_lines(&stderr).iter().any(|l| l.contains("cut.glb: not a readable glTF file")),
+        error_lines(&stderr)
+            .iter()
+            .any(|l| l.contains("cut.glb: not a readable glTF file")),
         "{stderr}"
     );
     assert!(!only_bad.join("episodes.jsonl").exists());

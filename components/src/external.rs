@@ -38,8 +38,10 @@ fn sensors_by_name<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<Sensor>
     names
         .into_iter()
         .map(|n| {
-            Sensor::deserialize(serde::de::value::StringDeserializer::<serde::de::value::Error>::new(n))
-                .map_err(D::Error::custom)
+            Sensor::deserialize(serde::de::value::StringDeserializer::<
+                serde::de::value::Error,
+            >::new(n))
+            .map_err(D::Error::custom)
         })
         .collect()
 }
@@ -70,7 +72,9 @@ impl Sensor {
 
     /// The sensor of a Habitat name.
     pub fn from_name(name: &str) -> Option<Sensor> {
-        [Sensor::Rgb, Sensor::Depth, Sensor::Semantic].into_iter().find(|s| s.name() == name)
+        [Sensor::Rgb, Sensor::Depth, Sensor::Semantic]
+            .into_iter()
+            .find(|s| s.name() == name)
     }
 }
 
@@ -148,6 +152,8 @@ impl Action {
 
     /// The action of a Habitat action id, `None` past 5.
     pub fn from_habitat_id(id: i64) -> Option<Action> {
-        usize::try_from(id).ok().and_then(|i| Action::HABITAT_ORDER.get(i).copied())
+        usize::try_from(id)
+            .ok()
+            .and_then(|i| Action::HABITAT_ORDER.get(i).copied())
     }
 }

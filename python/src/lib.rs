@@ -7,11 +7,13 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use clap::Parser;
-use ferret::batch_env::{BatchEnv as CoreEnv, Observations, TurnAndWalk, batch_views, ENV_LABEL};
+use ferret::batch_env::{BatchEnv as CoreEnv, ENV_LABEL, Observations, TurnAndWalk, batch_views};
 use ferret::suite::{SensorSpec, StrategySpec, Suite};
 use ferret_components::agent::Action;
 use ferret_components::episode::EpisodeResult;
-use ferret_components::external::{AgentView, ExternalParams, ExternalPolicies, ExternalPolicy, Sensor};
+use ferret_components::external::{
+    AgentView, ExternalParams, ExternalPolicies, ExternalPolicy, Sensor,
+};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyException, PyValueError};
@@ -139,7 +141,10 @@ impl ExternalPolicy for PyPolicy {
                 .iter()
                 .map(|&a| {
                     Action::from_habitat_id(a).ok_or_else(|| {
-                        format!("policy `{}` returned {a}: not a Habitat action id (0..5)", self.label)
+                        format!(
+                            "policy `{}` returned {a}: not a Habitat action id (0..5)",
+                            self.label
+                        )
                     })
                 })
                 .collect()
@@ -152,8 +157,12 @@ impl ExternalPolicy for PyPolicy {
 #[pyfunction]
 #[pyo3(signature = (argv, policies=None))]
 fn run(py: Python<'_>, argv: Vec<String>, policies: Option<Bound<'_, PyDict>>) -> PyResult<String> {
-    let cli = ferret::cli::Cli::try_parse_from(["ferret".to_string(), "run".to_string()].into_iter().chain(argv))
-        .map_err(|e| FerretError::new_err(e.to_string().trim().to_string()))?;
+    let cli = ferret::cli::Cli::try_parse_from(
+        ["ferret".to_string(), "run".to_string()]
+            .into_iter()
+            .chain(argv),
+    )
+    .map_err(|e| FerretError::new_err(e.to_string().trim().to_string()))?;
     let ferret::cli::Command::Run(args) = cli.command else {
         return Err(FerretError::new_err("only `run` is available from Python"));
     };
@@ -162,9 +171,17 @@ fn run(py: Python<'_>, argv: Vec<String>, policies: Option<Bound<'_, PyDict>>) -
         for (k, v) in p.iter() {
             let label: String = k.extract()?;
             if !v.is_callable() {
-                return Err(PyValueError::new_err(format!("policies[{label:?}]: not callable")));
+                return Err(PyValueError::new_err(format!(
+                    "policies[{label:?}]: not callable"
+                )));
             }
-            map.insert(label.clone(), Box::new(PyPolicy { label, callable: v.unbind() }));
+            map.insert(
+                label.clone(),
+                Box::new(PyPolicy {
+                    label,
+                    callable: v.unbind(),
+                }),
+            );
         }
     }
     py.detach(|| ferret::cli::run_command_with(&args, map))
@@ -210,7 +227,8 @@ impl BatchEnv {
             Some(names) => sensors_of(&names)?,
             None => ExternalParams::default().sensors,
         };
-        let out = PathBuf::from(out.ok_or_else(|| PyValueError::new_err("out: a folder is needed"))?);
+        let out =
+            PathBuf::from(out.ok_or_else(|| PyValueError::new_err("out: a folder is needed"))?);
         let env = CoreEnv::new(&suite, num_envs, sensors, out).map_err(ferret_err)?;
         Ok(BatchEnv {
             env,
@@ -254,7 +272,9 @@ impl BatchEnv {
             }
         }
         if self.finished {
-            return Err(PyValueError::new_err("step: the suite is exhausted (every episode finished)"));
+            return Err(PyValueError::new_err(
+                "step: the suite is exhausted (every episode finished)",
+            ));
         }
         let env = &mut self.env;
         let out = py.detach(|| env.step(&ids)).map_err(ferret_err)?;
@@ -385,7 +405,11 @@ fn render_view<'py>(
         })
         .map_err(ferret_err)?;
     let (w, h) = (rig.width as usize, rig.height as usize);
-    Ok((array(py, rgb, [h, w, 3])?, array(py, depth, [h, w, 1])?, array(py, sem, [h, w])?))
+    Ok((
+        array(py, rgb, [h, w, 3])?,
+        array(py, depth, [h, w, 1])?,
+        array(py, sem, [h, w])?,
+    ))
 }
 
 /// The same stepping driven from Rust: `num_envs` live episodes of `suite` at `camera` with

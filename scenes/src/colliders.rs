@@ -36,7 +36,10 @@ impl StaticColliders {
     /// One fixed trimesh collider of the triangles that reach above `below_m` (world Y, m):
     /// the floor and what lies on it lower than a step are left out, as floor slabs are.
     /// An error when rapier rejects the mesh.
-    pub fn from_triangles(triangles: &[MeshTriangle], below_m: f32) -> Result<StaticColliders, String> {
+    pub fn from_triangles(
+        triangles: &[MeshTriangle],
+        below_m: f32,
+    ) -> Result<StaticColliders, String> {
         let mut vertices = Vec::new();
         let mut indices = Vec::new();
         for t in triangles
@@ -49,7 +52,8 @@ impl StaticColliders {
         }
         let mut world = PhysicsWorld::default();
         if !indices.is_empty() {
-            let collider = ColliderBuilder::trimesh(vertices, indices).map_err(|e| e.to_string())?;
+            let collider =
+                ColliderBuilder::trimesh(vertices, indices).map_err(|e| e.to_string())?;
             world.insert_collider(collider, None);
         }
         world.detect_collisions(&(), &());

@@ -44,7 +44,10 @@ pub fn surface_from_name(name: &str) -> Option<Surface> {
         "door" => Some(Surface::Door),
         _ => {
             if let Some(room) = name.strip_prefix("floor_") {
-                RoomType::ALL.into_iter().find(|t| t.name() == room).map(Surface::Floor)
+                RoomType::ALL
+                    .into_iter()
+                    .find(|t| t.name() == room)
+                    .map(Surface::Floor)
             } else {
                 name.strip_prefix("object_")
                     .and_then(Category::from_name)
@@ -81,7 +84,13 @@ fn node_name(scene: &Scene, id: InstanceId, surface: Surface) -> (String, &'stat
 /// Appends one box's 24 vertices (4 per face, flat normals) and 36 indices, numbered from
 /// the primitive's first vertex at `pos[first..]` (glTF indices are relative to the
 /// primitive's own POSITION accessor).
-fn push_box(b: &SolidBox, first: usize, pos: &mut Vec<f32>, nrm: &mut Vec<f32>, idx: &mut Vec<u32>) {
+fn push_box(
+    b: &SolidBox,
+    first: usize,
+    pos: &mut Vec<f32>,
+    nrm: &mut Vec<f32>,
+    idx: &mut Vec<u32>,
+) {
     let h = b.obb.half_extents;
     for axis in 0..3 {
         let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);

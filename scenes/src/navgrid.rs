@@ -112,7 +112,13 @@ fn square_overlaps_polygon(lo: Vec2, hi: Vec2, poly: &[Vec2]) -> bool {
 fn clip_to_band(corners: [Vec3; 3], lo: f32, hi: f32) -> Vec<Vec3> {
     let mut poly = corners.to_vec();
     for (bound, keep_below) in [(lo, false), (hi, true)] {
-        let inside = |p: Vec3| if keep_below { p.y <= bound } else { p.y >= bound };
+        let inside = |p: Vec3| {
+            if keep_below {
+                p.y <= bound
+            } else {
+                p.y >= bound
+            }
+        };
         let mut out = Vec::with_capacity(poly.len() + 2);
         for k in 0..poly.len() {
             let (a, b) = (poly[k], poly[(k + 1) % poly.len()]);
@@ -190,7 +196,8 @@ impl NavGrid {
             for i in 0..width {
                 let c = grid.cell_centre_xz(i, j);
                 let origin = Vec3::new(c.x, probe_y, c.y);
-                let Some((t, n)) = rays.cast_triangle(origin, Vec3::NEG_Y, probe_y - floor_y + 0.05)
+                let Some((t, n)) =
+                    rays.cast_triangle(origin, Vec3::NEG_Y, probe_y - floor_y + 0.05)
                 else {
                     continue;
                 };

@@ -128,20 +128,31 @@ impl MeshScene {
 /// The scene id of a mesh file: its name up to the first dot (`x.semantic.glb` → `x`), as
 /// Habitat's `scene_id` names scenes.
 pub fn scene_id_of(path: &Path) -> String {
-    let name = path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    let name = path
+        .file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
     name.split('.').next().unwrap_or_default().to_string()
 }
 
 /// Reads a mesh scene (`source.glb` and any sidecar resolved against `base_dir`).
 pub fn load_mesh_scene(source: &MeshSource, base_dir: &Path) -> Result<MeshScene, MeshError> {
     let path = base_dir.join(&source.glb);
-    let bytes = std::fs::read(&path).map_err(|e| MeshError::new(&path, format!("cannot read: {e}")))?;
+    let bytes =
+        std::fs::read(&path).map_err(|e| MeshError::new(&path, format!("cannot read: {e}")))?;
     let primitives = read::read_glb(&bytes, &path, source.up)?;
     let table = match &source.semantics {
         Semantics::Nodes => None,
-        Semantics::Hm3d(sidecar) => Some((base_dir.join(sidecar), semantics::read_sidecar(&base_dir.join(sidecar))?)),
+        Semantics::Hm3d(sidecar) => Some((
+            base_dir.join(sidecar),
+            semantics::read_sidecar(&base_dir.join(sidecar))?,
+        )),
     };
-    model::assemble(&path, &primitives, table.as_ref().map(|(p, t)| (p.as_path(), t)), source.floor_y)
+    model::assemble(
+        &path,
+        &primitives,
+        table.as_ref().map(|(p, t)| (p.as_path(), t)),
+        source.floor_y,
+    )
 }
 
 #[cfg(test)]

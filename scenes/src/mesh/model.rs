@@ -10,7 +10,8 @@ use super::semantics::{RawKind, SemanticTable, raw_kind};
 use super::{MeshError, MeshScene, read::NodePrimitive, scene_id_of};
 use crate::export::surface_from_name;
 use crate::model::{
-    Category, Frame, InstanceId, Obb, ObjectInstance, Room, RoomType, Scene, Storey, polygon_contains,
+    Category, Frame, InstanceId, Obb, ObjectInstance, Room, RoomType, Scene, Storey,
+    polygon_contains,
 };
 use crate::raycast::MeshTriangle;
 use crate::solid::Surface;
@@ -29,7 +30,10 @@ enum Kind {
         source_type: Option<String>,
     },
     /// A room's floor (and ceiling), with its record when the file carries one.
-    Room { room_type: RoomType, record: Option<Room> },
+    Room {
+        room_type: RoomType,
+        record: Option<Room>,
+    },
     /// Walls and everything else that is the building.
     Structure,
 }
@@ -42,33 +46,68 @@ fn split_name(name: &str) -> Option<(&str, u32)> {
 
 /// The instance id and kind a node declares through its extras or its name, if any.
 fn node_instance(p: &NodePrimitive, path: &Path) -> Result<Option<(u32, Kind)>, MeshError> {
-    let what = || format!("node {} (`{}`)", p.node_index, p.node.as_deref().unwrap_or(""));
+    let what = || {
+        format!(
+            "node {} (`{}`)",
+            p.node_index,
+            p.node.as_deref().unwrap_or("")
+        )
+    };
     let extras = p.extras.as_ref();
     let field = |k: &str| extras.and_then(|e| e.get(k));
     if let Some(v) = field("object") {
         let o: ObjectInstance = serde_json::from_value(v.clone())
             .map_err(|e| MeshError::new(path, format!("{}: extras.object: {e}", what())))?;
-        let kind = Kind::Object { category: o.category, source_type: o.source_type.clone(), record: Some(o.clone()) };
+        let kind = Kind::Object {
+            category: o.category,
+            source_type: o.source_type.clone(),
+            record: Some(o.clone()),
+        };
         return Ok(Some((o.id.0, kind)));
     }
     if let Some(v) = field("room") {
         let r: Room = serde_json::from_value(v.clone())
             .map_err(|e| MeshError::new(path, format!("{}: extras.room: {e}", what())))?;
-        return Ok(Some((r.id.0, Kind::Room { room_type: r.room_type, record: Some(r) })));
+        return Ok(Some((
+            r.id.0,
+            Kind::Room {
+                room_type: r.room_type,
+                record: Some(r),
+            },
+        )));
     }
     let named = p.node.as_deref().and_then(split_name);
     let id = match field("instance_id") {
-        Some(v) => Some(v.as_u64().and_then(|v| u32::try_from(v).ok()).ok_or_else(|| {
-            MeshError::new(path, format!("{}: extras.instance_id is not a whole number", what()))
-        })?),
+        Some(v) => Some(
+            v.as_u64()
+                .and_then(|v| u32::try_from(v).ok())
+                .ok_or_else(|| {
+                    MeshError::new(
+                        path,
+                        format!("{}: extras.instance_id is not a whole number", what()),
+                    )
+                })?,
+        ),
         None => named.map(|(_, id)| id),
     };
     let Some(id) = id else { return Ok(None) };
-    let prefix = field("category").and_then(|v| v.as_str()).or(named.map(|(p, _)| p));
+    let prefix = field("category")
+        .and_then(|v| v.as_str())
+        .or(named.map(|(p, _)| p));
     let kind = match prefix {
-        Some(name) => match (Category::from_name(name), RoomType::ALL.into_iter().find(|t| t.name() == name)) {
-            (Some(category), _) => Kind::Object { category, record: None, source_type: None },
-            (None, Some(room_type)) => Kind::Room { room_type, record: None },
+        Some(name) => match (
+            Category::from_name(name),
+            RoomType::ALL.into_iter().find(|t| t.name() == name),
+        ) {
+            (Some(category), _) => Kind::Object {
+                category,
+                record: None,
+                source_type: None,
+            },
+            (None, Some(room_type)) => Kind::Room {
+                room_type,
+                record: None,
+            },
             _ => Kind::Structure,
         },
         None => Kind::Structure,
@@ -100,7 +139,12 @@ fn from_nodes(
     }
     // Nodes that declare nothing are structure, one instance per node, numbered past the
     // declared ids in file order.
-    let mut next = declared.iter().flatten().map(|(id, _)| id + 1).max().unwrap_or(1);
+    let mut next = declared
+        .iter()
+        .flatten()
+        .map(|(id, _)| id + 1)
+        .max()
+        .unwrap_or(1);
     let mut fresh: BTreeMap<usize, u32> = BTreeMap::new();
     let mut kinds = BTreeMap::new();
     let mut triangles = Vec::new();
@@ -116,7 +160,11 @@ fn from_nodes(
             }
         };
         let surface = surface_of(p.material.as_deref(), &kind);
-        triangles.extend(p.triangles.iter().map(|&corners| MeshTriangle { corners, id: InstanceId(id), surface }));
+        triangles.extend(p.triangles.iter().map(|&corners| MeshTriangle {
+            corners,
+            id: InstanceId(id),
+            surface,
+        }));
         kinds.entry(id).or_insert(kind);
     }
     Ok((kinds, triangles))
@@ -135,10 +183,15 @@ fn from_sidecar(
     let mut triangles = Vec::new();
     for p in primitives {
         let colours = p.colours.as_ref().ok_or_else(|| {
-            MeshError::new(path, format!(
-                "node {} (`{}`): no COLOR_0: {} names instances by vertex colour",
-                p.node_index, p.node.as_deref().unwrap_or(""), sidecar.display()
-            ))
+            MeshError::new(
+                path,
+                format!(
+                    "node {} (`{}`): no COLOR_0: {} names instances by vertex colour",
+                    p.node_index,
+                    p.node.as_deref().unwrap_or(""),
+                    sidecar.display()
+                ),
+            )
         })?;
         for (&corners, colour) in p.triangles.iter().zip(colours) {
             let (id, surface) = match table.by_colour.get(colour) {
@@ -153,7 +206,11 @@ fn from_sidecar(
                         RawKind::Ceiling => (Kind::Structure, Surface::Ceiling),
                         RawKind::Structure => (Kind::Structure, Surface::Wall),
                         RawKind::Object(category) => (
-                            Kind::Object { category, record: None, source_type: Some(inst.raw_name.clone()) },
+                            Kind::Object {
+                                category,
+                                record: None,
+                                source_type: Some(inst.raw_name.clone()),
+                            },
                             Surface::Object(category),
                         ),
                     };
@@ -161,7 +218,11 @@ fn from_sidecar(
                     (inst.id, surface)
                 }
             };
-            triangles.push(MeshTriangle { corners, id: InstanceId(id), surface });
+            triangles.push(MeshTriangle {
+                corners,
+                id: InstanceId(id),
+                surface,
+            });
         }
     }
     Ok((kinds, triangles))
@@ -182,7 +243,10 @@ fn find_floor(triangles: &[MeshTriangle]) -> Option<f32> {
         let (n, area) = normal_and_area(t);
         if n.y > 0.9 && area > 0.0 {
             let y = (t.corners[0].y + t.corners[1].y + t.corners[2].y) / 3.0;
-            bands.entry((y / FLOOR_BAND_M).round() as i64).or_default().push((y, area));
+            bands
+                .entry((y / FLOOR_BAND_M).round() as i64)
+                .or_default()
+                .push((y, area));
         }
     }
     let total = |b: &Vec<(f32, f32)>| b.iter().map(|x| x.1).sum::<f32>();
@@ -191,10 +255,12 @@ fn find_floor(triangles: &[MeshTriangle]) -> Option<f32> {
     band.sort_by(|a, b| a.0.total_cmp(&b.0));
     let half = 0.5 * total(band);
     let mut acc = 0.0;
-    band.iter().find(|(_, a)| {
-        acc += a;
-        acc >= half
-    }).map(|&(y, _)| y)
+    band.iter()
+        .find(|(_, a)| {
+            acc += a;
+            acc >= half
+        })
+        .map(|&(y, _)| y)
 }
 
 /// The model and triangles of a read file.
@@ -214,14 +280,23 @@ pub(super) fn assemble(
     let floor = match floor_y {
         Some(y) => y,
         None => find_floor(&triangles).ok_or_else(|| {
-            MeshError::new(path, "no upward-facing floor found: give `floor_y` in the suite".into())
+            MeshError::new(
+                path,
+                "no upward-facing floor found: give `floor_y` in the suite".into(),
+            )
         })?,
     };
-    let top = triangles.iter().flat_map(|t| t.corners).map(|p| p.y).fold(floor, f32::max);
+    let top = triangles
+        .iter()
+        .flat_map(|t| t.corners)
+        .map(|p| p.y)
+        .fold(floor, f32::max);
     // Each instance's triangles' bounds, for rooms and objects that carry no record.
     let mut extent: BTreeMap<u32, (Vec3, Vec3)> = BTreeMap::new();
     for t in &triangles {
-        let e = extent.entry(t.id.0).or_insert((Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)));
+        let e = extent
+            .entry(t.id.0)
+            .or_insert((Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)));
         for p in t.corners {
             *e = (e.0.min(p), e.1.max(p));
         }
@@ -247,7 +322,12 @@ pub(super) fn assemble(
     }
     let mut objects = Vec::new();
     for (&id, kind) in &kinds {
-        if let Kind::Object { category, record, source_type } = kind {
+        if let Kind::Object {
+            category,
+            record,
+            source_type,
+        } = kind
+        {
             objects.push(record.clone().unwrap_or_else(|| {
                 let (lo, hi) = extent[&id];
                 let centre = 0.5 * (lo + hi);
@@ -259,7 +339,11 @@ pub(super) fn assemble(
                     id: InstanceId(id),
                     category: *category,
                     room,
-                    bounds: Obb { centre, half_extents: 0.5 * (hi - lo), yaw: 0.0 },
+                    bounds: Obb {
+                        centre,
+                        half_extents: 0.5 * (hi - lo),
+                        yaw: 0.0,
+                    },
                     parts: Vec::new(),
                     source_type: source_type.clone(),
                     source_id: None,
@@ -270,10 +354,17 @@ pub(super) fn assemble(
     let scene = Scene {
         id: scene_id_of(path),
         frame: Frame::default(),
-        storeys: vec![Storey { floor_height: floor, ceiling_height: (top - floor).max(0.0) }],
+        storeys: vec![Storey {
+            floor_height: floor,
+            ceiling_height: (top - floor).max(0.0),
+        }],
         rooms,
         walls: Vec::new(),
         objects,
     };
-    Ok(MeshScene { scene, triangles, source: path.to_owned() })
+    Ok(MeshScene {
+        scene,
+        triangles,
+        source: path.to_owned(),
+    })
 }

@@ -45,9 +45,14 @@ fn up_axis_matrix(up: UpAxis) -> Mat4 {
 
 /// Every triangle primitive of the file's default scene (or of all root nodes when it names
 /// none), transformed into ferret's frame.
-pub(crate) fn read_glb(bytes: &[u8], path: &Path, up: UpAxis) -> Result<Vec<NodePrimitive>, MeshError> {
+pub(crate) fn read_glb(
+    bytes: &[u8],
+    path: &Path,
+    up: UpAxis,
+) -> Result<Vec<NodePrimitive>, MeshError> {
     let err = |message: String| MeshError::new(path, message);
-    let file = gltf::Gltf::from_slice(bytes).map_err(|e| err(format!("not a readable glTF file: {e}")))?;
+    let file =
+        gltf::Gltf::from_slice(bytes).map_err(|e| err(format!("not a readable glTF file: {e}")))?;
     let document = &file.document;
     let blob = file.blob.as_deref();
     for b in document.buffers() {
@@ -59,7 +64,10 @@ pub(crate) fn read_glb(bytes: &[u8], path: &Path, up: UpAxis) -> Result<Vec<Node
             )));
         }
     }
-    let roots: Vec<gltf::Node> = match document.default_scene().or_else(|| document.scenes().next()) {
+    let roots: Vec<gltf::Node> = match document
+        .default_scene()
+        .or_else(|| document.scenes().next())
+    {
         Some(scene) => scene.nodes().collect(),
         None => document.nodes().collect(),
     };
@@ -76,15 +84,23 @@ pub(crate) fn read_glb(bytes: &[u8], path: &Path, up: UpAxis) -> Result<Vec<Node
         }
         let Some(mesh) = node.mesh() else { continue };
         let extras = match node.extras() {
-            Some(raw) => Some(serde_json::from_str(raw.get()).map_err(|e| {
-                err(format!("node {}: extras are not JSON: {e}", node.index()))
-            })?),
+            Some(raw) => Some(
+                serde_json::from_str(raw.get())
+                    .map_err(|e| err(format!("node {}: extras are not JSON: {e}", node.index())))?,
+            ),
             None => None,
         };
         for (p, primitive) in mesh.primitives().enumerate() {
-            let what = format!("node {} (`{}`) primitive {p}", node.index(), node.name().unwrap_or(""));
+            let what = format!(
+                "node {} (`{}`) primitive {p}",
+                node.index(),
+                node.name().unwrap_or("")
+            );
             if primitive.mode() != Mode::Triangles {
-                return Err(err(format!("{what}: mode {:?}: only triangle lists are read", primitive.mode())));
+                return Err(err(format!(
+                    "{what}: mode {:?}: only triangle lists are read",
+                    primitive.mode()
+                )));
             }
             let reader = primitive.reader(|b| match b.source() {
                 Source::Bin => blob,
@@ -109,23 +125,34 @@ pub(crate) fn read_glb(bytes: &[u8], path: &Path, up: UpAxis) -> Result<Vec<Node
                 None => (0..positions.len() as u32).collect(),
             };
             if indices.len() % 3 != 0 {
-                return Err(err(format!("{what}: {} indices is not a whole number of triangles", indices.len())));
+                return Err(err(format!(
+                    "{what}: {} indices is not a whole number of triangles",
+                    indices.len()
+                )));
             }
             if let Some(&bad) = indices.iter().find(|&&i| i as usize >= positions.len()) {
-                return Err(err(format!("{what}: index {bad} past its {} vertices", positions.len())));
+                return Err(err(format!(
+                    "{what}: index {bad} past its {} vertices",
+                    positions.len()
+                )));
             }
             let vertex_colours: Option<Vec<[u8; 3]>> =
                 reader.read_colors(0).map(|c| c.into_rgb_u8().collect());
-            if vertex_colours.as_ref().is_some_and(|c| c.len() != positions.len()) {
-                return Err(err(format!("{what}: COLOR_0 and POSITION differ in length")));
+            if vertex_colours
+                .as_ref()
+                .is_some_and(|c| c.len() != positions.len())
+            {
+                return Err(err(format!(
+                    "{what}: COLOR_0 and POSITION differ in length"
+                )));
             }
             let triangles = indices
                 .chunks_exact(3)
                 .map(|t| t.iter().map(|&i| positions[i as usize]).collect::<Vec<_>>())
                 .map(|c| [c[0], c[1], c[2]])
                 .collect();
-            let colours = vertex_colours
-                .map(|c| indices.chunks_exact(3).map(|t| c[t[0] as usize]).collect());
+            let colours =
+                vertex_colours.map(|c| indices.chunks_exact(3).map(|t| c[t[0] as usize]).collect());
             out.push(NodePrimitive {
                 node_index: node.index(),
                 node: node.name().map(str::to_owned),

@@ -92,8 +92,18 @@ pub const HM3D_NAMES: &[(&str, Category)] = &[
 
 /// Raw names that are the building rather than objects.
 const STRUCTURE: &[&str] = &[
-    "wall", "door", "door frame", "window", "window frame", "stairs", "stair", "railing",
-    "beam", "column", "pillar", "unknown",
+    "wall",
+    "door",
+    "door frame",
+    "window",
+    "window frame",
+    "stairs",
+    "stair",
+    "railing",
+    "beam",
+    "column",
+    "pillar",
+    "unknown",
 ];
 
 /// What a raw name is (case-insensitive).
@@ -130,24 +140,44 @@ pub fn parse_sidecar(text: &str, path: &Path) -> Result<SemanticTable, MeshError
             continue;
         }
         let bad = |why: &str| MeshError::new(path, format!("line {}: {why}: `{line}`", n + 1));
-        let (id, rest) = line.split_once(',').ok_or_else(|| bad("expected id,colour,\"name\",region"))?;
-        let (hex, rest) = rest.split_once(',').ok_or_else(|| bad("expected a colour after the id"))?;
+        let (id, rest) = line
+            .split_once(',')
+            .ok_or_else(|| bad("expected id,colour,\"name\",region"))?;
+        let (hex, rest) = rest
+            .split_once(',')
+            .ok_or_else(|| bad("expected a colour after the id"))?;
         let (name, region) = rest
             .rsplit_once(',')
             .ok_or_else(|| bad("expected a region after the name"))?;
-        let id: u32 = id.trim().parse().map_err(|_| bad("the id is not a whole number"))?;
+        let id: u32 = id
+            .trim()
+            .parse()
+            .map_err(|_| bad("the id is not a whole number"))?;
         let hex = hex.trim();
         let colour = (hex.len() == 6)
             .then(|| u32::from_str_radix(hex, 16).ok())
             .flatten()
             .map(|v| [(v >> 16) as u8, (v >> 8) as u8, v as u8])
             .ok_or_else(|| bad("the colour is not six hex digits"))?;
-        let region: i64 = region.trim().parse().map_err(|_| bad("the region is not a number"))?;
+        let region: i64 = region
+            .trim()
+            .parse()
+            .map_err(|_| bad("the region is not a number"))?;
         let raw_name = name.trim().trim_matches('"').to_string();
-        table.by_colour.insert(colour, SemanticInstance { id, raw_name, region });
+        table.by_colour.insert(
+            colour,
+            SemanticInstance {
+                id,
+                raw_name,
+                region,
+            },
+        );
     }
     if table.by_colour.is_empty() {
-        return Err(MeshError::new(path, "the semantic sidecar names no instance".into()));
+        return Err(MeshError::new(
+            path,
+            "the semantic sidecar names no instance".into(),
+        ));
     }
     Ok(table)
 }
@@ -162,7 +192,10 @@ mod tests {
         let t = parse_sidecar(text, Path::new("x.semantic.txt")).unwrap();
         assert_eq!(t.by_colour.len(), 4);
         let couch = &t.by_colour[&[255, 0, 0]];
-        assert_eq!((couch.id, couch.raw_name.as_str(), couch.region), (1, "couch", 0));
+        assert_eq!(
+            (couch.id, couch.raw_name.as_str(), couch.region),
+            (1, "couch", 0)
+        );
         assert_eq!(raw_kind(&couch.raw_name), RawKind::Object(Category::Sofa));
         assert_eq!(raw_kind("wall"), RawKind::Structure);
         assert_eq!(raw_kind("Kitchen Chair"), RawKind::Object(Category::Chair));
@@ -172,9 +205,12 @@ mod tests {
 
     #[test]
     fn a_bad_sidecar_line_is_an_error_naming_the_line() {
-        let e = parse_sidecar("HM3D\n1,FF0000,\"bed\",0\n2,GG0000,\"sofa\",0\n", Path::new("s.txt"))
-            .unwrap_err()
-            .to_string();
+        let e = parse_sidecar(
+            "HM3D\n1,FF0000,\"bed\",0\n2,GG0000,\"sofa\",0\n",
+            Path::new("s.txt"),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.starts_with("s.txt: line 3: the colour"), "{e}");
     }
 }

@@ -483,7 +483,11 @@ impl RayCaster {
     /// A triangle's normal facing the ray (world frame) and its surface.
     fn triangle_surface(&self, leaf: u32, dir: Vec3) -> (Vec3, Surface) {
         let t = &self.tris[leaf as usize];
-        let n = if t.normal.dot(dir) > 0.0 { -t.normal } else { t.normal };
+        let n = if t.normal.dot(dir) > 0.0 {
+            -t.normal
+        } else {
+            t.normal
+        };
         (n, t.surface)
     }
 

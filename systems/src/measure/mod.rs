@@ -5,11 +5,11 @@ use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
 use bevy_ecs::query::QueryData;
 use ferret_components::agent::AwaitingVlm;
-use ferret_components::external::RunFailure;
 use ferret_components::agent::{AgentPose, Odometry, Trajectory};
 use ferret_components::episode::{
     Episode, EpisodeEnded, EpisodeResult, FailureMode, Measures, SuccessRule, TaskConfig,
 };
+use ferret_components::external::RunFailure;
 use ferret_components::scene_library::{LoadedScene, SceneLibrary};
 use glam::{Vec2, Vec3};
 
@@ -192,10 +192,19 @@ pub fn end_episodes(
         let scene = library.get(episode.spec.scene);
         if let Some(RunFailure(why)) = failure {
             let mut result = episode_result(
-                scene, &task, episode, pose, odometry, trajectory, &measures, "failed_run",
+                scene,
+                &task,
+                episode,
+                pose,
+                odometry,
+                trajectory,
+                &measures,
+                "failed_run",
             );
             result.error = Some(why.clone());
-            commands.entity(entity).insert((EpisodeEnded, Outcome(result)));
+            commands
+                .entity(entity)
+                .insert((EpisodeEnded, Outcome(result)));
             continue;
         }
         // Waiting for a model is not stalling: a slow server must not end the episode.

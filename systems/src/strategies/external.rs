@@ -29,7 +29,12 @@ impl Plugin for ExternalPlugin {
             .resource_mut::<ferret_components::strategy::StrategyRegistry>()
             .register_params::<ExternalParams>("external", |agent, params| {
                 let rig = agent.world().resource::<SuiteCamera>().0;
-                agent.insert((ExternalAgent { sensors: params.sensors.clone() }, rig));
+                agent.insert((
+                    ExternalAgent {
+                        sensors: params.sensors.clone(),
+                    },
+                    rig,
+                ));
                 for s in &params.sensors {
                     match s {
                         Sensor::Rgb => agent.insert((RgbFrame::default(), RgbRequest)),
@@ -101,7 +106,9 @@ pub fn decide_external(
             })
             .collect();
         let answer = match policies.0.get_mut(&label) {
-            None => Err(format!("no policy is registered for strategy label `{label}`")),
+            None => Err(format!(
+                "no policy is registered for strategy label `{label}`"
+            )),
             Some(policy) => policy.act(&views).and_then(|actions| {
                 if actions.len() == views.len() {
                     Ok(actions)
