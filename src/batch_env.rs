@@ -339,9 +339,9 @@ impl BatchEnv {
         Ok(self.receive()?.obs)
     }
 
-    /// Applies one Habitat action id per slot (inactive slots' are ignored) and returns what
-    /// follows; an action that is not an id 0..5 for a live slot is an error and nothing moves.
-    pub fn step(&mut self, actions: &[i64]) -> Result<StepOutput> {
+    /// Whether `actions` can be stepped now: one Habitat id 0..5 per live slot, after `reset`
+    /// and before the suite is exhausted. The error is the caller's mistake, in one line.
+    pub fn check_step(&self, actions: &[i64]) -> Result<()> {
         if self.done {
             return Err(anyhow!(
                 "step: the suite is exhausted (every episode finished)"
@@ -364,6 +364,13 @@ impl BatchEnv {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// Applies one Habitat action id per slot (inactive slots' are ignored) and returns what
+    /// follows; actions [`BatchEnv::check_step`] refuses are an error and nothing moves.
+    pub fn step(&mut self, actions: &[i64]) -> Result<StepOutput> {
+        self.check_step(actions)?;
         let ids: Vec<i64> = actions
             .iter()
             .zip(&self.last_active)

@@ -95,56 +95,57 @@ impl SuiteScene {
 
 /// The suite's scenes, in order; a scene that cannot be had is reported and skipped.
 pub fn suite_scenes(suite: &Suite) -> (Vec<SuiteScene>, Vec<String>) {
-    if let SceneSource::Mesh(sources) = &suite.scenes {
-        let results: Vec<Result<SuiteScene>> = sources
+    let models = |r: Vec<Result<Scene>>| -> Vec<Result<SuiteScene>> {
+        r.into_iter().map(|r| r.map(SuiteScene::Model)).collect()
+    };
+    let results: Vec<Result<SuiteScene>> = match &suite.scenes {
+        SceneSource::Generated { count, seed } => models(
+            (0..*count)
+                .into_par_iter()
+                .map(|i| {
+                    generate_house(&suite.house, *seed, i)
+                        .map(|h| h.scene)
+                        .map_err(Into::into)
+                })
+                .collect(),
+        ),
+        SceneSource::Files(paths) => models(
+            paths
+                .iter()
+                .map(|p| load_scene(&suite.base_dir.join(p)).map_err(Into::into))
+                .collect(),
+        ),
+        SceneSource::ProcThor(patterns) => models(procthor_houses(suite, patterns)),
+        SceneSource::HandMade(names) => models(
+            names
+                .iter()
+                .map(|n| {
+                    assets::hand_made(n)
+                        .ok_or_else(|| anyhow!("unknown hand-made scene `{n}`"))?
+                        .map_err(Into::into)
+                })
+                .collect(),
+        ),
+        SceneSource::Mesh(sources) => sources
             .par_iter()
             .map(|m| Ok(SuiteScene::Mesh(load_mesh_scene(m, &suite.base_dir)?)))
-            .collect();
-        return split_problems(results);
-    }
-    let results: Vec<Result<Scene>> = match &suite.scenes {
-        SceneSource::Generated { count, seed } => (0..*count)
-            .into_par_iter()
-            .map(|i| {
-                generate_house(&suite.house, *seed, i)
-                    .map(|h| h.scene)
-                    .map_err(Into::into)
-            })
             .collect(),
-        SceneSource::Files(paths) => paths
-            .iter()
-            .map(|p| load_scene(&suite.base_dir.join(p)).map_err(Into::into))
-            .collect(),
-        SceneSource::ProcThor(patterns) => procthor_houses(suite, patterns),
-        SceneSource::HandMade(names) => names
-            .iter()
-            .map(|n| {
-                assets::hand_made(n)
-                    .ok_or_else(|| anyhow!("unknown hand-made scene `{n}`"))?
-                    .map_err(Into::into)
-            })
-            .collect(),
-        SceneSource::Mesh(_) => unreachable!("read above"),
     };
-    split_problems(
-        results
-            .into_iter()
-            .map(|r| r.map(SuiteScene::Model))
-            .collect(),
-    )
+    let mut problems = Vec::new();
+    let scenes = keep_ok(results, &mut problems);
+    (scenes, problems)
 }
 
-/// The scenes that could be had, and one line for each that could not.
-fn split_problems(results: Vec<Result<SuiteScene>>) -> (Vec<SuiteScene>, Vec<String>) {
-    let mut scenes = Vec::new();
-    let mut problems = Vec::new();
+/// The values that could be had; one line in `problems` for each error.
+fn keep_ok<T>(results: Vec<Result<T>>, problems: &mut Vec<String>) -> Vec<T> {
+    let mut kept = Vec::with_capacity(results.len());
     for r in results {
         match r {
-            Ok(s) => scenes.push(s),
+            Ok(v) => kept.push(v),
             Err(e) => problems.push(format!("{e:#}")),
         }
     }
-    (scenes, problems)
+    kept
 }
 
 /// The files ProcTHOR patterns (paths or globs, relative to `base_dir`) name, sorted per
@@ -200,13 +201,7 @@ pub fn prepare(suite: &Suite) -> PreparedSuite {
         .into_par_iter()
         .map(|scene| scene.compile(options, suite.house.body))
         .collect();
-    let mut loaded = Vec::with_capacity(compiled.len());
-    for c in compiled {
-        match c {
-            Ok(l) => loaded.push(l),
-            Err(e) => problems.push(format!("{e:#}")),
-        }
-    }
+    let loaded = keep_ok(compiled, &mut problems);
     timings.geometry_s = clock.elapsed().as_secs_f64();
     let clock = Instant::now();
     loaded.par_iter().for_each(|l| {

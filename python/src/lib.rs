@@ -257,25 +257,9 @@ impl BatchEnv {
     ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyAny>, Bound<'py, PyList>)> {
         let ids = actions.as_slice()?.to_vec();
         // The caller's mistakes are ValueErrors; what the world reports is ferret's.
-        if ids.len() != self.active.len() {
-            return Err(PyValueError::new_err(format!(
-                "actions: expected {} action ids (one per env), got {}",
-                self.active.len(),
-                ids.len()
-            )));
-        }
-        for (i, (&a, &live)) in ids.iter().zip(&self.active).enumerate() {
-            if live && Action::from_habitat_id(a).is_none() {
-                return Err(PyValueError::new_err(format!(
-                    "actions[{i}] = {a}: not a Habitat action id (0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT, 4 LOOK_UP, 5 LOOK_DOWN)"
-                )));
-            }
-        }
-        if self.finished {
-            return Err(PyValueError::new_err(
-                "step: the suite is exhausted (every episode finished)",
-            ));
-        }
+        self.env
+            .check_step(&ids)
+            .map_err(|e| PyValueError::new_err(format!("{e:#}")))?;
         let env = &mut self.env;
         let out = py.detach(|| env.step(&ids)).map_err(ferret_err)?;
         self.finished = out.finished;
