@@ -242,6 +242,9 @@ struct MapStats {
     marches: u64,
     /// Local-planner fields repaired, summed over ended episodes.
     repairs: u64,
+    /// PEANUT's learned predictions and their wall time (s), summed over ended episodes.
+    predictions: u64,
+    prediction_secs: f64,
 }
 
 /// Shared handle to the stats, a resource of the benchmark's world.
@@ -331,6 +334,21 @@ fn record_map_memory(
     }
 }
 
+/// PEANUT's learned predictions (count and time) of each agent whose episode just ended.
+fn record_inference(
+    clock: bevy_ecs::prelude::Res<MapClock>,
+    ended: bevy_ecs::prelude::Query<
+        &ferret_systems::strategies::PeanutState,
+        bevy_ecs::prelude::Added<ferret_components::episode::EpisodeEnded>,
+    >,
+) {
+    let Ok(mut s) = clock.0.lock() else { return };
+    for state in &ended {
+        s.predictions += state.inference.0 as u64;
+        s.prediction_secs += state.inference.1.as_secs_f64();
+    }
+}
+
 /// `ferret bench maps`: wall time per agent-step of depth projection, frontiers, object
 /// instances (with Stubborn's evidence), planning (collision/visited marks and the local
 /// planner) and the strategy's decision, for `fbe`, `stubborn` and `peanut` (whose decision
@@ -351,6 +369,7 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
     println!(
         "strategy  episodes  agent-steps  map  frontiers  objects  plan  decide  budget  total  peak map MB (explored m²)  widest explored m² (MB)  marches/100 steps  repairs/100 steps"
     );
+    let mut inference = Vec::new();
     for strategy in ["fbe", "stubborn", "peanut"] {
         let mut suite = suite.clone();
         suite.strategies = vec![StrategySpec {
@@ -405,7 +424,7 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
                         .after(StepSet::Decide)
                         .before(StepSet::Plan),
                     map_phase_end.after(StepSet::Plan).before(StepSet::Act),
-                    record_map_memory
+                    (record_map_memory, record_inference)
                         .in_set(StepSet::Measure)
                         .after(ferret_systems::measure::end_episodes),
                 ),
@@ -436,6 +455,24 @@ pub fn maps(threads: Option<usize>, episodes: usize) -> Result<()> {
             100.0 * s.marches as f64 / s.agent_steps.max(1) as f64,
             100.0 * s.repairs as f64 / s.agent_steps.max(1) as f64
         );
+        if s.predictions > 0 {
+            inference.push(format!(
+                "{strategy:<9} {:>11}  {:>17.1}  {:>13.3}  {:>11.3}",
+                s.predictions,
+                100.0 * s.predictions as f64 / s.agent_steps.max(1) as f64,
+                1e3 * s.prediction_secs / s.predictions as f64,
+                ms(s.prediction_secs)
+            ));
+        }
+    }
+    if !inference.is_empty() {
+        println!(
+            "learned prediction (input, model, spreading; part of decide), wall time on {threads} threads"
+        );
+        println!("strategy  predictions  per 100 agent-steps  ms/prediction  ms/agent-step");
+        for line in inference {
+            println!("{line}");
+        }
     }
     let _ = std::fs::remove_dir_all(&out);
     Ok(())

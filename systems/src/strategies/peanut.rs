@@ -12,6 +12,7 @@
 
 pub mod collect;
 mod goal;
+mod infer;
 pub mod input;
 pub mod model;
 mod target;
@@ -154,6 +155,9 @@ pub struct PeanutState {
     /// The learned model's last prediction of the target: its input window and the 60 × 60
     /// probabilities (for pictures of the episode).
     pub prediction: Option<(GridWindow, Vec<f32>)>,
+    /// Learned predictions made and the wall time they took, input and spreading included
+    /// (for `ferret bench maps`; never written to results).
+    pub inference: (u32, std::time::Duration),
 }
 
 /// A model of where unseen goal objects are: from the map input of [`input::input_channels`]
@@ -404,8 +408,11 @@ pub fn decide_peanut(library: Res<SceneLibrary>, mut agents: Query<DecidePeanutQ
                         visited: &plan.visited.line,
                         semantic,
                     };
+                    let started = std::time::Instant::now();
                     let (cells, pixels) =
                         learned_prediction(model, maps, (agent, frame), target, &window);
+                    state.inference.0 += 1;
+                    state.inference.1 += started.elapsed();
                     state.prediction = Some((input_window(agent), pixels));
                     cells
                 }

@@ -7,6 +7,8 @@
 //! its skip while its coarse level sees the room; PSP's pyramid pooling needs a deep backbone
 //! that does not fit the budget. The input is folded 2 × 2 into channels first (space to
 //! depth): candle's convolutions are 4–8× faster per FLOP at 24–64 channels than at 8.
+//! Training runs candle's graph ([`PeanutNet::logits`]); predictions run [`super::infer`],
+//! the same arithmetic without the graph.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -16,6 +18,7 @@ use candle_core::{DType, Device, Tensor, Var};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::infer::{self, FlatNet};
 use super::input::{INPUT_CHANNELS, INPUT_SIDE, OUTPUT_CHANNELS};
 
 /// The shipped model, trained by `ferret train peanut` (card: `config/models/peanut.ron`).
@@ -25,12 +28,12 @@ pub const EMBEDDED_PEANUT_MODEL: &[u8] =
 pub const EMBEDDED_PEANUT_MODEL_PATH: &str = "config/models/peanut.safetensors";
 
 /// One convolution: name, input and output channels, kernel side, dilation.
-struct Layer {
-    name: &'static str,
-    inputs: usize,
-    outputs: usize,
-    kernel: usize,
-    dilation: usize,
+pub(super) struct Layer {
+    pub(super) name: &'static str,
+    pub(super) inputs: usize,
+    pub(super) outputs: usize,
+    pub(super) kernel: usize,
+    pub(super) dilation: usize,
 }
 
 const fn layer(name: &'static str, i: usize, o: usize, k: usize, d: usize) -> Layer {
@@ -51,7 +54,7 @@ const COARSE: usize = 64;
 
 /// The layers, in forward order: encoder at 80 cm (after space to depth) and 1.6 m, a lateral
 /// 1 × 1 back to the fine width, a decoder convolution, a head that unfolds to 40 cm.
-const LAYERS: [Layer; 7] = [
+pub(super) const LAYERS: [Layer; 7] = [
     layer("enc1a", INPUT_CHANNELS * 4, FINE, 3, 1),
     layer("enc1b", FINE, FINE, 3, 1),
     layer("enc2a", FINE, COARSE, 3, 1),
@@ -65,6 +68,9 @@ const LAYERS: [Layer; 7] = [
 #[derive(Clone, Debug)]
 pub struct PeanutNet {
     layers: Vec<(Tensor, Tensor)>,
+    /// The weights flattened for [`infer::logits`] once, for a net read from a file (whose
+    /// weights never change); a net being trained flattens them at each prediction.
+    frozen: Option<Arc<FlatNet>>,
 }
 
 impl PeanutNet {
@@ -90,7 +96,19 @@ impl PeanutNet {
             vars.push(w);
             vars.push(b);
         }
-        Ok((PeanutNet { layers }, vars))
+        Ok((
+            PeanutNet {
+                layers,
+                frozen: None,
+            },
+            vars,
+        ))
+    }
+
+    /// The (weight, bias) tensors per layer of [`LAYERS`].
+    #[cfg(test)]
+    pub(super) fn weights(&self) -> &[(Tensor, Tensor)] {
+        &self.layers
     }
 
     /// The variables' names in [`PeanutNet::init`]'s order.
@@ -134,7 +152,11 @@ impl PeanutNet {
                 get("bias", &[l.outputs])?,
             ));
         }
-        Ok(PeanutNet { layers })
+        let frozen = FlatNet::new(&layers).map_err(|e| e.to_string())?;
+        Ok(PeanutNet {
+            layers,
+            frozen: Some(Arc::new(frozen)),
+        })
     }
 
     /// Reads a safetensors file written by [`PeanutNet::save`].
@@ -179,13 +201,29 @@ impl PeanutNet {
         self.predict_batch(input, 1)
     }
 
-    /// Probabilities [B × 6 × 60 × 60] of `batch` inputs, concatenated.
+    /// Probabilities [B × 6 × 60 × 60] of `batch` inputs, concatenated: [`infer::logits`]
+    /// per input (bit-identical to [`PeanutNet::logits`]), then candle's sigmoid.
     pub fn predict_batch(&self, inputs: &[u8], batch: usize) -> Result<Vec<f32>, String> {
-        let x = input_tensor(inputs, batch).map_err(|e| e.to_string())?;
-        let p = candle_nn::ops::sigmoid(&self.logits(&x).map_err(|e| e.to_string())?)
-            .and_then(|p| p.flatten_all()?.to_vec1::<f32>())
-            .map_err(|e| e.to_string())?;
-        Ok(p)
+        let one = INPUT_CHANNELS * INPUT_SIDE * INPUT_SIDE;
+        if inputs.len() != batch * one {
+            return Err(format!(
+                "{} input bytes for a batch of {batch}, expected {}",
+                inputs.len(),
+                batch * one
+            ));
+        }
+        let flat = match &self.frozen {
+            Some(f) => f.clone(),
+            None => Arc::new(FlatNet::new(&self.layers).map_err(|e| e.to_string())?),
+        };
+        let logits: Vec<f32> = inputs
+            .chunks(one)
+            .flat_map(|input| infer::logits(&flat, input))
+            .collect();
+        let n = logits.len();
+        Tensor::from_vec(logits, n, &Device::Cpu)
+            .and_then(|t| candle_nn::ops::sigmoid(&t)?.to_vec1::<f32>())
+            .map_err(|e| e.to_string())
     }
 }
 
