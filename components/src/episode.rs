@@ -145,8 +145,6 @@ pub struct Measures {
     pub gt_first_seen_step: Option<u32>,
     /// Schedule runs the episode has been alive (guards against strategies that never act).
     pub ticks: u32,
-    /// Scratch frame of the GT probe (instance ids), kept so no step allocates.
-    pub probe: Vec<u32>,
     /// VLM calls made so far.
     pub vlm: crate::vlm::VlmStats,
 }

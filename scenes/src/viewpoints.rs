@@ -78,36 +78,18 @@ fn image_share(
         height: (width as f32 * s.aspect).round() as u32,
         focal_px: 0.5 * width as f32 / (0.5 * s.hfov_deg.to_radians()).tan(),
     };
-    let (w, h) = (camera.width as f32, camera.height as f32);
-    // The pixel rectangle the box's corners project into; the whole frame if one is behind.
-    let mut window = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
-    for corner in 0..8 {
+    // Only the window the box's corners project into can show it.
+    let corners = (0..8).map(|corner: u32| {
         let sign = Vec3::new(
             if corner & 1 == 0 { -1.0 } else { 1.0 },
             if corner & 2 == 0 { -1.0 } else { 1.0 },
             if corner & 4 == 0 { -1.0 } else { 1.0 },
         );
-        let world = object
+        object
             .bounds
-            .local_to_world(sign * object.bounds.half_extents);
-        match camera.pixel_of(world) {
-            Some(px) => window = (window.0.min(px), window.1.max(px)),
-            None => {
-                window = (Vec2::ZERO, Vec2::new(w, h));
-                break;
-            }
-        }
-    }
-    // Pixel k's centre is k + 0.5: those whose centres fall in [lo, hi].
-    let range = |lo: f32, hi: f32, n: f32| {
-        let first = (lo - 0.5).ceil().clamp(0.0, n) as usize;
-        let last = ((hi - 0.5).floor() + 1.0).clamp(0.0, n) as usize;
-        first..last
-    };
-    let (columns, rows) = (
-        range(window.0.x, window.1.x, w),
-        range(window.0.y, window.1.y, h),
-    );
+            .local_to_world(sign * object.bounds.half_extents)
+    });
+    let (columns, rows) = camera.window_of(corners, 0.0);
     let mut covered = 0;
     rays.cast_window(&camera, columns, rows, f32::INFINITY, |_, _, hit| {
         if hit.is_some_and(|(leaf, _)| rays.instance_of(leaf) == object.id) {

@@ -7,6 +7,8 @@
 
 mod columns;
 
+use std::collections::BTreeMap;
+
 use glam::Vec3;
 use parry3d::bounding_volume::Aabb;
 use parry3d::partitioning::{Bvh, BvhBuildStrategy};
@@ -49,6 +51,41 @@ impl FrameCamera {
     /// `(right, up, forward)` (world, unit).
     pub fn basis(&self) -> (Vec3, Vec3, Vec3) {
         camera_basis(self.yaw, self.pitch)
+    }
+
+    /// The pixel columns and rows whose centres lie in the rectangle `points` project into,
+    /// widened by `pad_px` on each side; the whole frame when a point is not in front of the
+    /// camera, nothing when there is no point. Every ray through a convex solid spanned by
+    /// the points leaves through a pixel of this window (up to the rounding `pad_px` covers).
+    pub fn window_of(
+        &self,
+        points: impl IntoIterator<Item = Vec3>,
+        pad_px: f32,
+    ) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
+        let (w, h) = (self.width as f32, self.height as f32);
+        let mut window = (
+            glam::Vec2::splat(f32::INFINITY),
+            glam::Vec2::splat(f32::NEG_INFINITY),
+        );
+        for p in points {
+            match self.pixel_of(p) {
+                Some(px) => window = (window.0.min(px), window.1.max(px)),
+                None => {
+                    window = (glam::Vec2::ZERO, glam::Vec2::new(w, h));
+                    break;
+                }
+            }
+        }
+        // Pixel k's centre is k + 0.5: those whose centres fall in [lo, hi].
+        let range = |lo: f32, hi: f32, n: f32| {
+            let first = (lo - pad_px - 0.5).ceil().clamp(0.0, n) as usize;
+            let last = ((hi + pad_px - 0.5).floor() + 1.0).clamp(0.0, n) as usize;
+            first..last.max(first)
+        };
+        (
+            range(window.0.x, window.1.x, w),
+            range(window.0.y, window.1.y, h),
+        )
     }
 
     /// Image coordinates `(u, v)` (px, origin at the top-left corner, v down) of a world
@@ -288,6 +325,19 @@ pub struct RayCaster {
     prims: Vec<Prim>,
     tris: Vec<Tri>,
     renderer: Renderer,
+    /// Per instance id, the world box around all its boxes or triangles.
+    instances: BTreeMap<u32, Aabb>,
+}
+
+/// Per instance id, the union of its leaves' world boxes.
+fn instance_boxes(leaves: &[Aabb], ids: impl Iterator<Item = InstanceId>) -> BTreeMap<u32, Aabb> {
+    let mut out: BTreeMap<u32, Aabb> = BTreeMap::new();
+    for (leaf, id) in leaves.iter().zip(ids) {
+        out.entry(id.0)
+            .and_modify(|b| *b = Aabb::new(b.mins.min(leaf.mins), b.maxs.max(leaf.maxs)))
+            .or_insert(*leaf);
+    }
+    out
 }
 
 impl RayCaster {
@@ -316,6 +366,7 @@ impl RayCaster {
             .collect();
         RayCaster {
             bvh: Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves),
+            instances: instance_boxes(&leaves, prims.iter().map(|p| p.id)),
             prims,
             tris: Vec::new(),
             renderer: Renderer::default(),
@@ -350,10 +401,17 @@ impl RayCaster {
             .collect();
         RayCaster {
             bvh: Bvh::from_leaves(BvhBuildStrategy::Binned, &leaves),
+            instances: instance_boxes(&leaves, tris.iter().map(|t| t.id)),
             prims: Vec::new(),
             tris,
             renderer: Renderer::Reference,
         }
+    }
+
+    /// The world box `(min, max)` around every box or triangle of instance `id` (m); `None`
+    /// when it has none. No ray can hit the instance outside it.
+    pub fn instance_bounds(&self, id: InstanceId) -> Option<(Vec3, Vec3)> {
+        self.instances.get(&id.0).map(|b| (b.mins, b.maxs))
     }
 
     /// Whether this caster holds a mesh scene's triangles (rather than boxes).

@@ -12,7 +12,7 @@ use ferret_components::sensors::{
     CameraRig, DepthFrame, GpsCompass, RgbFrame, RgbRequest, SemanticFrame,
 };
 use ferret_scenes::render::surface_colour;
-use ferret_scenes::{FrameCamera, RayCaster};
+use ferret_scenes::{Category, FrameCamera, InstanceId, RayCaster};
 use glam::Vec3;
 
 use crate::schedule::{Step, StepSet};
@@ -192,6 +192,7 @@ pub fn probe_gt_semantics(
         height: h,
         ..CameraRig::HABITAT
     };
+    let needed = task.gt_explored_fraction * (w * h) as f32;
     agents
         .par_iter_mut()
         .for_each(|(episode, pose, pitch, odometry, mut measures)| {
@@ -199,27 +200,149 @@ pub fn probe_gt_semantics(
                 return;
             }
             let scene = library.get(episode.spec.scene);
-            let eye = pose.position + Vec3::Y * rig.height_m;
-            let mut probe = std::mem::take(&mut measures.probe);
-            probe.resize(rig.pixels(), 0);
-            render_frame(
-                &scene.geometry.rays,
-                &rig,
-                eye,
-                pose.yaw,
-                pitch.0,
-                None,
-                Some(&mut probe),
-                None,
-            );
-            let target = Some(episode.spec.category);
-            let on_target = probe
-                .iter()
-                .filter(|&&id| scene.category_of.get(id as usize).copied().flatten() == target)
-                .count();
-            measures.probe = probe;
-            if on_target as f32 >= task.gt_explored_fraction * (w * h) as f32 {
+            let camera = FrameCamera {
+                eye: pose.position + Vec3::Y * rig.height_m,
+                yaw: pose.yaw,
+                pitch: pitch.0,
+                width: w,
+                height: h,
+                focal_px: rig.focal_px(),
+            };
+            let target = (&scene.category_of[..], episode.spec.category);
+            let seen = probe_target_pixels(&scene.geometry.rays, target, &camera, needed);
+            if seen.is_some_and(|n| n as f32 >= needed) {
                 measures.gt_first_seen_step = Some(odometry.steps);
             }
         });
+}
+
+/// Pixels of the frame `camera` sees whose first hit is an instance of `target` (its
+/// category among `category_of`, by instance id), or `None` when fewer than `needed` can be.
+/// Only the window the target instances' boxes project into can hold such a pixel: when it
+/// is smaller than `needed` no ray is cast, when it is small (or the camera pitched, whose
+/// frames go through the BVH anyway) only its rays are; a count is always the full frame's.
+pub fn probe_target_pixels(
+    rays: &RayCaster,
+    (category_of, target): (&[Option<Category>], Category),
+    camera: &FrameCamera,
+    needed: f32,
+) -> Option<usize> {
+    let is_target = |id: u32| category_of.get(id as usize).copied().flatten() == Some(target);
+    let id_of = |hit: Option<(u32, f32)>| {
+        hit.map_or(InstanceId::NONE.0, |(leaf, _)| rays.instance_of(leaf).0)
+    };
+    let frame = (camera.width * camera.height) as usize;
+    let corners = (0..category_of.len() as u32)
+        .filter(|&id| is_target(id))
+        .filter_map(|id| rays.instance_bounds(InstanceId(id)))
+        .flat_map(|(lo, hi)| {
+            (0..8u32).map(move |k| {
+                Vec3::new(
+                    if k & 1 == 0 { lo.x } else { hi.x },
+                    if k & 2 == 0 { lo.y } else { hi.y },
+                    if k & 4 == 0 { lo.z } else { hi.z },
+                )
+            })
+        });
+    let (columns, rows) = camera.window_of(corners, 1.0);
+    let area = columns.len() * rows.len();
+    let mut n = 0;
+    // A miss reads instance 0, "no return": were that id of the target's category, every
+    // pixel would have to be cast.
+    if is_target(InstanceId::NONE.0) || (camera.pitch == 0.0 && 4 * area >= frame) {
+        rays.cast_frame(camera, FAR_M, |_, _, hit| {
+            n += is_target(id_of(hit)) as usize
+        });
+    } else if (area as f32) < needed {
+        // Even a window all on target stays under the share.
+        return None;
+    } else {
+        rays.cast_window(camera, columns, rows, FAR_M, |_, _, hit| {
+            n += is_target(id_of(hit)) as usize;
+        });
+    }
+    Some(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ferret_scenes::generate::{HouseConfig, generate_house};
+    use ferret_scenes::geometry::SceneGeometry;
+    use ferret_scenes::navgrid::AgentBody;
+    use ferret_scenes::solid::CompileOptions;
+
+    /// The windowed probe counts what the whole frame counts (cast through the reference BVH),
+    /// and skips only poses where the whole frame stays under the share: around every goal
+    /// object of two generated houses, level and pitched, facing it and not.
+    #[test]
+    fn the_windowed_probe_counts_what_the_whole_frame_counts() {
+        let rig = CameraRig {
+            width: 80,
+            height: 60,
+            ..CameraRig::HABITAT
+        };
+        let needed = 0.008 * (80 * 60) as f32;
+        let (mut skipped, mut counted, mut reached) = (0, 0, 0);
+        for index in 0..2 {
+            let scene = generate_house(&HouseConfig::default(), 3, index)
+                .unwrap()
+                .scene;
+            let geometry =
+                SceneGeometry::build(&scene, CompileOptions::default(), AgentBody::default());
+            let rays = &geometry.rays;
+            let mut category_of = vec![None; scene.max_instance_id() as usize + 1];
+            for o in &scene.objects {
+                category_of[o.id.0 as usize] = Some(o.category);
+            }
+            for o in scene
+                .objects
+                .iter()
+                .filter(|o| Category::GOALS.contains(&o.category))
+            {
+                for (k, distance) in [0.8f32, 1.6, 3.0].into_iter().enumerate() {
+                    let angle = k as f32 * 2.1 + o.id.0 as f32;
+                    let eye = Vec3::new(
+                        o.bounds.centre.x + distance * angle.cos(),
+                        rig.height_m,
+                        o.bounds.centre.z + distance * angle.sin(),
+                    );
+                    for yaw in (0..6).map(|j| j as f32 * std::f32::consts::TAU / 6.0) {
+                        for pitch in [0.0, -30f32.to_radians()] {
+                            let camera = FrameCamera {
+                                eye,
+                                yaw,
+                                pitch,
+                                width: rig.width,
+                                height: rig.height,
+                                focal_px: rig.focal_px(),
+                            };
+                            let mut full = 0;
+                            rays.cast_window(&camera, 0..80, 0..60, FAR_M, |_, _, hit| {
+                                let id = hit.map_or(0, |(leaf, _)| rays.instance_of(leaf).0);
+                                full += (category_of[id as usize] == Some(o.category)) as usize;
+                            });
+                            let target = (&category_of[..], o.category);
+                            match probe_target_pixels(rays, target, &camera, needed) {
+                                Some(n) => {
+                                    assert_eq!(n, full, "house {index} object {:?}", o.id);
+                                    counted += 1;
+                                    reached += (n as f32 >= needed) as usize;
+                                }
+                                None => {
+                                    assert!((full as f32) < needed, "skipped {full} pixels");
+                                    skipped += 1;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // Every branch ran: skipped, counted, and counted at or over the share.
+        assert!(
+            skipped > 0 && counted > 0 && reached > 0,
+            "{skipped} {counted} {reached}"
+        );
+    }
 }
