@@ -126,18 +126,19 @@ pub fn ask_view_scores(
     library: Res<SceneLibrary>,
     mut agents: Query<AskViewScoresQuery, Stepping>,
 ) {
-    for AskViewScoresQueryItem {
-        entity,
-        mut scoring,
-        mut slot,
-        episode,
-        odometry,
-        view,
-    } in &mut agents
-    {
+    // Each agent's picture is its own work and goes into its own slot: in parallel.
+    agents.par_iter_mut().for_each(|item| {
+        let AskViewScoresQueryItem {
+            entity,
+            mut scoring,
+            mut slot,
+            episode,
+            odometry,
+            view,
+        } = item;
         let n = view.rig.pixels();
         if slot.is_waiting() || view.depth.0.len() != n || view.rgb.0.len() != 3 * n {
-            continue;
+            return;
         }
         let scene = library.get(episode.spec.scene);
         let picture = view_from_frames(
@@ -154,7 +155,7 @@ pub fn ask_view_scores(
         };
         slot.ask(Asker::new(entity, episode, odometry.steps), question);
         scoring.asked_from = Some(*view.pose);
-    }
+    });
 }
 
 /// What the fusion of a view score reads and writes.
@@ -183,15 +184,16 @@ pub struct ValueFusionInputs {
 /// each depth column's farthest reading) and fuses it into the value layers; a failed call
 /// leaves the layers as they were (the value is unknown, not zero).
 pub fn fuse_view_scores(mut agents: Query<ValueFusionInputs, Without<EpisodeEnded>>) {
-    for mut a in &mut agents {
+    // Each agent fuses into its own layers: in parallel.
+    agents.par_iter_mut().for_each(|mut a| {
         let Some(answered) = a.slot.take() else {
-            continue;
+            return;
         };
         let Some(pose) = a.scoring.asked_from.take() else {
-            continue;
+            return;
         };
         let Some(v) = answered.answer else {
-            continue;
+            return;
         };
         let cells = view_cone_cells(
             a.rig,
@@ -217,7 +219,7 @@ pub fn fuse_view_scores(mut agents: Query<ValueFusionInputs, Without<EpisodeEnde
             a.layers.value.set(cell, nv);
             a.layers.confidence.set(cell, nc);
         }
-    }
+    });
 }
 
 #[cfg(test)]

@@ -309,7 +309,7 @@ mod tests {
         let shipped = PeanutNet::from_bytes(EMBEDDED_PEANUT_MODEL).unwrap();
         let (fresh, _) = PeanutNet::init(11).unwrap();
         for net in [&shipped, &fresh] {
-            let flat = FlatNet::new(&net.weights()).unwrap();
+            let flat = FlatNet::new(net.weights()).unwrap();
             for input in inputs() {
                 let graph = net
                     .logits(&input_tensor(&input, 1).unwrap())
