@@ -54,6 +54,18 @@ impl CameraRig {
     pub fn pixels(&self) -> usize {
         self.width as usize * self.height as usize
     }
+
+    /// This rig's camera at optical centre `eye` (world, m) with Habitat yaw and pitch (rad).
+    pub fn camera_at(&self, eye: glam::Vec3, yaw: f32, pitch: f32) -> ferret_scenes::FrameCamera {
+        ferret_scenes::FrameCamera {
+            eye,
+            yaw,
+            pitch,
+            width: self.width,
+            height: self.height,
+            focal_px: self.focal_px(),
+        }
+    }
 }
 
 /// Planar z-depth per pixel, row-major (m): clipped to [min, max]; 0 = no return.

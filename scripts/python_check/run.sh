@@ -16,7 +16,13 @@ if ! "$VENV/bin/python" -m pip install -q --disable-pip-version-check "maturin>=
     echo "python check: SKIPPED (cannot install maturin, pytest, numpy, gymnasium and pandas with pip)"; exit 0
 fi
 # The same dev profile as `cargo test`, so only the package crate is built anew.
-(cd python && VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" maturin develop --locked --quiet 2>&1 | grep -v "^📦\|^🔗\|^🐍\|^💻\|^✏️\|^🛠" || true)
+# A failed build must fail the check: the venv would still hold the last good package.
+LOG="$(mktemp)"
+if ! (cd python && VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" maturin develop --locked --quiet >"$LOG" 2>&1); then
+    cat "$LOG"; echo "python check: FAILED (maturin could not build the package)"; exit 1
+fi
+grep -v "^📦\|^🔗\|^🐍\|^💻\|^✏️\|^🛠" "$LOG" || true
+rm -f "$LOG"
 "$VENV/bin/python" -c "import ferret._native" || { echo "python check: FAILED (the package does not import)"; exit 1; }
 cargo build --locked --quiet --bin ferret
 FERRET_BIN="$CARGO_TARGET_DIR/debug/ferret" "$VENV/bin/python" -m pytest -q -p no:cacheprovider python/tests

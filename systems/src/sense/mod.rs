@@ -49,14 +49,7 @@ pub fn render_frame(
     mut semantic: Option<&mut [u32]>,
     mut rgb: Option<&mut [u8]>,
 ) {
-    let camera = FrameCamera {
-        eye,
-        yaw,
-        pitch,
-        width: rig.width,
-        height: rig.height,
-        focal_px: rig.focal_px(),
-    };
+    let camera = rig.camera_at(eye, yaw, pitch);
     let forward = camera.basis().2;
     let l = light();
     rays.cast_frame(
@@ -200,14 +193,7 @@ pub fn probe_gt_semantics(
                 return;
             }
             let scene = library.get(episode.spec.scene);
-            let camera = FrameCamera {
-                eye: pose.position + Vec3::Y * rig.height_m,
-                yaw: pose.yaw,
-                pitch: pitch.0,
-                width: w,
-                height: h,
-                focal_px: rig.focal_px(),
-            };
+            let camera = rig.camera_at(pose.position + Vec3::Y * rig.height_m, pose.yaw, pitch.0);
             let target = (&scene.category_of[..], episode.spec.category);
             let seen = probe_target_pixels(&scene.geometry.rays, target, &camera, needed);
             if seen.is_some_and(|n| n as f32 >= needed) {
@@ -309,14 +295,7 @@ mod tests {
                     );
                     for yaw in (0..6).map(|j| j as f32 * std::f32::consts::TAU / 6.0) {
                         for pitch in [0.0, -30f32.to_radians()] {
-                            let camera = FrameCamera {
-                                eye,
-                                yaw,
-                                pitch,
-                                width: rig.width,
-                                height: rig.height,
-                                focal_px: rig.focal_px(),
-                            };
+                            let camera = rig.camera_at(eye, yaw, pitch);
                             let mut full = 0;
                             rays.cast_window(&camera, 0..80, 0..60, FAR_M, |_, _, hit| {
                                 let id = hit.map_or(0, |(leaf, _)| rays.instance_of(leaf).0);
