@@ -30,15 +30,20 @@ pub struct FlatLayer {
 
 /// The network's weights flattened for [`logits`], in [`LAYERS`] order.
 #[derive(Clone, Debug)]
-pub struct FlatNet(Vec<FlatLayer>);
+pub struct FlatNet([FlatLayer; LAYERS.len()]);
 
 impl FlatNet {
-    /// Flattens (weight [out, in, k, k], bias [out]) per layer of [`LAYERS`].
+    /// Flattens (weight [out, in, k, k], bias [out]) per layer of [`LAYERS`], in order; an
+    /// error when there are fewer pairs than layers.
     pub fn new(layers: &[(Tensor, Tensor)]) -> candle_core::Result<FlatNet> {
         let mut flat = Vec::with_capacity(LAYERS.len());
         for (l, (w, b)) in LAYERS.iter().zip(layers) {
             flat.push(flatten(l, &w.flatten_all()?.to_vec1()?, b.to_vec1()?));
         }
+        let n = layers.len();
+        let flat = flat.try_into().map_err(|_| {
+            candle_core::Error::Msg(format!("{n} layers, the network has {}", LAYERS.len()))
+        })?;
         Ok(FlatNet(flat))
     }
 }
@@ -68,9 +73,7 @@ fn flatten(l: &Layer, w: &[f32], bias: Vec<f32>) -> FlatLayer {
 /// Logits [6 × 60 × 60] (goal-major, row-major) of one input of
 /// [`super::input::input_channels`] (bytes, scaled to 0..1 as [`super::model::input_tensor`]).
 pub fn logits(net: &FlatNet, input: &[u8]) -> Vec<f32> {
-    let [enc1a, enc1b, enc2a, enc2b, lateral, dec1, head] = &net.0[..] else {
-        unreachable!("FlatNet::new builds one entry per layer of LAYERS")
-    };
+    let [enc1a, enc1b, enc2a, enc2b, lateral, dec1, head] = &net.0;
     let fine_side = INPUT_SIDE / 2;
     let x = space_to_depth(input);
     let fine = conv(enc1b, &conv(enc1a, &x, fine_side, true), fine_side, true);
