@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 use crate::furniture::standard_parts;
 use crate::model::{ObjectInstance, Part};
 use crate::navgrid::NavGrid;
-use crate::raycast::{FrameCamera, RayCaster};
+use crate::raycast::{FrameCamera, RayCaster, each_pixel};
 
 /// Camera and lattice settings of the view-point test.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
@@ -91,11 +91,17 @@ fn image_share(
     });
     let (columns, rows) = camera.window_of(corners, 0.0);
     let mut covered = 0;
-    rays.cast_window(&camera, columns, rows, f32::INFINITY, |_, _, hit| {
-        if hit.is_some_and(|(leaf, _)| rays.instance_of(leaf) == object.id) {
-            covered += 1;
-        }
-    });
+    rays.cast_window(
+        &camera,
+        columns,
+        rows,
+        f32::INFINITY,
+        each_pixel(|_, _, hit| {
+            if hit.is_some_and(|(leaf, _)| rays.instance_of(leaf) == object.id) {
+                covered += 1;
+            }
+        }),
+    );
     covered as f32 / (camera.width * camera.height) as f32
 }
 

@@ -104,3 +104,14 @@ impl Plugin for StepPlugin {
         app.init_resource::<StrategyRegistry>();
     }
 }
+
+/// How the per-agent systems split their agents over the worker threads: several batches per
+/// thread, so a thread that drew the agents with little to do this step takes over batches
+/// from the other (bevy's default of one batch per thread left a core idle whenever one
+/// agent's step cost far more than another's, as a goal choice does).
+pub fn agent_batches() -> bevy_ecs::batching::BatchingStrategy {
+    bevy_ecs::batching::BatchingStrategy::new().batches_per_thread(AGENT_BATCHES_PER_THREAD)
+}
+
+/// Batches per worker thread of [`agent_batches`].
+const AGENT_BATCHES_PER_THREAD: usize = 8;

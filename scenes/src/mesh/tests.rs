@@ -11,7 +11,7 @@ use super::*;
 use crate::export::{glb, scene_to_glb};
 use crate::generate::{HouseConfig, generate_house};
 use crate::model::Category;
-use crate::raycast::FrameCamera;
+use crate::raycast::{FrameCamera, each_pixel};
 use crate::solid::CompileOptions;
 
 /// A generated house, its box geometry and the same house read back from its GLB.
@@ -64,19 +64,27 @@ fn exported_houses_read_back_with_the_same_model_depth_and_navigable_cells() {
                 focal_px: 40.0 / (0.5 * 79f32.to_radians()).tan(),
             };
             let mut depth = vec![(f32::NAN, 0u32); 80 * 60];
-            boxes.rays.cast_frame(&camera, 10.0, |k, _, hit| {
-                depth[k] = hit.map_or((f32::INFINITY, 0), |(leaf, t)| {
-                    (t, boxes.rays.instance_of(leaf).0)
-                });
-            });
-            geometry.rays.cast_frame(&camera, 10.0, |k, _, hit| {
-                let (t, id) = hit.map_or((f32::INFINITY, 0), |(leaf, t)| {
-                    (t, geometry.rays.instance_of(leaf).0)
-                });
-                pixels += 1;
-                close += (t == depth[k].0 || (t - depth[k].0).abs() <= 1e-3) as u64;
-                same_id += (id == depth[k].1) as u64;
-            });
+            boxes.rays.cast_frame(
+                &camera,
+                10.0,
+                each_pixel(|k, _, hit| {
+                    depth[k] = hit.map_or((f32::INFINITY, 0), |(leaf, t)| {
+                        (t, boxes.rays.instance_of(leaf).0)
+                    });
+                }),
+            );
+            geometry.rays.cast_frame(
+                &camera,
+                10.0,
+                each_pixel(|k, _, hit| {
+                    let (t, id) = hit.map_or((f32::INFINITY, 0), |(leaf, t)| {
+                        (t, geometry.rays.instance_of(leaf).0)
+                    });
+                    pixels += 1;
+                    close += (t == depth[k].0 || (t - depth[k].0).abs() <= 1e-3) as u64;
+                    same_id += (id == depth[k].1) as u64;
+                }),
+            );
         }
     }
     let share = close as f64 / pixels as f64;

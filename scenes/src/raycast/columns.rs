@@ -19,7 +19,7 @@ use std::cell::RefCell;
 use glam::{Vec2, Vec3};
 use wide::f32x8;
 
-use super::{FrameCamera, Prim, RayCaster};
+use super::{FrameCamera, PixelSink, Prim, RayCaster};
 
 /// Rows resolved together (the lanes of `f32x8`).
 const LANES: usize = 8;
@@ -35,6 +35,10 @@ const MARGIN_REL: f32 = 1e-5;
 const GRAZE_M: f32 = 1e-3;
 /// Corners closer to the camera plane than this (m) make a box span every column.
 const NEAR_PLANE_M: f32 = 1e-3;
+/// The prim of a pixel the column analysis leaves to the reference. Hits travel as plain
+/// `(prim, distance)` pairs rather than `Option`s: a 12-byte `Option` written field by field
+/// and read back whole stalled the store buffer, a fifth of the caster's time under `perf`.
+const UNDECIDED: u32 = u32::MAX;
 
 /// A box's part in a column: the lower bound of `s0` the column's candidates are ordered by,
 /// where the column's 2-D ray is inside its padded footprint (`s0..s1`, in the column's ray
@@ -79,13 +83,13 @@ thread_local! {
 }
 
 impl RayCaster {
-    /// Casts a level frame (`camera.pitch == 0`) column by column; `pixel(k, dir, hit)` as
+    /// Casts a level frame (`camera.pitch == 0`) column by column into `pixel` as
     /// [`RayCaster::cast_frame`].
     pub(super) fn cast_level_frame(
         &self,
         camera: &FrameCamera,
         max_m: f32,
-        pixel: &mut impl FnMut(usize, Vec3, Option<(u32, f32)>),
+        pixel: &mut impl PixelSink,
     ) {
         SCRATCH.with(|s| self.cast_columns(camera, max_m, pixel, &mut s.borrow_mut()));
     }
@@ -94,7 +98,7 @@ impl RayCaster {
         &self,
         camera: &FrameCamera,
         max_m: f32,
-        pixel: &mut impl FnMut(usize, Vec3, Option<(u32, f32)>),
+        pixel: &mut impl PixelSink,
         scratch: &mut Scratch,
     ) {
         let (right, up, forward) = camera.basis();
@@ -158,12 +162,16 @@ impl RayCaster {
                 if packet {
                     let spans = if side { &up_spans[..] } else { &down[..] };
                     let rays = Packet::new(g, &lifts[v..v + LANES]);
-                    let hits =
+                    let (prims, ts) =
                         self.resolve_packet(spans, &rows[v..v + LANES], side, eye, &rays, max_m);
-                    for (l, hit) in hits.into_iter().enumerate() {
-                        let dir = rays.dirs[l];
-                        let hit = hit.or_else(|| self.cast_distance(eye, dir, max_m));
-                        pixel((v + l) * w + u, dir, hit);
+                    for l in 0..LANES {
+                        let dir = rays.dir(l);
+                        let hit = if prims[l] != UNDECIDED {
+                            Some((prims[l], ts[l]))
+                        } else {
+                            self.cast_distance(eye, dir, max_m)
+                        };
+                        pixel.pixel((v + l) * w + u, dir, hit);
                     }
                     v += LANES;
                     continue;
@@ -174,18 +182,22 @@ impl RayCaster {
                 } else {
                     &down[..]
                 };
-                let hit = self
-                    .resolve_row(spans, rows[v], (eye, dir, recip), max_m)
-                    .or_else(|| self.cast_distance(eye, dir, max_m));
-                pixel(v * w + u, dir, hit);
+                let (prim, t) = self.resolve_row(spans, rows[v], (eye, dir, recip), max_m);
+                let hit = if prim != UNDECIDED {
+                    Some((prim, t))
+                } else {
+                    self.cast_distance(eye, dir, max_m)
+                };
+                pixel.pixel(v * w + u, dir, hit);
                 v += 1;
             }
         }
     }
 
-    /// The hit of one row of slope `slope` (height per unit `s`, with its inverse `inv`) from
-    /// the column's spans, or `None` when the reference must decide (uncertain, or nothing
-    /// hit). `recip` is the inverse length of the row's unnormalised direction.
+    /// The hit `(prim, distance (m))` of one row of slope `slope` (height per unit `s`, with
+    /// its inverse `inv`) from the column's spans, `prim` [`UNDECIDED`] when the reference
+    /// must decide (uncertain, or nothing hit). `recip` is the inverse length of the row's
+    /// unnormalised direction.
     #[inline]
     fn resolve_row(
         &self,
@@ -193,7 +205,7 @@ impl RayCaster {
         (slope, inv): (f32, f32),
         (eye, dir, recip): (Vec3, Vec3, f32),
         max_m: f32,
-    ) -> Option<(u32, f32)> {
+    ) -> (u32, f32) {
         // The nearest padded hit, and the nearest of the others seen on the way.
         let (mut best, mut second) = (f32::INFINITY, f32::INFINITY);
         let mut best_at = usize::MAX;
@@ -214,17 +226,21 @@ impl RayCaster {
             }
         }
         if best_at == usize::MAX {
-            return None;
+            return (UNDECIDED, 0.0);
         }
         let chosen = spans[best_at].prim;
-        let through = self.prims[chosen as usize].cast_through(eye, dir, max_m)?;
-        let rest = &spans[stop..];
-        certain(through, recip, second, rest, (slope, inv)).then_some((chosen, through.0))
+        match self.prims[chosen as usize].cast_through(eye, dir, max_m) {
+            Some(through) if certain(through, recip, second, &spans[stop..], (slope, inv)) => {
+                (chosen, through.0)
+            }
+            _ => (UNDECIDED, 0.0),
+        }
     }
 
     /// [`RayCaster::resolve_row`] for eight rows at once, all looking up (`up`) or all down
     /// and none level: the search for the nearest span, and the exact cast when every lane
     /// chose the same box, run on the eight lanes together; the margin checks lane by lane.
+    /// Lane by lane `(prims, distances)` as [`RayCaster::resolve_row`] gives them.
     fn resolve_packet(
         &self,
         spans: &[Span],
@@ -233,7 +249,7 @@ impl RayCaster {
         eye: Vec3,
         rays: &Packet,
         max_m: f32,
-    ) -> [Option<(u32, f32)>; LANES] {
+    ) -> ([u32; LANES], [f32; LANES]) {
         let inv = f32x8::new(std::array::from_fn(|l| rows[l].1));
         let (zero, inf) = (f32x8::splat(0.0), f32x8::splat(f32::INFINITY));
         let (mut best, mut second) = (inf, inf);
@@ -258,7 +274,7 @@ impl RayCaster {
         }
         let best_at = best_at.to_array();
         let (second, recip) = (second.to_array(), rays.recip.to_array());
-        let mut chosen = [u32::MAX; LANES];
+        let mut chosen = [UNDECIDED; LANES];
         for l in 0..LANES {
             if best_at[l] >= 0.0 {
                 chosen[l] = spans[best_at[l] as usize].prim;
@@ -266,7 +282,7 @@ impl RayCaster {
         }
         // Adjacent rows mostly hit the same box: then one cast of all eight lanes.
         let mut exact = [None; LANES];
-        let shared = chosen[0] != u32::MAX && chosen.iter().all(|&c| c == chosen[0]);
+        let shared = chosen[0] != UNDECIDED && chosen.iter().all(|&c| c == chosen[0]);
         match shared
             .then(|| self.prims[chosen[0] as usize].cast8(eye, rays, max_m))
             .flatten()
@@ -274,19 +290,19 @@ impl RayCaster {
             Some(t) => exact = t,
             None => {
                 for l in 0..LANES {
-                    if chosen[l] != u32::MAX {
+                    if chosen[l] != UNDECIDED {
                         let p = &self.prims[chosen[l] as usize];
-                        exact[l] = p.cast_through(eye, rays.dirs[l], max_m);
+                        exact[l] = p.cast_through(eye, rays.dir(l), max_m);
                     }
                 }
             }
         }
-        let mut out = [None; LANES];
+        let mut out = ([UNDECIDED; LANES], [0.0; LANES]);
         for l in 0..LANES {
             if let Some(through) = exact[l]
                 && certain(through, recip[l], second[l], &spans[stop..], rows[l])
             {
-                out[l] = Some((chosen[l], through.0));
+                (out.0[l], out.1[l]) = (chosen[l], through.0);
             }
         }
         out
@@ -351,7 +367,8 @@ struct Packet {
     y: f32x8,
     z: f32x8,
     recip: f32x8,
-    dirs: [Vec3; LANES],
+    /// The same directions lane by lane, as plain arrays.
+    lanes: [[f32; LANES]; 3],
 }
 
 impl Packet {
@@ -368,14 +385,20 @@ impl Packet {
         let len = (x * x + y * y + z * z).sqrt();
         let recip = f32x8::splat(1.0) / len;
         let (x, y, z) = (x * recip, y * recip, z * recip);
-        let (xs, ys, zs) = (x.to_array(), y.to_array(), z.to_array());
         Packet {
             x,
             y,
             z,
             recip,
-            dirs: std::array::from_fn(|l| Vec3::new(xs[l], ys[l], zs[l])),
+            lanes: [x.to_array(), y.to_array(), z.to_array()],
         }
+    }
+
+    /// Lane `l`'s unit direction (world). Built from the lanes on use: a `Vec3` array read
+    /// back at an offset its writes did not start at stalled the store buffer per pixel.
+    #[inline(always)]
+    fn dir(&self, l: usize) -> Vec3 {
+        Vec3::new(self.lanes[0][l], self.lanes[1][l], self.lanes[2][l])
     }
 }
 

@@ -108,6 +108,35 @@ impl FrameCamera {
     }
 }
 
+/// Receives a frame's pixels from [`RayCaster::cast_frame`]: `pixel(k, dir, hit)` with the
+/// pixel's row-major index, its unit direction (world) and the box and distance hit (m along
+/// `dir`), as [`RayCaster::cast_distance`] gives them. [`each_pixel`] makes one of a closure.
+///
+/// A sink on the per-step path is a struct with an `#[inline(always)]` method: the caster's
+/// loops then pass the arguments in registers, where a closure's argument tuple went through
+/// the stack, written and read back in different widths (a store-forwarding stall per pixel
+/// under `perf`, 15–25 % of a frame).
+pub trait PixelSink {
+    /// Takes one pixel's ray and hit.
+    fn pixel(&mut self, k: usize, dir: Vec3, hit: Option<(u32, f32)>);
+}
+
+/// A closure `|k, dir, hit|` as a [`PixelSink`] (for tests and tools, where a frame's speed
+/// does not matter).
+pub fn each_pixel<F: FnMut(usize, Vec3, Option<(u32, f32)>)>(pixel: F) -> EachPixel<F> {
+    EachPixel(pixel)
+}
+
+/// The [`PixelSink`] of [`each_pixel`].
+pub struct EachPixel<F>(F);
+
+impl<F: FnMut(usize, Vec3, Option<(u32, f32)>)> PixelSink for EachPixel<F> {
+    #[inline(always)]
+    fn pixel(&mut self, k: usize, dir: Vec3, hit: Option<(u32, f32)>) {
+        (self.0)(k, dir, hit)
+    }
+}
+
 /// The first surface a ray meets.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RayHit {
@@ -459,16 +488,9 @@ impl RayCaster {
         self
     }
 
-    /// Casts every pixel's primary ray of a frame, within `max_m` (m), and calls
-    /// `pixel(k, dir, hit)` once per pixel: its row-major index, its unit direction (world) and
-    /// the box and distance hit (m along `dir`), as [`RayCaster::cast_distance`] gives them.
-    /// Pixels come in no particular order.
-    pub fn cast_frame(
-        &self,
-        camera: &FrameCamera,
-        max_m: f32,
-        mut pixel: impl FnMut(usize, Vec3, Option<(u32, f32)>),
-    ) {
+    /// Casts every pixel's primary ray of a frame, within `max_m` (m), and hands each pixel to
+    /// `pixel` ([`PixelSink`]) once. Pixels come in no particular order.
+    pub fn cast_frame(&self, camera: &FrameCamera, max_m: f32, mut pixel: impl PixelSink) {
         if self.renderer == Renderer::Columns && camera.pitch == 0.0 && !self.is_mesh() {
             return self.cast_level_frame(camera, max_m, &mut pixel);
         }
@@ -485,7 +507,7 @@ impl RayCaster {
         columns: std::ops::Range<usize>,
         rows: std::ops::Range<usize>,
         max_m: f32,
-        mut pixel: impl FnMut(usize, Vec3, Option<(u32, f32)>),
+        mut pixel: impl PixelSink,
     ) {
         let (right, up, forward) = camera.basis();
         let (f, cx, cy) = camera.intrinsics();
@@ -495,7 +517,7 @@ impl RayCaster {
             for u in columns.clone() {
                 let x = (u as f32 + 0.5 - cx) / f;
                 let dir = (forward + right * x + up * y).normalize();
-                pixel(v * w + u, dir, self.cast_distance(camera.eye, dir, max_m));
+                pixel.pixel(v * w + u, dir, self.cast_distance(camera.eye, dir, max_m));
             }
         }
     }

@@ -14,7 +14,7 @@ use ferret_components::maps::{
 };
 use glam::Vec2;
 
-use crate::schedule::{MapSet, Step};
+use crate::schedule::{MapSet, Step, agent_batches};
 
 /// Adds the frontier system after mapping.
 pub struct FrontierPlugin;
@@ -40,29 +40,32 @@ pub struct ExtractFrontiersQuery {
 /// Updates an agent's frontiers around what its maps changed this step (Map set, after
 /// projection).
 pub fn extract_frontiers(mut agents: Query<ExtractFrontiersQuery, Stepping>) {
-    agents.par_iter_mut().for_each(
-        |ExtractFrontiersQueryItem {
-             frame,
-             explored,
-             obstacle,
-             changes,
-             config,
-             mut frontiers,
-         }| {
-            if changes.cells == 0 {
-                return;
-            }
-            let changed = changes.bounds.window();
-            update_frontiers(
-                &mut frontiers,
-                &explored.0,
-                &obstacle.0,
-                &frame.0,
-                changed,
-                config,
-            );
-        },
-    );
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |ExtractFrontiersQueryItem {
+                 frame,
+                 explored,
+                 obstacle,
+                 changes,
+                 config,
+                 mut frontiers,
+             }| {
+                if changes.cells == 0 {
+                    return;
+                }
+                let changed = changes.bounds.window();
+                update_frontiers(
+                    &mut frontiers,
+                    &explored.0,
+                    &obstacle.0,
+                    &frame.0,
+                    changed,
+                    config,
+                );
+            },
+        );
 }
 
 /// How far (cells) a changed cell can move the frontier test: an explored cell through the

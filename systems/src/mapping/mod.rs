@@ -17,7 +17,7 @@ use ferret_components::sensors::{CameraRig, DepthFrame};
 use ferret_scenes::viewpoints::camera_basis;
 use glam::Vec3;
 
-use crate::schedule::{MapSet, Step};
+use crate::schedule::{MapSet, Step, agent_batches};
 
 /// Adds the Map systems.
 pub struct MappingPlugin;
@@ -446,40 +446,43 @@ pub struct Projection {
 
 /// Projects every mapping agent's depth frame (Map set).
 pub fn project_depth(mut agents: Query<Projection, Stepping>) {
-    agents.par_iter_mut().for_each(
-        |ProjectionItem {
-             rig,
-             depth,
-             pose,
-             pitch,
-             config,
-             frame,
-             mut obstacle,
-             mut explored,
-             mut scratch,
-             mut changes,
-             detections,
-             maps,
-         }| {
-            *changes = MapChanges::default();
-            if depth.0.len() != rig.pixels() {
-                return;
-            }
-            project_frame(
-                rig,
-                &depth.0,
-                pose,
-                pitch.0,
-                config,
-                &frame.0,
-                &mut obstacle,
-                &mut explored,
-                &mut scratch,
-                &mut changes,
-                detections.zip(maps.map(|m| m.into_inner())),
-            );
-        },
-    );
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |ProjectionItem {
+                 rig,
+                 depth,
+                 pose,
+                 pitch,
+                 config,
+                 frame,
+                 mut obstacle,
+                 mut explored,
+                 mut scratch,
+                 mut changes,
+                 detections,
+                 maps,
+             }| {
+                *changes = MapChanges::default();
+                if depth.0.len() != rig.pixels() {
+                    return;
+                }
+                project_frame(
+                    rig,
+                    &depth.0,
+                    pose,
+                    pitch.0,
+                    config,
+                    &frame.0,
+                    &mut obstacle,
+                    &mut explored,
+                    &mut scratch,
+                    &mut changes,
+                    detections.zip(maps.map(|m| m.into_inner())),
+                );
+            },
+        );
 }
 
 #[cfg(test)]

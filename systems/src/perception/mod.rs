@@ -17,7 +17,7 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Beta, Distribution};
 
-use crate::schedule::{Step, StepSet};
+use crate::schedule::{Step, StepSet, agent_batches};
 
 /// Adds the Perceive system.
 pub struct PerceptionPlugin;
@@ -242,34 +242,37 @@ pub struct DetectObjectsQuery {
 
 /// Runs each agent's detector on its semantic (and depth) frame.
 pub fn detect_objects(library: Res<SceneLibrary>, mut agents: Query<DetectObjectsQuery, Stepping>) {
-    agents.par_iter_mut().for_each(
-        |DetectObjectsQueryItem {
-             episode,
-             detector,
-             rig,
-             semantic,
-             depth,
-             mut rng,
-             mut detections,
-         }| {
-            if semantic.0.len() != rig.pixels() {
-                return;
-            }
-            let scene = library.get(episode.spec.scene);
-            let depth = depth
-                .map(|d| d.0.as_slice())
-                .filter(|d| d.len() == rig.pixels());
-            detect_frame(
-                &detector.0,
-                rig,
-                &semantic.0,
-                depth,
-                &scene.category_of,
-                &mut rng.0,
-                &mut detections,
-            );
-        },
-    );
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |DetectObjectsQueryItem {
+                 episode,
+                 detector,
+                 rig,
+                 semantic,
+                 depth,
+                 mut rng,
+                 mut detections,
+             }| {
+                if semantic.0.len() != rig.pixels() {
+                    return;
+                }
+                let scene = library.get(episode.spec.scene);
+                let depth = depth
+                    .map(|d| d.0.as_slice())
+                    .filter(|d| d.len() == rig.pixels());
+                detect_frame(
+                    &detector.0,
+                    rig,
+                    &semantic.0,
+                    depth,
+                    &scene.category_of,
+                    &mut rng.0,
+                    &mut detections,
+                );
+            },
+        );
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@ use ferret_components::scene_library::SceneLibrary;
 use ferret_scenes::SceneGeometry;
 use glam::Vec3;
 
-use crate::schedule::{Step, StepSet};
+use crate::schedule::{Step, StepSet, agent_batches};
 use crate::sense::wrap_angle;
 
 /// Adds the Act system.
@@ -101,44 +101,51 @@ pub fn apply_actions(
     task: Res<TaskConfig>,
     mut agents: Query<ApplyActionsQuery, Stepping>,
 ) {
-    agents.par_iter_mut().for_each(
-        |ApplyActionsQueryItem {
-             episode,
-             body,
-             mut pose,
-             mut pitch,
-             mut next,
-             mut odo,
-             mut trajectory,
-         }| {
-            let Some(action) = next.0.take() else { return };
-            odo.steps += 1;
-            odo.collided = false;
-            odo.last_action = Some(action);
-            odo.last_moved_m = 0.0;
-            match action {
-                Action::Stop => odo.stopped = true,
-                Action::MoveForward => {
-                    let geometry = &library.get(episode.spec.scene).geometry;
-                    let (end, collided) = forward_motion(
-                        geometry,
-                        body,
-                        pose.position,
-                        pose.forward(),
-                        task.forward_m,
-                    );
-                    odo.last_moved_m = (end - pose.position).length();
-                    odo.path_length_m += odo.last_moved_m;
-                    odo.collided = collided;
-                    odo.collisions += collided as u32;
-                    pose.position = end;
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |ApplyActionsQueryItem {
+                 episode,
+                 body,
+                 mut pose,
+                 mut pitch,
+                 mut next,
+                 mut odo,
+                 mut trajectory,
+             }| {
+                let Some(action) = next.0.take() else { return };
+                odo.steps += 1;
+                odo.collided = false;
+                odo.last_action = Some(action);
+                odo.last_moved_m = 0.0;
+                match action {
+                    Action::Stop => odo.stopped = true,
+                    Action::MoveForward => {
+                        let geometry = &library.get(episode.spec.scene).geometry;
+                        let (end, collided) = forward_motion(
+                            geometry,
+                            body,
+                            pose.position,
+                            pose.forward(),
+                            task.forward_m,
+                        );
+                        odo.last_moved_m = (end - pose.position).length();
+                        odo.path_length_m += odo.last_moved_m;
+                        odo.collided = collided;
+                        odo.collisions += collided as u32;
+                        pose.position = end;
+                    }
+                    Action::TurnLeft => {
+                        pose.yaw = wrap_angle(pose.yaw + task.turn_deg.to_radians())
+                    }
+                    Action::TurnRight => {
+                        pose.yaw = wrap_angle(pose.yaw - task.turn_deg.to_radians())
+                    }
+                    Action::LookUp => pitch.0 += task.tilt_deg.to_radians(),
+                    Action::LookDown => pitch.0 -= task.tilt_deg.to_radians(),
                 }
-                Action::TurnLeft => pose.yaw = wrap_angle(pose.yaw + task.turn_deg.to_radians()),
-                Action::TurnRight => pose.yaw = wrap_angle(pose.yaw - task.turn_deg.to_radians()),
-                Action::LookUp => pitch.0 += task.tilt_deg.to_radians(),
-                Action::LookDown => pitch.0 -= task.tilt_deg.to_radians(),
-            }
-            trajectory.0.push(pose.position);
-        },
-    );
+                trajectory.0.push(pose.position);
+            },
+        );
 }

@@ -17,7 +17,7 @@ use ferret_components::planning::{
 use ferret_scenes::geodesic::{Until, march_from, repair_field};
 use glam::{Vec2, Vec3};
 
-use crate::schedule::{MapSet, Step, StepSet};
+use crate::schedule::{MapSet, Step, StepSet, agent_batches};
 
 /// Adds collision/visited marking (Map) and the local planner (Plan).
 pub struct PlannerPlugin;
@@ -396,62 +396,66 @@ pub struct MarkVisitedAndCollisionsQuery {
 /// Marks the visited 5 × 5 and, after a forward that moved less than the threshold, the
 /// collision cells ahead of the agent by the config's rule (docs/METHODS.md §1.6).
 pub fn mark_visited_and_collisions(mut agents: Query<MarkVisitedAndCollisionsQuery, Stepping>) {
-    agents.par_iter_mut().for_each(
-        |MarkVisitedAndCollisionsQueryItem {
-             frame,
-             pose,
-             odometry,
-             config,
-             mut visited,
-             mut collision,
-             pessimistic,
-             mut state,
-         }| {
-            let at = frame.0.cell_of(pose.position);
-            for dr in -2..=2 {
-                for dc in -2..=2 {
-                    visited.area.set(Cell::new(at.r + dr, at.c + dc), true);
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |MarkVisitedAndCollisionsQueryItem {
+                 frame,
+                 pose,
+                 odometry,
+                 config,
+                 mut visited,
+                 mut collision,
+                 pessimistic,
+                 mut state,
+             }| {
+                let at = frame.0.cell_of(pose.position);
+                for dr in -2..=2 {
+                    for dc in -2..=2 {
+                        visited.area.set(Cell::new(at.r + dr, at.c + dc), true);
+                    }
                 }
-            }
-            let from = visited.last.unwrap_or(at);
-            for c in line_cells(from, at) {
-                visited.line.set(c, true);
-            }
-            visited.last = Some(at);
-            if odometry.last_action != Some(Action::MoveForward) || odometry.steps == 0 {
-                return;
-            }
-            if odometry.last_moved_m >= config.collision_threshold_m {
-                if state.stuck_forwards >= config.untrap_after {
-                    // An untrap episode ended: the next one starts turning the other way.
-                    state.untrap_episodes += 1;
+                let from = visited.last.unwrap_or(at);
+                for c in line_cells(from, at) {
+                    visited.line.set(c, true);
                 }
-                state.stuck_forwards = 0;
-                state.collision_width = 1;
-                return;
-            }
-            state.stuck_forwards += 1;
-            let cap = match config.collision {
-                CollisionRule::SemExp => 5,
-                CollisionRule::TwoMaps => 3,
-            };
-            state.collision_width = if state.stuck_forwards == 1 {
-                1
-            } else {
-                (state.collision_width + 2).min(cap)
-            };
-            let block = if config.collision == CollisionRule::SemExp && state.stuck_forwards >= 3 {
-                (5, 4, 3)
-            } else {
-                (state.collision_width, 2, 4)
-            };
-            mark_ahead(&mut collision.0, &frame.0, pose, block);
-            if let Some(mut pessimistic) = pessimistic {
-                mark_ahead(&mut pessimistic.0, &frame.0, pose, (5, 4, 3));
-            }
-            state.dirty = true;
-        },
-    );
+                visited.last = Some(at);
+                if odometry.last_action != Some(Action::MoveForward) || odometry.steps == 0 {
+                    return;
+                }
+                if odometry.last_moved_m >= config.collision_threshold_m {
+                    if state.stuck_forwards >= config.untrap_after {
+                        // An untrap episode ended: the next one starts turning the other way.
+                        state.untrap_episodes += 1;
+                    }
+                    state.stuck_forwards = 0;
+                    state.collision_width = 1;
+                    return;
+                }
+                state.stuck_forwards += 1;
+                let cap = match config.collision {
+                    CollisionRule::SemExp => 5,
+                    CollisionRule::TwoMaps => 3,
+                };
+                state.collision_width = if state.stuck_forwards == 1 {
+                    1
+                } else {
+                    (state.collision_width + 2).min(cap)
+                };
+                let block =
+                    if config.collision == CollisionRule::SemExp && state.stuck_forwards >= 3 {
+                        (5, 4, 3)
+                    } else {
+                        (state.collision_width, 2, 4)
+                    };
+                mark_ahead(&mut collision.0, &frame.0, pose, block);
+                if let Some(mut pessimistic) = pessimistic {
+                    mark_ahead(&mut pessimistic.0, &frame.0, pose, (5, 4, 3));
+                }
+                state.dirty = true;
+            },
+        );
 }
 
 /// Bresenham cells from `a` to `b`, both included.
@@ -499,6 +503,7 @@ pub fn plan_local_path(
 ) {
     agents
         .par_iter_mut()
+        .batching_strategy(agent_batches())
         .for_each(|(inputs, goal, odometry, mut state, mut next)| {
             if next.0.is_some() || goal.cells.is_empty() {
                 return;

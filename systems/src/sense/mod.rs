@@ -12,10 +12,10 @@ use ferret_components::sensors::{
     CameraRig, DepthFrame, GpsCompass, RgbFrame, RgbRequest, SemanticFrame,
 };
 use ferret_scenes::render::surface_colour;
-use ferret_scenes::{Category, FrameCamera, InstanceId, RayCaster};
+use ferret_scenes::{Category, FrameCamera, InstanceId, PixelSink, RayCaster};
 use glam::Vec3;
 
-use crate::schedule::{Step, StepSet};
+use crate::schedule::{Step, StepSet, agent_batches};
 
 /// Adds the Sense systems.
 pub struct SensePlugin;
@@ -45,47 +45,69 @@ pub fn render_frame(
     eye: Vec3,
     yaw: f32,
     pitch: f32,
-    mut depth: Option<&mut [f32]>,
-    mut semantic: Option<&mut [u32]>,
-    mut rgb: Option<&mut [u8]>,
+    depth: Option<&mut [f32]>,
+    semantic: Option<&mut [u32]>,
+    rgb: Option<&mut [u8]>,
 ) {
     let camera = rig.camera_at(eye, yaw, pitch);
-    let forward = camera.basis().2;
-    let l = light();
-    rays.cast_frame(
-        &camera,
-        FAR_M,
-        // Inlined into the caster's loops: as a call per pixel it was a sixth of a frame.
-        #[inline(always)]
-        |k, dir, hit| {
-            if let Some(d) = depth.as_deref_mut() {
-                d[k] = match hit {
-                    None => 0.0,
-                    Some((_, t)) => (t * dir.dot(forward)).clamp(rig.min_depth_m, rig.max_depth_m),
-                };
-            }
-            if let Some(s) = semantic.as_deref_mut() {
-                s[k] = hit.map_or(0, |(leaf, _)| rays.instance_of(leaf).0);
-            }
-            // Normals are only worked out for the RGB frame.
-            if let Some(c) = rgb.as_deref_mut() {
-                let px = match hit {
-                    None => [0, 0, 0],
-                    Some((leaf, t)) => {
-                        let (normal, surface) = rays.surface_at(leaf, eye, dir, t);
-                        let base = surface_colour(surface);
-                        let id = rays.instance_of(leaf).0;
-                        // Lambert plus ambient, and a per-instance tint so instances differ.
-                        let jitter =
-                            0.9 + 0.2 * ((id.wrapping_mul(2_654_435_761) >> 24) as f32 / 255.0);
-                        let shade = (0.45 + 0.55 * normal.dot(l).max(0.0)) * jitter;
-                        base.map(|b| (b as f32 * shade).clamp(0.0, 255.0) as u8)
-                    }
-                };
-                c[3 * k..3 * k + 3].copy_from_slice(&px);
-            }
-        },
-    );
+    let writer = FrameWriter {
+        rays,
+        rig,
+        eye,
+        forward: camera.basis().2,
+        light: light(),
+        depth,
+        semantic,
+        rgb,
+    };
+    rays.cast_frame(&camera, FAR_M, writer);
+}
+
+/// Writes a frame's pixels into the buffers [`render_frame`] was given.
+struct FrameWriter<'a> {
+    rays: &'a RayCaster,
+    rig: &'a CameraRig,
+    /// Optical centre (world, m) and view axis (world, unit).
+    eye: Vec3,
+    forward: Vec3,
+    light: Vec3,
+    depth: Option<&'a mut [f32]>,
+    semantic: Option<&'a mut [u32]>,
+    rgb: Option<&'a mut [u8]>,
+}
+
+impl PixelSink for FrameWriter<'_> {
+    // Inlined into the caster's loops: as a call per pixel it was a sixth of a frame.
+    #[inline(always)]
+    fn pixel(&mut self, k: usize, dir: Vec3, hit: Option<(u32, f32)>) {
+        let rig = self.rig;
+        if let Some(d) = self.depth.as_deref_mut() {
+            d[k] = match hit {
+                None => 0.0,
+                Some((_, t)) => (t * dir.dot(self.forward)).clamp(rig.min_depth_m, rig.max_depth_m),
+            };
+        }
+        if let Some(s) = self.semantic.as_deref_mut() {
+            s[k] = hit.map_or(0, |(leaf, _)| self.rays.instance_of(leaf).0);
+        }
+        // Normals are only worked out for the RGB frame.
+        if let Some(c) = self.rgb.as_deref_mut() {
+            let px = match hit {
+                None => [0, 0, 0],
+                Some((leaf, t)) => {
+                    let (normal, surface) = self.rays.surface_at(leaf, self.eye, dir, t);
+                    let base = surface_colour(surface);
+                    let id = self.rays.instance_of(leaf).0;
+                    // Lambert plus ambient, and a per-instance tint so instances differ.
+                    let jitter =
+                        0.9 + 0.2 * ((id.wrapping_mul(2_654_435_761) >> 24) as f32 / 255.0);
+                    let shade = (0.45 + 0.55 * normal.dot(self.light).max(0.0)) * jitter;
+                    base.map(|b| (b as f32 * shade).clamp(0.0, 255.0) as u8)
+                }
+            };
+            c[3 * k..3 * k + 3].copy_from_slice(&px);
+        }
+    }
 }
 
 /// What `render_camera_frames` reads and writes.
@@ -107,50 +129,53 @@ pub fn render_camera_frames(
     library: Res<SceneLibrary>,
     mut agents: Query<RenderCameraFramesQuery, Stepping>,
 ) {
-    agents.par_iter_mut().for_each(
-        |RenderCameraFramesQueryItem {
-             episode,
-             rig,
-             pose,
-             pitch,
-             depth,
-             semantic,
-             rgb,
-             rgb_wanted,
-         }| {
-            let scene = library.get(episode.spec.scene);
-            let n = rig.pixels();
-            let depth = depth.map(|d| {
-                let d = d.into_inner();
-                d.0.resize(n, 0.0);
-                d
-            });
-            let semantic = semantic.map(|s| {
-                let s = s.into_inner();
-                s.0.resize(n, 0);
-                s
-            });
-            let rgb = rgb.filter(|_| rgb_wanted).map(|c| {
-                let c = c.into_inner();
-                c.0.resize(3 * n, 0);
-                c
-            });
-            if depth.is_none() && semantic.is_none() && rgb.is_none() {
-                return;
-            }
-            let eye = pose.position + Vec3::Y * rig.height_m;
-            render_frame(
-                &scene.geometry.rays,
-                rig,
-                eye,
-                pose.yaw,
-                pitch.0,
-                depth.map(|d| d.0.as_mut_slice()),
-                semantic.map(|s| s.0.as_mut_slice()),
-                rgb.map(|c| c.0.as_mut_slice()),
-            );
-        },
-    );
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |RenderCameraFramesQueryItem {
+                 episode,
+                 rig,
+                 pose,
+                 pitch,
+                 depth,
+                 semantic,
+                 rgb,
+                 rgb_wanted,
+             }| {
+                let scene = library.get(episode.spec.scene);
+                let n = rig.pixels();
+                let depth = depth.map(|d| {
+                    let d = d.into_inner();
+                    d.0.resize(n, 0.0);
+                    d
+                });
+                let semantic = semantic.map(|s| {
+                    let s = s.into_inner();
+                    s.0.resize(n, 0);
+                    s
+                });
+                let rgb = rgb.filter(|_| rgb_wanted).map(|c| {
+                    let c = c.into_inner();
+                    c.0.resize(3 * n, 0);
+                    c
+                });
+                if depth.is_none() && semantic.is_none() && rgb.is_none() {
+                    return;
+                }
+                let eye = pose.position + Vec3::Y * rig.height_m;
+                render_frame(
+                    &scene.geometry.rays,
+                    rig,
+                    eye,
+                    pose.yaw,
+                    pitch.0,
+                    depth.map(|d| d.0.as_mut_slice()),
+                    semantic.map(|s| s.0.as_mut_slice()),
+                    rgb.map(|c| c.0.as_mut_slice()),
+                );
+            },
+        );
 }
 
 /// Wraps an angle to [−π, π] (rad).
@@ -162,14 +187,17 @@ pub fn wrap_angle(a: f32) -> f32 {
 
 /// Habitat's GPS+compass relative to the episode start (docs/TASK.md §1).
 pub fn update_gps_compass(mut agents: Query<(&Episode, &AgentPose, &mut GpsCompass), Stepping>) {
-    agents.par_iter_mut().for_each(|(episode, pose, mut gps)| {
-        let d = pose.position - episode.spec.start_position;
-        // Rotate by the inverse start rotation (−ψ0 about +Y), then report [−z, x].
-        let (s, c) = (-episode.spec.start_yaw).sin_cos();
-        let local = Vec3::new(c * d.x + s * d.z, d.y, -s * d.x + c * d.z);
-        gps.gps = [-local.z, local.x];
-        gps.compass = wrap_angle(pose.yaw - episode.spec.start_yaw);
-    });
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(|(episode, pose, mut gps)| {
+            let d = pose.position - episode.spec.start_position;
+            // Rotate by the inverse start rotation (−ψ0 about +Y), then report [−z, x].
+            let (s, c) = (-episode.spec.start_yaw).sin_cos();
+            let local = Vec3::new(c * d.x + s * d.z, d.y, -s * d.x + c * d.z);
+            gps.gps = [-local.z, local.x];
+            gps.compass = wrap_angle(pose.yaw - episode.spec.start_yaw);
+        });
 }
 
 /// Counts target-category pixels in a coarse GT semantic frame at the current pose; the first
@@ -188,6 +216,7 @@ pub fn probe_gt_semantics(
     let needed = task.gt_explored_fraction * (w * h) as f32;
     agents
         .par_iter_mut()
+        .batching_strategy(agent_batches())
         .for_each(|(episode, pose, pitch, odometry, mut measures)| {
             if measures.gt_first_seen_step.is_some() {
                 return;
@@ -214,9 +243,6 @@ pub fn probe_target_pixels(
     needed: f32,
 ) -> Option<usize> {
     let is_target = |id: u32| category_of.get(id as usize).copied().flatten() == Some(target);
-    let id_of = |hit: Option<(u32, f32)>| {
-        hit.map_or(InstanceId::NONE.0, |(leaf, _)| rays.instance_of(leaf).0)
-    };
     let frame = (camera.width * camera.height) as usize;
     let corners = (0..category_of.len() as u32)
         .filter(|&id| is_target(id))
@@ -233,26 +259,48 @@ pub fn probe_target_pixels(
     let (columns, rows) = camera.window_of(corners, 1.0);
     let area = columns.len() * rows.len();
     let mut n = 0;
+    let counter = TargetPixels {
+        rays,
+        category_of,
+        target,
+        count: &mut n,
+    };
     // A miss reads instance 0, "no return": were that id of the target's category, every
     // pixel would have to be cast.
     if is_target(InstanceId::NONE.0) || (camera.pitch == 0.0 && 4 * area >= frame) {
-        rays.cast_frame(camera, FAR_M, |_, _, hit| {
-            n += is_target(id_of(hit)) as usize
-        });
+        rays.cast_frame(camera, FAR_M, counter);
     } else if (area as f32) < needed {
         // Even a window all on target stays under the share.
         return None;
     } else {
-        rays.cast_window(camera, columns, rows, FAR_M, |_, _, hit| {
-            n += is_target(id_of(hit)) as usize;
-        });
+        rays.cast_window(camera, columns, rows, FAR_M, counter);
     }
     Some(n)
+}
+
+/// Counts the pixels whose first hit is an instance of `target` ([`probe_target_pixels`]).
+struct TargetPixels<'a> {
+    rays: &'a RayCaster,
+    category_of: &'a [Option<Category>],
+    target: Category,
+    count: &'a mut usize,
+}
+
+impl PixelSink for TargetPixels<'_> {
+    #[inline(always)]
+    fn pixel(&mut self, _: usize, _: Vec3, hit: Option<(u32, f32)>) {
+        let id = hit.map_or(InstanceId::NONE.0, |(leaf, _)| {
+            self.rays.instance_of(leaf).0
+        });
+        let category = self.category_of.get(id as usize).copied().flatten();
+        *self.count += (category == Some(self.target)) as usize;
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ferret_scenes::each_pixel;
     use ferret_scenes::generate::{HouseConfig, generate_house};
     use ferret_scenes::geometry::SceneGeometry;
     use ferret_scenes::navgrid::AgentBody;
@@ -297,10 +345,16 @@ mod tests {
                         for pitch in [0.0, -30f32.to_radians()] {
                             let camera = rig.camera_at(eye, yaw, pitch);
                             let mut full = 0;
-                            rays.cast_window(&camera, 0..80, 0..60, FAR_M, |_, _, hit| {
-                                let id = hit.map_or(0, |(leaf, _)| rays.instance_of(leaf).0);
-                                full += (category_of[id as usize] == Some(o.category)) as usize;
-                            });
+                            rays.cast_window(
+                                &camera,
+                                0..80,
+                                0..60,
+                                FAR_M,
+                                each_pixel(|_, _, hit| {
+                                    let id = hit.map_or(0, |(leaf, _)| rays.instance_of(leaf).0);
+                                    full += (category_of[id as usize] == Some(o.category)) as usize;
+                                }),
+                            );
                             let target = (&category_of[..], o.category);
                             match probe_target_pixels(rays, target, &camera, needed) {
                                 Some(n) => {

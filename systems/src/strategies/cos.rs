@@ -29,7 +29,7 @@ use crate::kit::target_check::{
     DetectionView, Verification, target_check_components, verify_question,
 };
 use crate::planning::planner_components;
-use crate::schedule::{ReasonSet, Step, StepSet};
+use crate::schedule::{ReasonSet, Step, StepSet, agent_batches};
 use crate::values::view_scoring_components;
 
 #[cfg(test)]
@@ -335,64 +335,67 @@ pub struct DecideCosQuery {
 /// The start turns, the point goal of a verified (or, without RDV, any) detection, else the
 /// best frontier by the multi-map score (Decide).
 pub fn decide_cos(mut agents: Query<DecideCosQuery, Stepping>) {
-    agents.par_iter_mut().for_each(
-        |DecideCosQueryItem {
-             cos,
-             mut state,
-             slot,
-             rejected,
-             episode,
-             odometry,
-             frontiers,
-             layers,
-             mut goal,
-             mut next,
-             view,
-         }| {
-            if odometry.steps < cos.initial_turns {
-                next.0 = Some(Action::TurnLeft);
-                return;
-            }
-            let (at, frame) = (view.at(), &view.frame.0);
-            let point_goal = |p: Vec2| vec![frame.cell_of(Vec3::new(p.x, 0.0, p.y))];
-            if !cos.rdv {
-                let (points, _) = view.target_points(episode, &[]);
-                if let Some(c) = nearest_quarter_centroid(&points, at) {
-                    state.goal_point = Some(c);
-                }
-            } else if slot.is_waiting() {
-                // Approach the candidate while the verifier thinks.
-                let (points, _) = view.target_points(episode, &rejected.0);
-                if let Some(c) = nearest_quarter_centroid(&points, at) {
-                    goal.set(point_goal(c), false);
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |DecideCosQueryItem {
+                 cos,
+                 mut state,
+                 slot,
+                 rejected,
+                 episode,
+                 odometry,
+                 frontiers,
+                 layers,
+                 mut goal,
+                 mut next,
+                 view,
+             }| {
+                if odometry.steps < cos.initial_turns {
+                    next.0 = Some(Action::TurnLeft);
                     return;
                 }
-            }
-            if let Some(g) = state.goal_point {
-                if at.distance(g) < POINT_GOAL_STOP_M {
-                    next.0 = Some(Action::Stop);
+                let (at, frame) = (view.at(), &view.frame.0);
+                let point_goal = |p: Vec2| vec![frame.cell_of(Vec3::new(p.x, 0.0, p.y))];
+                if !cos.rdv {
+                    let (points, _) = view.target_points(episode, &[]);
+                    if let Some(c) = nearest_quarter_centroid(&points, at) {
+                        state.goal_point = Some(c);
+                    }
+                } else if slot.is_waiting() {
+                    // Approach the candidate while the verifier thinks.
+                    let (points, _) = view.target_points(episode, &rejected.0);
+                    if let Some(c) = nearest_quarter_centroid(&points, at) {
+                        goal.set(point_goal(c), false);
+                        return;
+                    }
+                }
+                if let Some(g) = state.goal_point {
+                    if at.distance(g) < POINT_GOAL_STOP_M {
+                        next.0 = Some(Action::Stop);
+                        return;
+                    }
+                    goal.set(point_goal(g), false);
                     return;
                 }
-                goal.set(point_goal(g), false);
-                return;
-            }
-            let scored: Vec<(Cell, f32)> = frontiers
-                .clusters
-                .iter()
-                .map(|f| {
-                    (
-                        f.waypoint,
-                        frontier_score(cos, layers, frame, f.waypoint, at),
-                    )
-                })
-                .collect();
-            match choose_destination(&scored, state.destination) {
-                Some(d) => {
-                    state.destination = Some(d);
-                    goal.set(vec![d.0], false);
+                let scored: Vec<(Cell, f32)> = frontiers
+                    .clusters
+                    .iter()
+                    .map(|f| {
+                        (
+                            f.waypoint,
+                            frontier_score(cos, layers, frame, f.waypoint, at),
+                        )
+                    })
+                    .collect();
+                match choose_destination(&scored, state.destination) {
+                    Some(d) => {
+                        state.destination = Some(d);
+                        goal.set(vec![d.0], false);
+                    }
+                    None => next.0 = Some(Action::TurnLeft),
                 }
-                None => next.0 = Some(Action::TurnLeft),
-            }
-        },
-    );
+            },
+        );
 }

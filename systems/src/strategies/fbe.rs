@@ -27,7 +27,7 @@ use crate::kit::target_check::{
     TargetCheck, centre_of, target_box, target_cells, target_check_components, verify_question,
 };
 use crate::planning::planner_components;
-use crate::schedule::{ReasonSet, Step, StepSet};
+use crate::schedule::{ReasonSet, Step, StepSet, agent_batches};
 
 /// FBE's parameters.
 #[derive(Component, Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -119,46 +119,49 @@ pub struct DecideFbeQuery {
 
 /// Sets the planner's goal: the mapped target if any, else the nearest reachable frontier.
 pub fn decide_fbe(mut agents: Query<DecideFbeQuery, Stepping>) {
-    agents.par_iter_mut().for_each(
-        |DecideFbeQueryItem {
-             fbe,
-             mut state,
-             mut check,
-             rejected,
-             episode,
-             odometry,
-             semantic,
-             mut frontiers,
-             mut choice,
-             mut goal,
-             plan,
-         }| {
-            let (agent, window) = (plan.agent(), plan.window());
-            let target = target_cells(
-                semantic,
-                episode.spec.category,
-                &window,
-                &plan.frame.0,
-                &rejected.0,
-            );
-            if !target.is_empty() {
-                // Verifying agents only STOP once the VLM agreed.
-                goal.set(target, !fbe.verify || check.confirmed);
-                state.on_target = true;
-                return;
-            }
-            check.confirmed = false;
-            state.on_target = false;
-            let steps = odometry.steps;
-            if !choice.should_choose(&goal, &frontiers, plan.state, steps) {
-                return;
-            }
-            let candidates = choice.candidates(&mut frontiers, &goal, &plan, Reach::Nearest);
-            // Nothing left to explore in reach: spin in place and wait for the map to grow.
-            let spin = spin_goal(agent, plan.config);
-            choice.commit(&mut goal, steps, nearest(&candidates), || spin);
-        },
-    );
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |DecideFbeQueryItem {
+                 fbe,
+                 mut state,
+                 mut check,
+                 rejected,
+                 episode,
+                 odometry,
+                 semantic,
+                 mut frontiers,
+                 mut choice,
+                 mut goal,
+                 plan,
+             }| {
+                let (agent, window) = (plan.agent(), plan.window());
+                let target = target_cells(
+                    semantic,
+                    episode.spec.category,
+                    &window,
+                    &plan.frame.0,
+                    &rejected.0,
+                );
+                if !target.is_empty() {
+                    // Verifying agents only STOP once the VLM agreed.
+                    goal.set(target, !fbe.verify || check.confirmed);
+                    state.on_target = true;
+                    return;
+                }
+                check.confirmed = false;
+                state.on_target = false;
+                let steps = odometry.steps;
+                if !choice.should_choose(&goal, &frontiers, plan.state, steps) {
+                    return;
+                }
+                let candidates = choice.candidates(&mut frontiers, &goal, &plan, Reach::Nearest);
+                // Nothing left to explore in reach: spin in place and wait for the map to grow.
+                let spin = spin_goal(agent, plan.config);
+                choice.commit(&mut goal, steps, nearest(&candidates), || spin);
+            },
+        );
 }
 
 /// Full turns' worth of 30° turns spent looking for the target at the goal before asking

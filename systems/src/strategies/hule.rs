@@ -39,7 +39,7 @@ use crate::kit::target_check::{
 };
 use crate::mapping::view_cone_cells;
 use crate::planning::planner_components;
-use crate::schedule::{ReasonSet, Step, StepSet};
+use crate::schedule::{ReasonSet, Step, StepSet, agent_batches};
 use crate::vlm::views::capture_view;
 
 #[cfg(test)]
@@ -240,84 +240,87 @@ pub struct HuleLoop {
 /// escape plan's actions, a scan at each observation point (a view every two left turns, then
 /// the direction question), the escape question when stuck.
 pub fn ask_hule_queries(library: Res<SceneLibrary>, mut agents: Query<HuleLoop, Stepping>) {
-    agents.par_iter_mut().for_each(|mut a| {
-        let scene = library.get(a.episode.spec.scene);
-        let (rig, pose, pitch) = a.camera;
-        let (mapping, semantic, frontiers) = a.maps;
-        let (steps, target, entity, episode) = (
-            a.odometry.steps,
-            a.episode.spec.category,
-            a.entity,
-            a.episode,
-        );
-        let by = Asker::new(entity, episode, steps);
-        let (agent, frame) = (a.plan.agent(), &a.plan.frame.0);
-        let (s, (escape, escape_slot), v) = (&mut *a.state, &mut a.escape, &mut a.verification);
-        escape.record(a.odometry);
-        if !s.started {
-            s.started = true;
-            let categories = MAP_CATEGORIES.to_vec();
-            a.relevance.ask(by, ObjectRelevance { target, categories });
-            start_scan(s, agent, steps);
-        }
-        // A newly mapped target (away from rejected ones) is verified before anything else.
-        let candidate = target_cells(semantic, target, &a.plan.window(), frame, &v.rejected.0);
-        if candidate.is_empty() {
-            v.check.confirmed = false;
-        } else if a.hule.verify && !v.check.confirmed && !v.slot.is_waiting() {
-            let seen = target_box(a.detections, target, f32::MIN);
-            let question = verify_question(episode, scene, a.camera, seen);
-            v.ask(by, question, centre_of(&candidate, frame));
-            return;
-        }
-        if !candidate.is_empty() {
-            // Going for the target: no scans, no escapes.
-            s.scan = None;
-            escape.plan.clear();
-            return;
-        }
-        if let Some(action) = escape.next_action() {
-            a.next.0 = Some(action);
-            return;
-        }
-        let obstacle = &a.plan.obstacle.0;
-        if s.scan.is_none()
-            && !a.directions.is_waiting()
-            && steps >= s.last_scan_step + SCAN_SPACING_STEPS
-        {
-            let centroids: Vec<Cell> = frontiers
-                .clusters
-                .iter()
-                .map(|f| frame.cell_of(glam::Vec3::new(f.centroid.x, 0.0, f.centroid.y)))
-                .collect();
-            if is_observation_point(agent, &s.observation_points, &centroids, obstacle) {
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(|mut a| {
+            let scene = library.get(a.episode.spec.scene);
+            let (rig, pose, pitch) = a.camera;
+            let (mapping, semantic, frontiers) = a.maps;
+            let (steps, target, entity, episode) = (
+                a.odometry.steps,
+                a.episode.spec.category,
+                a.entity,
+                a.episode,
+            );
+            let by = Asker::new(entity, episode, steps);
+            let (agent, frame) = (a.plan.agent(), &a.plan.frame.0);
+            let (s, (escape, escape_slot), v) = (&mut *a.state, &mut a.escape, &mut a.verification);
+            escape.record(a.odometry);
+            if !s.started {
+                s.started = true;
+                let categories = MAP_CATEGORIES.to_vec();
+                a.relevance.ask(by, ObjectRelevance { target, categories });
                 start_scan(s, agent, steps);
             }
-        }
-        if let Some(mut scan) = s.scan.take() {
-            let direction_map = a.hule.direction_map;
-            let see = || view_cone_cells(rig, &a.depth.0, pose, mapping, frame, obstacle);
-            let picture = direction_map.then_some(|| capture_view(scene, rig, pose, pitch.0));
-            match scan.step(see, picture) {
-                None => {
-                    a.next.0 = Some(Action::TurnLeft);
-                    s.scan = Some(scan);
-                }
-                Some((views, cells)) if direction_map => {
-                    a.directions.ask(by, DirectionScores { target, views });
-                    s.scan_cells = cells;
-                }
-                Some(_) => a.choice.choose_now = true,
+            // A newly mapped target (away from rejected ones) is verified before anything else.
+            let candidate = target_cells(semantic, target, &a.plan.window(), frame, &v.rejected.0);
+            if candidate.is_empty() {
+                v.check.confirmed = false;
+            } else if a.hule.verify && !v.check.confirmed && !v.slot.is_waiting() {
+                let seen = target_box(a.detections, target, f32::MIN);
+                let question = verify_question(episode, scene, a.camera, seen);
+                v.ask(by, question, centre_of(&candidate, frame));
+                return;
             }
-            return;
-        }
-        let since = a.choice.chosen.map(|(_, since)| since);
-        let stuck = escape.stuck(steps, since, a.hule.escape_after, a.trajectory);
-        if a.hule.escape && !escape_slot.is_waiting() && stuck {
-            let view = capture_view(scene, rig, pose, pitch.0);
-            escape.ask(escape_slot, by, view);
-        }
-    });
+            if !candidate.is_empty() {
+                // Going for the target: no scans, no escapes.
+                s.scan = None;
+                escape.plan.clear();
+                return;
+            }
+            if let Some(action) = escape.next_action() {
+                a.next.0 = Some(action);
+                return;
+            }
+            let obstacle = &a.plan.obstacle.0;
+            if s.scan.is_none()
+                && !a.directions.is_waiting()
+                && steps >= s.last_scan_step + SCAN_SPACING_STEPS
+            {
+                let centroids: Vec<Cell> = frontiers
+                    .clusters
+                    .iter()
+                    .map(|f| frame.cell_of(glam::Vec3::new(f.centroid.x, 0.0, f.centroid.y)))
+                    .collect();
+                if is_observation_point(agent, &s.observation_points, &centroids, obstacle) {
+                    start_scan(s, agent, steps);
+                }
+            }
+            if let Some(mut scan) = s.scan.take() {
+                let direction_map = a.hule.direction_map;
+                let see = || view_cone_cells(rig, &a.depth.0, pose, mapping, frame, obstacle);
+                let picture = direction_map.then_some(|| capture_view(scene, rig, pose, pitch.0));
+                match scan.step(see, picture) {
+                    None => {
+                        a.next.0 = Some(Action::TurnLeft);
+                        s.scan = Some(scan);
+                    }
+                    Some((views, cells)) if direction_map => {
+                        a.directions.ask(by, DirectionScores { target, views });
+                        s.scan_cells = cells;
+                    }
+                    Some(_) => a.choice.choose_now = true,
+                }
+                return;
+            }
+            let since = a.choice.chosen.map(|(_, since)| since);
+            let stuck = escape.stuck(steps, since, a.hule.escape_after, a.trajectory);
+            if a.hule.escape && !escape_slot.is_waiting() && stuck {
+                let view = capture_view(scene, rig, pose, pitch.0);
+                escape.ask(escape_slot, by, view);
+            }
+        });
 }
 
 /// Starts a circular scan at the agent's cell.
@@ -351,53 +354,56 @@ pub struct DecideHuleNavQuery {
 /// The verified target's largest component, else the long-term goal by eq. 7, re-chosen after
 /// a scan, every 25 steps, on arrival, when unreachable or when its frontier vanished (Decide).
 pub fn decide_hule_nav(mut agents: Query<DecideHuleNavQuery, Stepping>) {
-    agents.par_iter_mut().for_each(
-        |DecideHuleNavQueryItem {
-             hule,
-             s,
-             check,
-             rejected,
-             directions,
-             episode,
-             odometry,
-             trajectory,
-             semantic,
-             mut frontiers,
-             layers,
-             mut choice,
-             mut goal,
-             mut next,
-             plan,
-         }| {
-            if next.0.is_some() {
-                return;
-            }
-            let target = episode.spec.category;
-            let frame = &plan.frame.0;
-            let candidate = target_cells(semantic, target, &plan.window(), frame, &rejected.0);
-            if !candidate.is_empty() {
-                goal.set(target_goal(candidate), !hule.verify || check.confirmed);
-                return;
-            }
-            if directions.is_waiting() && goal.cells.is_empty() {
-                next.0 = Some(Action::TurnLeft);
-                return;
-            }
-            let steps = odometry.steps;
-            if !choice.should_choose(&goal, &frontiers, plan.state, steps) {
-                return;
-            }
-            let reachable = choice.candidates(&mut frontiers, &goal, &plan, Reach::All);
-            let terms = values::value_terms(
-                (hule, s, target),
-                (semantic, layers, trajectory),
-                &plan,
-                &reachable,
-            );
-            let chosen = choose_long_term_goal(hule, &terms);
-            // Nothing left to explore in reach: spin in place while the map grows.
-            let spin = spin_goal(plan.agent(), plan.config);
-            choice.commit(&mut goal, steps, chosen, || spin);
-        },
-    );
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |DecideHuleNavQueryItem {
+                 hule,
+                 s,
+                 check,
+                 rejected,
+                 directions,
+                 episode,
+                 odometry,
+                 trajectory,
+                 semantic,
+                 mut frontiers,
+                 layers,
+                 mut choice,
+                 mut goal,
+                 mut next,
+                 plan,
+             }| {
+                if next.0.is_some() {
+                    return;
+                }
+                let target = episode.spec.category;
+                let frame = &plan.frame.0;
+                let candidate = target_cells(semantic, target, &plan.window(), frame, &rejected.0);
+                if !candidate.is_empty() {
+                    goal.set(target_goal(candidate), !hule.verify || check.confirmed);
+                    return;
+                }
+                if directions.is_waiting() && goal.cells.is_empty() {
+                    next.0 = Some(Action::TurnLeft);
+                    return;
+                }
+                let steps = odometry.steps;
+                if !choice.should_choose(&goal, &frontiers, plan.state, steps) {
+                    return;
+                }
+                let reachable = choice.candidates(&mut frontiers, &goal, &plan, Reach::All);
+                let terms = values::value_terms(
+                    (hule, s, target),
+                    (semantic, layers, trajectory),
+                    &plan,
+                    &reachable,
+                );
+                let chosen = choose_long_term_goal(hule, &terms);
+                // Nothing left to explore in reach: spin in place while the map grows.
+                let spin = spin_goal(plan.agent(), plan.config);
+                choice.commit(&mut goal, steps, chosen, || spin);
+            },
+        );
 }

@@ -24,7 +24,7 @@ use crate::kit::perception::insert_perception;
 use crate::kit::requests::{Asker, Asking};
 use crate::kit::target_check::{target_cells, target_goal};
 use crate::planning::planner_components;
-use crate::schedule::{ReasonSet, Step, StepSet};
+use crate::schedule::{ReasonSet, Step, StepSet, agent_batches};
 
 /// Frontiers scored per decision (L3MVN).
 const MAX_FRONTIERS: usize = 4;
@@ -190,75 +190,78 @@ pub struct DecideL3mvnQuery {
 /// agent turns while the answers are out); then the target's largest mapped component, else
 /// a frontier by L3MVN's rule (Decide).
 pub fn decide_l3mvn(mut agents: Query<DecideL3mvnQuery, (With<L3mvn>, Stepping)>) {
-    agents.par_iter_mut().for_each(
-        |DecideL3mvnQueryItem {
-             entity,
-             mut state,
-             mut slot,
-             episode,
-             odometry,
-             maps,
-             mut frontiers,
-             mut choice,
-             mut rng,
-             mut goal,
-             mut next,
-             plan,
-         }| {
-            if !state.asked {
-                state.asked = true;
-                for label in Category::GOALS {
-                    let question = ObjectRelevance {
-                        target: label,
-                        categories: MAP_CATEGORIES.to_vec(),
-                    };
-                    slot.ask(Asker::new(entity, episode, odometry.steps), question);
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |DecideL3mvnQueryItem {
+                 entity,
+                 mut state,
+                 mut slot,
+                 episode,
+                 odometry,
+                 maps,
+                 mut frontiers,
+                 mut choice,
+                 mut rng,
+                 mut goal,
+                 mut next,
+                 plan,
+             }| {
+                if !state.asked {
+                    state.asked = true;
+                    for label in Category::GOALS {
+                        let question = ObjectRelevance {
+                            target: label,
+                            categories: MAP_CATEGORIES.to_vec(),
+                        };
+                        slot.ask(Asker::new(entity, episode, odometry.steps), question);
+                    }
                 }
-            }
-            if slot.is_waiting() {
-                // Waiting for the start answers: look around meanwhile.
-                next.0 = Some(Action::TurnLeft);
-                return;
-            }
-            let (agent, window) = (plan.agent(), plan.window());
-            let target = episode.spec.category;
-            let comp = target_goal(target_cells(maps, target, &window, &plan.frame.0, &[]));
-            if !comp.is_empty() {
-                goal.set(comp, true);
-                return;
-            }
-            let steps = odometry.steps;
-            if !choice.should_choose(&goal, &frontiers, plan.state, steps) {
-                return;
-            }
-            let mut by_cost = choice.candidates(&mut frontiers, &goal, &plan, Reach::All);
-            by_cost.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-            by_cost.truncate(MAX_FRONTIERS);
-            let max_cost = by_cost.iter().map(|c| c.1).fold(0.0f32, f32::max).max(1e-6);
-            let scored: Vec<(Cell, f32)> = by_cost
-                .iter()
-                .map(|&(w, cost)| {
-                    let objects = objects_near(maps, w);
-                    let s = if objects.is_empty() || state.relevance.is_empty() {
-                        0.1 + 0.1 * cost / max_cost
-                    } else {
-                        frontier_text_score(&state.relevance, &objects, target)
-                    };
-                    (w, s)
-                })
-                .collect();
-            // No frontier: a random cell of the window (L3MVN).
-            let half = plan.config.window_cells / 2;
-            let random_cell = || {
-                let (dr, dc) = (
-                    rng.0.random_range(-half..half),
-                    rng.0.random_range(-half..half),
-                );
-                Cell::new(agent.r + dr, agent.c + dc)
-            };
-            choice.commit(&mut goal, steps, choose_l3mvn(&scored), random_cell);
-        },
-    );
+                if slot.is_waiting() {
+                    // Waiting for the start answers: look around meanwhile.
+                    next.0 = Some(Action::TurnLeft);
+                    return;
+                }
+                let (agent, window) = (plan.agent(), plan.window());
+                let target = episode.spec.category;
+                let comp = target_goal(target_cells(maps, target, &window, &plan.frame.0, &[]));
+                if !comp.is_empty() {
+                    goal.set(comp, true);
+                    return;
+                }
+                let steps = odometry.steps;
+                if !choice.should_choose(&goal, &frontiers, plan.state, steps) {
+                    return;
+                }
+                let mut by_cost = choice.candidates(&mut frontiers, &goal, &plan, Reach::All);
+                by_cost.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+                by_cost.truncate(MAX_FRONTIERS);
+                let max_cost = by_cost.iter().map(|c| c.1).fold(0.0f32, f32::max).max(1e-6);
+                let scored: Vec<(Cell, f32)> = by_cost
+                    .iter()
+                    .map(|&(w, cost)| {
+                        let objects = objects_near(maps, w);
+                        let s = if objects.is_empty() || state.relevance.is_empty() {
+                            0.1 + 0.1 * cost / max_cost
+                        } else {
+                            frontier_text_score(&state.relevance, &objects, target)
+                        };
+                        (w, s)
+                    })
+                    .collect();
+                // No frontier: a random cell of the window (L3MVN).
+                let half = plan.config.window_cells / 2;
+                let random_cell = || {
+                    let (dr, dc) = (
+                        rng.0.random_range(-half..half),
+                        rng.0.random_range(-half..half),
+                    );
+                    Cell::new(agent.r + dr, agent.c + dc)
+                };
+                choice.commit(&mut goal, steps, choose_l3mvn(&scored), random_cell);
+            },
+        );
 }
 
 #[cfg(test)]

@@ -14,7 +14,7 @@ use glam::Vec3;
 use serde::Deserialize;
 
 use crate::physics::forward_motion;
-use crate::schedule::{Step, StepSet};
+use crate::schedule::{Step, StepSet, agent_batches};
 use crate::sense::wrap_angle;
 
 /// Marks an oracle agent; its parameters.
@@ -72,6 +72,7 @@ pub fn decide_oracle(
     };
     agents
         .par_iter_mut()
+        .batching_strategy(agent_batches())
         .for_each(|(oracle, episode, body, pose, mut next)| {
             let scene = library.get(episode.spec.scene);
             let geometry = &scene.geometry;

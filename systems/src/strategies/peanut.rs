@@ -57,7 +57,7 @@ use crate::kit::target_check::{
     TargetCheck, centre_of, target_box, target_check_components, verify_question,
 };
 use crate::planning::{goal_field, planner_components};
-use crate::schedule::{ReasonSet, Step, StepSet};
+use crate::schedule::{ReasonSet, Step, StepSet, agent_batches};
 
 /// The categories PEANUT maps (METHODS §2.9: its 10 semantic channels without "other").
 pub const PEANUT_CLASSES: [Category; 9] = [
@@ -303,177 +303,180 @@ pub struct DecidePeanutQuery {
 /// Sets the planner's goal: the seen target (asking the VLM first under `llm_validation`),
 /// else the predicted goal when a choice is due.
 pub fn decide_peanut(library: Res<SceneLibrary>, mut agents: Query<DecidePeanutQuery, Stepping>) {
-    agents.par_iter_mut().for_each(|a| {
-        let DecidePeanutQueryItem {
-            entity,
-            peanut,
-            mut state,
-            mut check,
-            mut slot,
-            rejected,
-            episode,
-            odometry,
-            semantic,
-            explored,
-            detections,
-            camera,
-            mut goal,
-            plan,
-            predictor,
-        } = a;
-        let (agent, window, frame) = (plan.agent(), plan.window(), &plan.frame.0);
-        let (target, steps) = (episode.spec.category, odometry.steps);
-        if peanut.collect {
-            explore_corners(&mut state, &mut goal, &plan, steps);
-            return;
-        }
-        let at = Vec2::new(plan.pose.position.x, plan.pose.position.z);
-        // Rejections block re-detections only near where, and soon after, they were made.
-        let in_force: Vec<Vec2> = rejected
-            .0
-            .iter()
-            .zip(&state.rejections)
-            .filter(|(_, (pose, step))| {
-                pose.distance(at) < REASK_AWAY_M && steps < step + REASK_AFTER_STEPS
-            })
-            .map(|(c, _)| *c)
-            .collect();
-        let seen = seen_target(semantic, target, &window, frame, &in_force);
-        if !seen.is_empty() {
-            // found_goal 0 → 1: PEANUT-LLM asks about the detecting frame.
-            if peanut.llm_validation && !state.found && !check.confirmed && !slot.is_waiting() {
-                let scene = library.get(episode.spec.scene);
-                let (rig, pitch) = camera;
-                let region = target_box(detections, target, f32::MIN);
-                let question = verify_question(episode, scene, (rig, plan.pose, pitch), region);
-                let centre = centre_of(&seen, frame);
-                check.ask(
-                    &mut slot,
-                    Asker::new(entity, episode, steps),
-                    question,
-                    centre,
-                );
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(|a| {
+            let DecidePeanutQueryItem {
+                entity,
+                peanut,
+                mut state,
+                mut check,
+                mut slot,
+                rejected,
+                episode,
+                odometry,
+                semantic,
+                explored,
+                detections,
+                camera,
+                mut goal,
+                plan,
+                predictor,
+            } = a;
+            let (agent, window, frame) = (plan.agent(), plan.window(), &plan.frame.0);
+            let (target, steps) = (episode.spec.category, odometry.steps);
+            if peanut.collect {
+                explore_corners(&mut state, &mut goal, &plan, steps);
+                return;
             }
-            state.found = true;
-            goal.set(seen, !peanut.llm_validation || check.confirmed);
-            return;
-        }
-        state.found = false;
-        check.confirmed = false;
-        let near_goal = state
-            .goal
-            .is_some_and(|(g, _)| frame.centre_xz(g).distance(at) < GOAL_REACHED_M);
-        // PEANUT's agent_state.update_state: every 10 steps, at step 0, within 75 cm.
-        let due = match state.goal {
-            None => true,
-            Some((_, chosen)) => steps >= chosen + peanut.reselect_every || near_goal,
-        };
-        if !due {
-            return;
-        }
-        if near_goal && let Some((g, _)) = state.goal {
-            state.reached.push(g);
-        }
-        let mut explored_or_reached = explored.0.dense(&window);
-        let k = REACHED_DISK_CELLS;
-        for &g in &state.reached {
-            for (dr, dc) in (-k..=k).flat_map(|dr| (-k..=k).map(move |dc| (dr, dc))) {
-                if dr * dr + dc * dc <= k * k
-                    && let Some(i) = window.index(Cell::new(g.r + dr, g.c + dc))
-                {
-                    explored_or_reached[i] = true;
+            let at = Vec2::new(plan.pose.position.x, plan.pose.position.z);
+            // Rejections block re-detections only near where, and soon after, they were made.
+            let in_force: Vec<Vec2> = rejected
+                .0
+                .iter()
+                .zip(&state.rejections)
+                .filter(|(_, (pose, step))| {
+                    pose.distance(at) < REASK_AWAY_M && steps < step + REASK_AFTER_STEPS
+                })
+                .map(|(c, _)| *c)
+                .collect();
+            let seen = seen_target(semantic, target, &window, frame, &in_force);
+            if !seen.is_empty() {
+                // found_goal 0 → 1: PEANUT-LLM asks about the detecting frame.
+                if peanut.llm_validation && !state.found && !check.confirmed && !slot.is_waiting() {
+                    let scene = library.get(episode.spec.scene);
+                    let (rig, pitch) = camera;
+                    let region = target_box(detections, target, f32::MIN);
+                    let question = verify_question(episode, scene, (rig, plan.pose, pitch), region);
+                    let centre = centre_of(&seen, frame);
+                    check.ask(
+                        &mut slot,
+                        Asker::new(entity, episode, steps),
+                        question,
+                        centre,
+                    );
+                }
+                state.found = true;
+                goal.set(seen, !peanut.llm_validation || check.confirmed);
+                return;
+            }
+            state.found = false;
+            check.confirmed = false;
+            let near_goal = state
+                .goal
+                .is_some_and(|(g, _)| frame.centre_xz(g).distance(at) < GOAL_REACHED_M);
+            // PEANUT's agent_state.update_state: every 10 steps, at step 0, within 75 cm.
+            let due = match state.goal {
+                None => true,
+                Some((_, chosen)) => steps >= chosen + peanut.reselect_every || near_goal,
+            };
+            if !due {
+                return;
+            }
+            if near_goal && let Some((g, _)) = state.goal {
+                state.reached.push(g);
+            }
+            let mut explored_or_reached = explored.0.dense(&window);
+            let k = REACHED_DISK_CELLS;
+            for &g in &state.reached {
+                for (dr, dc) in (-k..=k).flat_map(|dr| (-k..=k).map(move |dc| (dr, dc))) {
+                    if dr * dr + dc * dc <= k * k
+                        && let Some(i) = window.index(Cell::new(g.r + dr, g.c + dc))
+                    {
+                        explored_or_reached[i] = true;
+                    }
                 }
             }
-        }
-        let weighting = Weighting::of_temperature(peanut.dist_weight_temperature);
-        let prediction = match weighting {
-            Weighting::Nearest => Vec::new(),
-            _ => match (peanut.prediction, predictor) {
-                (Prediction::Learned, Some(model)) => {
-                    let maps = MapLayers {
-                        obstacle: &plan.obstacle.0,
-                        explored: &explored.0,
-                        visited: &plan.visited.line,
-                        semantic,
+            let weighting = Weighting::of_temperature(peanut.dist_weight_temperature);
+            let prediction = match weighting {
+                Weighting::Nearest => Vec::new(),
+                _ => match (peanut.prediction, predictor) {
+                    (Prediction::Learned, Some(model)) => {
+                        let maps = MapLayers {
+                            obstacle: &plan.obstacle.0,
+                            explored: &explored.0,
+                            visited: &plan.visited.line,
+                            semantic,
+                        };
+                        let started = std::time::Instant::now();
+                        let (cells, pixels) =
+                            learned_prediction(model, maps, (agent, frame), target, &window);
+                        state.inference.0 += 1;
+                        state.inference.1 += started.elapsed();
+                        state.prediction = Some((input_window(agent), pixels));
+                        cells
+                    }
+                    (Prediction::Oracle, _) => {
+                        let scene = &library.get(episode.spec.scene).scene;
+                        oracle(scene, target, &window, frame)
+                    }
+                    (Prediction::Prior, _) => prior(&state, semantic, &window, frame),
+                    // Spawning gives every `learned` agent its model.
+                    (Prediction::Learned, None) => unreachable!("a learned agent without a model"),
+                },
+            };
+            // The distance field is the choice's main cost: not marched where it is not read, and
+            // only as far as the choice needs it (the argmax of T·w, or the nearest open cell).
+            let trav = match weighting {
+                Weighting::Temperature(_) => plan.traversable_from_agent(),
+                _ => Vec::new(),
+            };
+            let distance = match weighting {
+                Weighting::Temperature(t) => {
+                    let gain: Vec<f32> = (prediction.iter().zip(&explored_or_reached))
+                        .map(|(&p, &explored)| if explored { 0.0 } else { p })
+                        .collect();
+                    let until = Until::Discounted {
+                        gain: &gain,
+                        decay: t,
                     };
-                    let started = std::time::Instant::now();
-                    let (cells, pixels) =
-                        learned_prediction(model, maps, (agent, frame), target, &window);
-                    state.inference.0 += 1;
-                    state.inference.1 += started.elapsed();
-                    state.prediction = Some((input_window(agent), pixels));
-                    cells
+                    goal_field(window, &trav, &[agent], 0, until)
                 }
-                (Prediction::Oracle, _) => {
-                    let scene = &library.get(episode.spec.scene).scene;
-                    oracle(scene, target, &window, frame)
+                Weighting::PredictionOnly => Vec::new(),
+                Weighting::Nearest => {
+                    let targets: Vec<bool> = explored_or_reached.iter().map(|e| !e).collect();
+                    plan.distances_from_agent(Until::Nearest {
+                        targets: &targets,
+                        min: 0.0,
+                    })
                 }
-                (Prediction::Prior, _) => prior(&state, semantic, &window, frame),
-                // Spawning gives every `learned` agent its model.
-                (Prediction::Learned, None) => unreachable!("a learned agent without a model"),
-            },
-        };
-        // The distance field is the choice's main cost: not marched where it is not read, and
-        // only as far as the choice needs it (the argmax of T·w, or the nearest open cell).
-        let trav = match weighting {
-            Weighting::Temperature(_) => plan.traversable_from_agent(),
-            _ => Vec::new(),
-        };
-        let distance = match weighting {
-            Weighting::Temperature(t) => {
-                let gain: Vec<f32> = (prediction.iter().zip(&explored_or_reached))
-                    .map(|(&p, &explored)| if explored { 0.0 } else { p })
-                    .collect();
-                let until = Until::Discounted {
-                    gain: &gain,
-                    decay: t,
-                };
-                goal_field(window, &trav, &[agent], 0, until)
+            };
+            let whole = || goal_field(window, &trav, &[agent], 0, Until::Done);
+            let previous = || state.weights.as_ref().map(|kept| kept.over(&window));
+            let (choice, used) = choose_goal(
+                &prediction,
+                &explored_or_reached,
+                &distance,
+                weighting,
+                whole,
+                previous,
+            );
+            state.weights = match (used, weighting) {
+                (Some(UsedWeights::Fresh), Weighting::Temperature(temperature)) => {
+                    Some(KeptWeights::Field {
+                        window,
+                        agent,
+                        trav,
+                        temperature,
+                    })
+                }
+                (Some(UsedWeights::Previous(values)), _) => {
+                    Some(KeptWeights::Values { window, values })
+                }
+                _ => None,
+            };
+            // Nothing left to explore in reach: spin in place and wait for the map to grow.
+            let g = choice.map_or_else(|| spin_goal(agent, plan.config), |k| window.cell(k));
+            // PEANUT never goes back to the goal before the current one.
+            if Some(g) == state.before {
+                state.goal = state.goal.map(|(current, _)| (current, steps));
+                return;
             }
-            Weighting::PredictionOnly => Vec::new(),
-            Weighting::Nearest => {
-                let targets: Vec<bool> = explored_or_reached.iter().map(|e| !e).collect();
-                plan.distances_from_agent(Until::Nearest {
-                    targets: &targets,
-                    min: 0.0,
-                })
-            }
-        };
-        let whole = || goal_field(window, &trav, &[agent], 0, Until::Done);
-        let previous = || state.weights.as_ref().map(|kept| kept.over(&window));
-        let (choice, used) = choose_goal(
-            &prediction,
-            &explored_or_reached,
-            &distance,
-            weighting,
-            whole,
-            previous,
-        );
-        state.weights = match (used, weighting) {
-            (Some(UsedWeights::Fresh), Weighting::Temperature(temperature)) => {
-                Some(KeptWeights::Field {
-                    window,
-                    agent,
-                    trav,
-                    temperature,
-                })
-            }
-            (Some(UsedWeights::Previous(values)), _) => {
-                Some(KeptWeights::Values { window, values })
-            }
-            _ => None,
-        };
-        // Nothing left to explore in reach: spin in place and wait for the map to grow.
-        let g = choice.map_or_else(|| spin_goal(agent, plan.config), |k| window.cell(k));
-        // PEANUT never goes back to the goal before the current one.
-        if Some(g) == state.before {
-            state.goal = state.goal.map(|(current, _)| (current, steps));
-            return;
-        }
-        state.before = state.goal.map(|(current, _)| current);
-        goal.set(vec![g], false);
-        state.goal = Some((g, steps));
-    });
+            state.before = state.goal.map(|(current, _)| current);
+            goal.set(vec![g], false);
+            state.goal = Some((g, steps));
+        });
 }
 
 /// PEANUT's collection policy (its `collect_maps` with Stubborn's presets): every global

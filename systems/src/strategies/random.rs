@@ -7,7 +7,7 @@ use ferret_components::episode::EpisodeRng;
 use ferret_components::strategy::StrategyRegistry;
 use rand::Rng;
 
-use crate::schedule::{Step, StepSet};
+use crate::schedule::{Step, StepSet, agent_batches};
 
 /// Marks an agent driven by the random strategy.
 #[derive(Component, Clone, Copy, Debug, Default)]
@@ -35,8 +35,11 @@ impl Plugin for RandomPlugin {
 pub fn decide_random(
     mut agents: Query<(&mut NextAction, &mut EpisodeRng), (With<RandomWalker>, Stepping)>,
 ) {
-    agents.par_iter_mut().for_each(|(mut next, mut rng)| {
-        let actions = [Action::MoveForward, Action::TurnLeft, Action::TurnRight];
-        next.0 = Some(actions[rng.0.random_range(0..3)]);
-    });
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(|(mut next, mut rng)| {
+            let actions = [Action::MoveForward, Action::TurnLeft, Action::TurnRight];
+            next.0 = Some(actions[rng.0.random_range(0..3)]);
+        });
 }

@@ -27,7 +27,7 @@ use crate::mapping::map_components;
 use crate::planning::{
     PlanMaps, PlannerInputs, disk, goal_field, plan_step, planner_components, traversable,
 };
-use crate::schedule::{MapSet, Step, StepSet};
+use crate::schedule::{MapSet, Step, StepSet, agent_batches};
 
 mod classifier;
 mod evidence;
@@ -240,117 +240,120 @@ pub struct DecideStubbornQuery {
 /// Chooses the goal (a candidate or a corner), judges candidates at the planner's STOP.
 pub fn decide_stubborn(task: Res<TaskConfig>, mut agents: Query<DecideStubbornQuery, Stepping>) {
     let step_limit = task.step_limit;
-    agents.par_iter_mut().for_each(
-        |DecideStubbornQueryItem {
-             params,
-             mut stubborn,
-             identifier,
-             episode,
-             odometry,
-             mut evidence,
-             view,
-             mut state,
-             mut goal,
-             mut next,
-         }| {
-            if next.0.is_some() {
-                return;
-            }
-            if stubborn.stopping {
-                next.0 = Some(Action::Stop);
-                return;
-            }
-            let target = episode.spec.category;
-            let tau = goal_threshold(target);
-            let step = odometry.steps;
-            let ctx = view.context();
-            let (config, pessimistic, maps) = (view.config, view.pessimistic, &ctx.maps);
-            let agent = view.frame.0.cell_of(view.pose.position);
-            if let Some((_, blocks)) = evidence.best_blocks(tau) {
-                // Stubborn stops at its last steps when it holds a candidate.
-                if step + 4 >= step_limit {
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |DecideStubbornQueryItem {
+                 params,
+                 mut stubborn,
+                 identifier,
+                 episode,
+                 odometry,
+                 mut evidence,
+                 view,
+                 mut state,
+                 mut goal,
+                 mut next,
+             }| {
+                if next.0.is_some() {
+                    return;
+                }
+                if stubborn.stopping {
                     next.0 = Some(Action::Stop);
                     return;
                 }
-                if blocks != stubborn.candidate {
-                    let cells = evidence.goal_cells(&blocks, tau);
-                    let cells = magnify(
-                        maps,
-                        config,
-                        &state,
-                        agent,
-                        cells,
-                        params.magnify_beyond_cells,
-                    );
-                    goal.set(cells, true);
-                    stubborn.candidate = blocks;
-                }
-                let action = plan_step(&ctx, &goal, odometry, &mut state);
-                if action != Action::Stop {
-                    next.0 = Some(action);
+                let target = episode.spec.category;
+                let tau = goal_threshold(target);
+                let step = odometry.steps;
+                let ctx = view.context();
+                let (config, pessimistic, maps) = (view.config, view.pessimistic, &ctx.maps);
+                let agent = view.frame.0.cell_of(view.pose.position);
+                if let Some((_, blocks)) = evidence.best_blocks(tau) {
+                    // Stubborn stops at its last steps when it holds a candidate.
+                    if step + 4 >= step_limit {
+                        next.0 = Some(Action::Stop);
+                        return;
+                    }
+                    if blocks != stubborn.candidate {
+                        let cells = evidence.goal_cells(&blocks, tau);
+                        let cells = magnify(
+                            maps,
+                            config,
+                            &state,
+                            agent,
+                            cells,
+                            params.magnify_beyond_cells,
+                        );
+                        goal.set(cells, true);
+                        stubborn.candidate = blocks;
+                    }
+                    let action = plan_step(&ctx, &goal, odometry, &mut state);
+                    if action != Action::Stop {
+                        next.0 = Some(action);
+                        return;
+                    }
+                    let cells = evidence.goal_cells(&stubborn.candidate, tau);
+                    let x = evidence.features(&stubborn.candidate, &cells);
+                    let accept = match params.identification {
+                        Identification::MaxConfidence => true,
+                        Identification::Collect => false,
+                        Identification::Classifier => {
+                            step > params.accept_after
+                                || identifier
+                                    .and_then(|id| id.0.accepts(target, &x))
+                                    .unwrap_or(false)
+                        }
+                    };
+                    if params.identification == Identification::Collect {
+                        stubborn.judged.push((x, cells));
+                    }
+                    if accept {
+                        stubborn.stopping = true;
+                    } else {
+                        for b in std::mem::take(&mut stubborn.candidate) {
+                            if let Some(e) = evidence.blocks.get_mut(&b) {
+                                e.blacklisted = true;
+                            }
+                        }
+                        goal.set(Vec::new(), false);
+                    }
+                    // The extra forward before STOP, or a step away from a rejected candidate.
+                    next.0 = Some(Action::MoveForward);
                     return;
                 }
-                let cells = evidence.goal_cells(&stubborn.candidate, tau);
-                let x = evidence.features(&stubborn.candidate, &cells);
-                let accept = match params.identification {
-                    Identification::MaxConfidence => true,
-                    Identification::Collect => false,
-                    Identification::Classifier => {
-                        step > params.accept_after
-                            || identifier
-                                .and_then(|id| id.0.accepts(target, &x))
-                                .unwrap_or(false)
-                    }
-                };
-                if params.identification == Identification::Collect {
-                    stubborn.judged.push((x, cells));
-                }
-                if accept {
-                    stubborn.stopping = true;
+                stubborn.candidate.clear();
+                // Exploration: the corner goal, switched only when it cannot be planned to.
+                let exploring = !goal.cells.is_empty() && !goal.stop_at_goal;
+                let failed = if params.collision_aversion && pessimistic.is_some() {
+                    state.pessimistic_failed || state.unreachable
                 } else {
-                    for b in std::mem::take(&mut stubborn.candidate) {
-                        if let Some(e) = evidence.blocks.get_mut(&b) {
-                            e.blacklisted = true;
+                    state.unreachable
+                };
+                if exploring && failed {
+                    stubborn.hard_goal = true;
+                }
+                let due = step >= stubborn.global_at + params.global_every;
+                // The window is centred on the agent at each global step, when the corner is reached
+                // and when exploration resumes.
+                if due || !exploring || state.at_goal {
+                    if due {
+                        if stubborn.hard_goal {
+                            stubborn.corner = (stubborn.corner + 1) % 4;
+                            stubborn.hard_goal = false;
                         }
+                        stubborn.global_at = step;
                     }
-                    goal.set(Vec::new(), false);
+                    goal.set(
+                        vec![corner_goal(agent, stubborn.corner, WINDOW_CELLS)],
+                        false,
+                    );
+                    // Only failures to plan to this corner count against it.
+                    state.pessimistic_failed = false;
+                    state.unreachable = false;
                 }
-                // The extra forward before STOP, or a step away from a rejected candidate.
-                next.0 = Some(Action::MoveForward);
-                return;
-            }
-            stubborn.candidate.clear();
-            // Exploration: the corner goal, switched only when it cannot be planned to.
-            let exploring = !goal.cells.is_empty() && !goal.stop_at_goal;
-            let failed = if params.collision_aversion && pessimistic.is_some() {
-                state.pessimistic_failed || state.unreachable
-            } else {
-                state.unreachable
-            };
-            if exploring && failed {
-                stubborn.hard_goal = true;
-            }
-            let due = step >= stubborn.global_at + params.global_every;
-            // The window is centred on the agent at each global step, when the corner is reached
-            // and when exploration resumes.
-            if due || !exploring || state.at_goal {
-                if due {
-                    if stubborn.hard_goal {
-                        stubborn.corner = (stubborn.corner + 1) % 4;
-                        stubborn.hard_goal = false;
-                    }
-                    stubborn.global_at = step;
-                }
-                goal.set(
-                    vec![corner_goal(agent, stubborn.corner, WINDOW_CELLS)],
-                    false,
-                );
-                // Only failures to plan to this corner count against it.
-                state.pessimistic_failed = false;
-                state.unreachable = false;
-            }
-        },
-    );
+            },
+        );
 }
 
 /// Dilates a candidate's goal cells by disk(2) while the agent is further than `beyond` cells

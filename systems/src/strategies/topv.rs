@@ -24,7 +24,7 @@ use crate::kit::perception::insert_perception;
 use crate::kit::requests::{Asker, Asking};
 use crate::kit::target_check::{target_cells, target_goal};
 use crate::planning::planner_components;
-use crate::schedule::{ReasonSet, Step, StepSet};
+use crate::schedule::{ReasonSet, Step, StepSet, agent_batches};
 
 pub mod prompts;
 #[cfg(test)]
@@ -371,29 +371,32 @@ pub struct DecideTopvNavQuery {
 /// The start turn, the mapped target's largest component (go and STOP), or a turn in place
 /// while the first decision is under way (Decide, last).
 pub fn decide_topv_nav(mut agents: Query<DecideTopvNavQuery, Stepping>) {
-    agents.par_iter_mut().for_each(
-        |DecideTopvNavQueryItem {
-             topv,
-             episode,
-             odometry,
-             frame,
-             pose,
-             semantic,
-             config,
-             mut goal,
-             mut next,
-         }| {
-            let agent = frame.0.cell_of(pose.position);
-            let window = GridWindow::centred(agent, config.window_cells);
-            let cells = target_cells(semantic, episode.spec.category, &window, &frame.0, &[]);
-            let comp = target_goal(cells);
-            if !comp.is_empty() {
-                goal.set(comp, true);
-                return;
-            }
-            if odometry.steps < topv.initial_turns || goal.cells.is_empty() {
-                next.0 = Some(Action::TurnLeft);
-            }
-        },
-    );
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |DecideTopvNavQueryItem {
+                 topv,
+                 episode,
+                 odometry,
+                 frame,
+                 pose,
+                 semantic,
+                 config,
+                 mut goal,
+                 mut next,
+             }| {
+                let agent = frame.0.cell_of(pose.position);
+                let window = GridWindow::centred(agent, config.window_cells);
+                let cells = target_cells(semantic, episode.spec.category, &window, &frame.0, &[]);
+                let comp = target_goal(cells);
+                if !comp.is_empty() {
+                    goal.set(comp, true);
+                    return;
+                }
+                if odometry.steps < topv.initial_turns || goal.cells.is_empty() {
+                    next.0 = Some(Action::TurnLeft);
+                }
+            },
+        );
 }

@@ -25,7 +25,7 @@ use crate::kit::frontier_choice::{PlanView, still_there};
 use crate::kit::perception::{POINT_GOAL_STOP_M, insert_perception, point_goal_planner};
 use crate::kit::target_check::detected_target_points;
 use crate::planning::planner_components;
-use crate::schedule::{Step, StepSet};
+use crate::schedule::{Step, StepSet, agent_batches};
 use crate::values::view_scoring_components;
 
 /// Frontier value: cells within this radius of the waypoint (cells; 0.5 m).
@@ -183,66 +183,70 @@ pub struct DecideVlfmQuery {
 
 /// The start turns, the point-goal routine on a detection, else the frontier choice (Decide).
 pub fn decide_vlfm(mut agents: Query<DecideVlfmQuery, Stepping>) {
-    agents.par_iter_mut().for_each(
-        |DecideVlfmQueryItem {
-             vlfm,
-             mut state,
-             episode,
-             odometry,
-             detections,
-             scratch,
-             frontiers,
-             layers,
-             mut goal,
-             mut next,
-             plan,
-         }| {
-            if odometry.steps < vlfm.initial_turns {
-                next.0 = Some(Action::TurnLeft);
-                return;
-            }
-            let (pose, frame) = (plan.pose, &plan.frame.0);
-            let at = Vec2::new(pose.position.x, pose.position.z);
-            // Point goal: the nearest detected target point, moved only when it shifts enough.
-            let nearest_point = detected_target_points(episode, detections, scratch, frame, &[])
-                .into_iter()
-                .min_by(|a, b| a.distance_squared(at).total_cmp(&b.distance_squared(at)));
-            if let Some(p) = nearest_point {
-                let moved = state.point_goal.is_none_or(|g| {
-                    let shift = g.distance(p);
-                    shift > 0.1 || (shift > 0.5 && at.distance(g) > 2.0)
-                });
-                if moved {
-                    state.point_goal = Some(p);
-                }
-            }
-            if let Some(g) = state.point_goal {
-                if at.distance(g) < POINT_GOAL_STOP_M {
-                    next.0 = Some(Action::Stop);
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |DecideVlfmQueryItem {
+                 vlfm,
+                 mut state,
+                 episode,
+                 odometry,
+                 detections,
+                 scratch,
+                 frontiers,
+                 layers,
+                 mut goal,
+                 mut next,
+                 plan,
+             }| {
+                if odometry.steps < vlfm.initial_turns {
+                    next.0 = Some(Action::TurnLeft);
                     return;
                 }
-                goal.set(vec![frame.cell_of(Vec3::new(g.x, 0.0, g.y))], false);
-                return;
-            }
-            let mut valued: Vec<(Cell, f32)> = frontiers
-                .clusters
-                .iter()
-                .map(|f| (f.waypoint, frontier_value(&layers.value, f.waypoint)))
-                .collect();
-            valued.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-            let (last, agent) = (state.last, plan.agent());
-            let nearest =
-                |valued: &[(Cell, f32)]| plan.nearest_reachable(valued.iter().map(|v| v.0));
-            match choose_frontier(&valued, last, &mut state.guard, agent, nearest) {
-                Some((w, v)) => {
-                    state.last = Some((w, v));
-                    goal.set(vec![w], false);
+                let (pose, frame) = (plan.pose, &plan.frame.0);
+                let at = Vec2::new(pose.position.x, pose.position.z);
+                // Point goal: the nearest detected target point, moved only when it shifts enough.
+                let nearest_point =
+                    detected_target_points(episode, detections, scratch, frame, &[])
+                        .into_iter()
+                        .min_by(|a, b| a.distance_squared(at).total_cmp(&b.distance_squared(at)));
+                if let Some(p) = nearest_point {
+                    let moved = state.point_goal.is_none_or(|g| {
+                        let shift = g.distance(p);
+                        shift > 0.1 || (shift > 0.5 && at.distance(g) > 2.0)
+                    });
+                    if moved {
+                        state.point_goal = Some(p);
+                    }
                 }
-                // Nothing to explore in reach: turn and wait for the map to grow.
-                None => next.0 = Some(Action::TurnLeft),
-            }
-        },
-    );
+                if let Some(g) = state.point_goal {
+                    if at.distance(g) < POINT_GOAL_STOP_M {
+                        next.0 = Some(Action::Stop);
+                        return;
+                    }
+                    goal.set(vec![frame.cell_of(Vec3::new(g.x, 0.0, g.y))], false);
+                    return;
+                }
+                let mut valued: Vec<(Cell, f32)> = frontiers
+                    .clusters
+                    .iter()
+                    .map(|f| (f.waypoint, frontier_value(&layers.value, f.waypoint)))
+                    .collect();
+                valued.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+                let (last, agent) = (state.last, plan.agent());
+                let nearest =
+                    |valued: &[(Cell, f32)]| plan.nearest_reachable(valued.iter().map(|v| v.0));
+                match choose_frontier(&valued, last, &mut state.guard, agent, nearest) {
+                    Some((w, v)) => {
+                        state.last = Some((w, v));
+                        goal.set(vec![w], false);
+                    }
+                    // Nothing to explore in reach: turn and wait for the map to grow.
+                    None => next.0 = Some(Action::TurnLeft),
+                }
+            },
+        );
 }
 
 #[cfg(test)]

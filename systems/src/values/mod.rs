@@ -19,7 +19,7 @@ use glam::Vec2;
 use crate::kit::requests::{Asker, Asking};
 use crate::mapping::view_cone_cells;
 use crate::planning::signed_angle;
-use crate::schedule::{ReasonSet, Step};
+use crate::schedule::{ReasonSet, Step, agent_batches};
 use crate::vlm::views::view_from_frames;
 
 /// Adds `ask_view_scores` (Reason/Ask) and `fuse_view_scores` (Reason/Read).
@@ -127,35 +127,38 @@ pub fn ask_view_scores(
     mut agents: Query<AskViewScoresQuery, Stepping>,
 ) {
     // Each agent's picture is its own work and goes into its own slot: in parallel.
-    agents.par_iter_mut().for_each(|item| {
-        let AskViewScoresQueryItem {
-            entity,
-            mut scoring,
-            mut slot,
-            episode,
-            odometry,
-            view,
-        } = item;
-        let n = view.rig.pixels();
-        if slot.is_waiting() || view.depth.0.len() != n || view.rgb.0.len() != 3 * n {
-            return;
-        }
-        let scene = library.get(episode.spec.scene);
-        let picture = view_from_frames(
-            scene,
-            view.rig,
-            view.pose.yaw,
-            &view.depth.0,
-            &view.ids.0,
-            &view.rgb.0,
-        );
-        let question = ViewScore {
-            target: episode.spec.category,
-            view: picture,
-        };
-        slot.ask(Asker::new(entity, episode, odometry.steps), question);
-        scoring.asked_from = Some(*view.pose);
-    });
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(|item| {
+            let AskViewScoresQueryItem {
+                entity,
+                mut scoring,
+                mut slot,
+                episode,
+                odometry,
+                view,
+            } = item;
+            let n = view.rig.pixels();
+            if slot.is_waiting() || view.depth.0.len() != n || view.rgb.0.len() != 3 * n {
+                return;
+            }
+            let scene = library.get(episode.spec.scene);
+            let picture = view_from_frames(
+                scene,
+                view.rig,
+                view.pose.yaw,
+                &view.depth.0,
+                &view.ids.0,
+                &view.rgb.0,
+            );
+            let question = ViewScore {
+                target: episode.spec.category,
+                view: picture,
+            };
+            slot.ask(Asker::new(entity, episode, odometry.steps), question);
+            scoring.asked_from = Some(*view.pose);
+        });
 }
 
 /// What the fusion of a view score reads and writes.
@@ -185,41 +188,44 @@ pub struct ValueFusionInputs {
 /// leaves the layers as they were (the value is unknown, not zero).
 pub fn fuse_view_scores(mut agents: Query<ValueFusionInputs, Without<EpisodeEnded>>) {
     // Each agent fuses into its own layers: in parallel.
-    agents.par_iter_mut().for_each(|mut a| {
-        let Some(answered) = a.slot.take() else {
-            return;
-        };
-        let Some(pose) = a.scoring.asked_from.take() else {
-            return;
-        };
-        let Some(v) = answered.answer else {
-            return;
-        };
-        let cells = view_cone_cells(
-            a.rig,
-            &a.depth.0,
-            &pose,
-            a.mapping,
-            &a.frame.0,
-            &a.obstacle.0,
-        );
-        let at = Vec2::new(pose.position.x, pose.position.z);
-        let hfov = a.rig.hfov_deg.to_radians();
-        let (confidence, fusion) = (a.scoring.confidence, a.scoring.fusion);
-        for cell in cells {
-            let d = a.frame.0.centre_xz(cell) - at;
-            let theta = if d.length_squared() > 1e-9 {
-                signed_angle(pose.yaw, d)
-            } else {
-                0.0
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(|mut a| {
+            let Some(answered) = a.slot.take() else {
+                return;
             };
-            let c = view_confidence(theta, hfov, confidence);
-            let old = (a.layers.value.get(cell), a.layers.confidence.get(cell));
-            let (nv, nc) = fuse(old, (v, c), fusion);
-            a.layers.value.set(cell, nv);
-            a.layers.confidence.set(cell, nc);
-        }
-    });
+            let Some(pose) = a.scoring.asked_from.take() else {
+                return;
+            };
+            let Some(v) = answered.answer else {
+                return;
+            };
+            let cells = view_cone_cells(
+                a.rig,
+                &a.depth.0,
+                &pose,
+                a.mapping,
+                &a.frame.0,
+                &a.obstacle.0,
+            );
+            let at = Vec2::new(pose.position.x, pose.position.z);
+            let hfov = a.rig.hfov_deg.to_radians();
+            let (confidence, fusion) = (a.scoring.confidence, a.scoring.fusion);
+            for cell in cells {
+                let d = a.frame.0.centre_xz(cell) - at;
+                let theta = if d.length_squared() > 1e-9 {
+                    signed_angle(pose.yaw, d)
+                } else {
+                    0.0
+                };
+                let c = view_confidence(theta, hfov, confidence);
+                let old = (a.layers.value.get(cell), a.layers.confidence.get(cell));
+                let (nv, nc) = fuse(old, (v, c), fusion);
+                a.layers.value.set(cell, nv);
+                a.layers.confidence.set(cell, nc);
+            }
+        });
 }
 
 #[cfg(test)]

@@ -4,6 +4,7 @@
 //! episode is kept when it saw some semantics and explored more than 4,000 cells; it is written
 //! as one safetensors file when it ends.
 
+use crate::schedule::agent_batches;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -68,50 +69,53 @@ pub fn snapshot_peanut_maps(
         Stepping,
     >,
 ) {
-    agents.par_iter_mut().for_each(
-        |(peanut, episode, odometry, frame, pose, maps, mut snapshots)| {
-            let n = odometry.steps + 1;
-            if !peanut.collect || n % SNAPSHOT_EVERY != 0 || n > SNAPSHOT_EVERY * SNAPSHOTS {
-                return;
-            }
-            let (obstacle, explored, visited, semantic) = maps;
-            let layers = MapLayers {
-                obstacle: &obstacle.0,
-                explored: &explored.0,
-                visited: &visited.line,
-                semantic,
-            };
-            let agent = frame.0.cell_of(pose.position);
-            snapshots
-                .0
-                .push((input_window(agent), input_channels(layers, agent)));
-            if n < SNAPSHOT_EVERY * SNAPSHOTS {
-                return;
-            }
-            let id = episode.spec.key.id();
-            let snaps = std::mem::take(&mut snapshots.0);
-            let saw_semantics = snaps.iter().any(|(_, input)| {
-                let plane = INPUT_SIDE * INPUT_SIDE;
-                input[4 * plane..].iter().any(|&v| v > 0)
-            });
-            let mut explored_cells = 0usize;
-            if let Some(b) = explored.bounds() {
-                let w = b.window();
-                explored
+    agents
+        .par_iter_mut()
+        .batching_strategy(agent_batches())
+        .for_each(
+            |(peanut, episode, odometry, frame, pose, maps, mut snapshots)| {
+                let n = odometry.steps + 1;
+                if !peanut.collect || n % SNAPSHOT_EVERY != 0 || n > SNAPSHOT_EVERY * SNAPSHOTS {
+                    return;
+                }
+                let (obstacle, explored, visited, semantic) = maps;
+                let layers = MapLayers {
+                    obstacle: &obstacle.0,
+                    explored: &explored.0,
+                    visited: &visited.line,
+                    semantic,
+                };
+                let agent = frame.0.cell_of(pose.position);
+                snapshots
                     .0
-                    .for_each_set_in(w.r0, w.r0 + w.rows, w.c0, w.c0 + w.cols, |_| {
-                        explored_cells += 1
-                    });
-            }
-            if !saw_semantics || explored_cells <= MIN_EXPLORED_CELLS {
-                return;
-            }
-            if let Err(e) = write_samples(&collection.dir, episode, &snaps, semantic) {
-                let mut errors = collection.errors.lock().expect("collection errors");
-                errors.push(format!("episode {id}: {e}"));
-            }
-        },
-    );
+                    .push((input_window(agent), input_channels(layers, agent)));
+                if n < SNAPSHOT_EVERY * SNAPSHOTS {
+                    return;
+                }
+                let id = episode.spec.key.id();
+                let snaps = std::mem::take(&mut snapshots.0);
+                let saw_semantics = snaps.iter().any(|(_, input)| {
+                    let plane = INPUT_SIDE * INPUT_SIDE;
+                    input[4 * plane..].iter().any(|&v| v > 0)
+                });
+                let mut explored_cells = 0usize;
+                if let Some(b) = explored.bounds() {
+                    let w = b.window();
+                    explored
+                        .0
+                        .for_each_set_in(w.r0, w.r0 + w.rows, w.c0, w.c0 + w.cols, |_| {
+                            explored_cells += 1
+                        });
+                }
+                if !saw_semantics || explored_cells <= MIN_EXPLORED_CELLS {
+                    return;
+                }
+                if let Err(e) = write_samples(&collection.dir, episode, &snaps, semantic) {
+                    let mut errors = collection.errors.lock().expect("collection errors");
+                    errors.push(format!("episode {id}: {e}"));
+                }
+            },
+        );
 }
 
 /// Writes an episode's inputs and targets (`input` U8 [n, 13, 60, 60], `target` U8 [n, 6,

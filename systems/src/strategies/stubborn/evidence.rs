@@ -1,5 +1,6 @@
 //! Stubborn's goal evidence (Map), its classifier files and training labels.
 
+use crate::schedule::agent_batches;
 use std::sync::{Arc, Mutex, OnceLock};
 
 use bevy_ecs::prelude::*;
@@ -59,6 +60,7 @@ pub fn accumulate_stubborn_evidence(
 ) {
     agents
         .par_iter_mut()
+        .batching_strategy(agent_batches())
         .for_each(|(episode, detections, scratch, mut evidence)| {
             let target = episode.spec.category;
             let frame_max = detections
