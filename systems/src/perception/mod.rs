@@ -46,31 +46,40 @@ fn instance_stats(
     depth: Option<&[f32]>,
 ) -> Vec<(u32, u32, f32, u32, [u32; 4])> {
     let mut stats: Vec<(u32, u32, f32, u32, [u32; 4])> = Vec::new();
-    let w = rig.width;
-    for (k, &id) in semantic.iter().enumerate() {
-        if id == 0 {
-            continue;
-        }
-        let (u, v) = (k as u32 % w, k as u32 / w);
-        let slot = match stats.binary_search_by_key(&id, |s| s.0) {
-            Ok(i) => i,
-            Err(i) => {
-                stats.insert(i, (id, 0, 0.0, 0, [u, v, u + 1, v + 1]));
-                i
+    let w = rig.width as usize;
+    // The slot of the id seen last: along a row an instance's pixels come in runs.
+    let mut last = (0u32, 0usize);
+    for (v, row) in semantic.chunks(w).enumerate() {
+        for (u, &id) in row.iter().enumerate() {
+            if id == 0 {
+                continue;
             }
-        };
-        let s = &mut stats[slot];
-        s.1 += 1;
-        if let Some(d) = depth.map(|d| d[k]).filter(|&d| d > 0.0) {
-            s.2 += d;
-            s.3 += 1;
+            let (k, u, v) = (v * w + u, u as u32, v as u32);
+            let slot = if last.0 == id {
+                last.1
+            } else {
+                match stats.binary_search_by_key(&id, |s| s.0) {
+                    Ok(i) => i,
+                    Err(i) => {
+                        stats.insert(i, (id, 0, 0.0, 0, [u, v, u + 1, v + 1]));
+                        i
+                    }
+                }
+            };
+            last = (id, slot);
+            let s = &mut stats[slot];
+            s.1 += 1;
+            if let Some(d) = depth.map(|d| d[k]).filter(|&d| d > 0.0) {
+                s.2 += d;
+                s.3 += 1;
+            }
+            s.4 = [
+                s.4[0].min(u),
+                s.4[1].min(v),
+                s.4[2].max(u + 1),
+                s.4[3].max(v + 1),
+            ];
         }
-        s.4 = [
-            s.4[0].min(u),
-            s.4[1].min(v),
-            s.4[2].max(u + 1),
-            s.4[3].max(v + 1),
-        ];
     }
     stats
 }
@@ -280,6 +289,54 @@ mod tests {
     use super::*;
     use ferret_components::perception::Recall;
     use rand::SeedableRng;
+
+    /// The per-instance statistics match a plain map over every pixel (counts, depth sums to
+    /// the bit, valid depths, boxes) on frames of interleaved runs, with gaps and missing
+    /// depths, where the id seen last changes often.
+    #[test]
+    fn instance_stats_count_what_a_pixel_by_pixel_map_counts() {
+        use rand::Rng;
+        let rig = CameraRig::FAST;
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..20 {
+            let (mut sem, mut depth) = (Vec::new(), Vec::new());
+            while sem.len() < rig.pixels() {
+                let id = rng.random_range(0..9u32);
+                for _ in 0..rng.random_range(1..40) {
+                    sem.push(id);
+                    depth.push(if rng.random_bool(0.1) {
+                        0.0
+                    } else {
+                        rng.random_range(0.5..5.0)
+                    });
+                }
+            }
+            sem.truncate(rig.pixels());
+            depth.truncate(rig.pixels());
+            let mut want: std::collections::BTreeMap<u32, (u32, f32, u32, [u32; 4])> =
+                Default::default();
+            for (k, &id) in sem.iter().enumerate().filter(|p| *p.1 != 0) {
+                let (u, v) = (k as u32 % rig.width, k as u32 / rig.width);
+                let s = want.entry(id).or_insert((0, 0.0, 0, [u, v, u + 1, v + 1]));
+                s.0 += 1;
+                if depth[k] > 0.0 {
+                    s.1 += depth[k];
+                    s.2 += 1;
+                }
+                s.3 = [
+                    s.3[0].min(u),
+                    s.3[1].min(v),
+                    s.3[2].max(u + 1),
+                    s.3[3].max(v + 1),
+                ];
+            }
+            let want: Vec<_> = want
+                .into_iter()
+                .map(|(id, s)| (id, s.0, s.1, s.2, s.3))
+                .collect();
+            assert_eq!(instance_stats(&rig, &sem, Some(&depth)), want);
+        }
+    }
 
     /// A 160 × 120 frame: a sofa (id 1) covering a 40 × 30 block at 2 m, a picture (id 2) at 3 m,
     /// a small plant (id 3, 4 × 4 px) at 1 m.
