@@ -35,9 +35,10 @@ const MARGIN_REL: f32 = 1e-5;
 const GRAZE_M: f32 = 1e-3;
 /// Corners closer to the camera plane than this (m) make a box span every column.
 const NEAR_PLANE_M: f32 = 1e-3;
-/// The prim of a pixel the column analysis leaves to the reference. Hits travel as plain
-/// `(prim, distance)` pairs rather than `Option`s: a 12-byte `Option` written field by field
-/// and read back whole stalled the store buffer, a fifth of the caster's time under `perf`.
+/// The prim of a pixel the column analysis leaves to the reference. Hits leave the analysis
+/// as plain `(prim, distance)` pairs (a packet's in two lane arrays), so no `Option` sits in
+/// memory on the per-pixel path; [`RayCaster::decided_or_reference`] builds the one the sink
+/// takes.
 const UNDECIDED: u32 = u32::MAX;
 
 /// A box's part in a column: the lower bound of `s0` the column's candidates are ordered by,
@@ -166,11 +167,7 @@ impl RayCaster {
                         self.resolve_packet(spans, &rows[v..v + LANES], side, eye, &rays, max_m);
                     for l in 0..LANES {
                         let dir = rays.dir(l);
-                        let hit = if prims[l] != UNDECIDED {
-                            Some((prims[l], ts[l]))
-                        } else {
-                            self.cast_distance(eye, dir, max_m)
-                        };
+                        let hit = self.decided_or_reference((prims[l], ts[l]), eye, dir, max_m);
                         pixel.pixel((v + l) * w + u, dir, hit);
                     }
                     v += LANES;
@@ -182,15 +179,28 @@ impl RayCaster {
                 } else {
                     &down[..]
                 };
-                let (prim, t) = self.resolve_row(spans, rows[v], (eye, dir, recip), max_m);
-                let hit = if prim != UNDECIDED {
-                    Some((prim, t))
-                } else {
-                    self.cast_distance(eye, dir, max_m)
-                };
+                let decided = self.resolve_row(spans, rows[v], (eye, dir, recip), max_m);
+                let hit = self.decided_or_reference(decided, eye, dir, max_m);
                 pixel.pixel(v * w + u, dir, hit);
                 v += 1;
             }
+        }
+    }
+
+    /// The pixel's hit: the column analysis' `(prim, distance (m))` when it decided, the
+    /// reference BVH's cast of the same ray when it left the pixel [`UNDECIDED`].
+    #[inline(always)]
+    fn decided_or_reference(
+        &self,
+        (prim, t): (u32, f32),
+        eye: Vec3,
+        dir: Vec3,
+        max_m: f32,
+    ) -> Option<(u32, f32)> {
+        if prim != UNDECIDED {
+            Some((prim, t))
+        } else {
+            self.cast_distance(eye, dir, max_m)
         }
     }
 
