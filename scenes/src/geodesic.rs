@@ -658,6 +658,28 @@ fn unpad<T: Copy>(padded: &[T], width: usize, depth: usize, out: &mut [T]) {
     }
 }
 
+/// The rows and columns (row-major, `width` wide) between which `field` has finite values,
+/// or `None` if it has none.
+fn finite_bounds(
+    width: usize,
+    depth: usize,
+    field: &[f32],
+) -> Option<(std::ops::Range<usize>, std::ops::Range<usize>)> {
+    let (mut rows, mut cols) = (usize::MAX..0, usize::MAX..0);
+    for (j, row) in field.chunks(width).take(depth).enumerate() {
+        // Most rows hold none, which one vectorised pass tells.
+        if !row.iter().fold(false, |any, v| any | v.is_finite()) {
+            continue;
+        }
+        if let Some(first) = row.iter().position(|v| v.is_finite()) {
+            let last = row.iter().rposition(|v| v.is_finite()).unwrap_or(first);
+            rows = rows.start.min(j)..j + 1;
+            cols = cols.start.min(first)..cols.end.max(last + 1);
+        }
+    }
+    (!rows.is_empty()).then_some((rows, cols))
+}
+
 /// Brings a field [`march_from`] made over `before` up to date for `after`, a passable mask
 /// that only lost cells where the field has distances: the cells whose distance came (through
 /// their upwind neighbours) from a lost cell are marched again, from the cells around them
@@ -689,6 +711,12 @@ fn repair_on(
 ) -> bool {
     let stride = width + 2 * PAD;
     let n = stride * (depth + 2 * PAD);
+    // Every cell a repair can lose, find gained next to a distance or start its front from
+    // lies within one cell of the old distances' bounds: only the passable mask is read
+    // beyond them (a planner's field covers a small part of its window).
+    let Some((rows, cols)) = finite_bounds(width, depth, field) else {
+        return true;
+    };
     let Grids {
         tentative,
         settled,
@@ -698,19 +726,37 @@ fn repair_on(
     // The old distances, and the distances kept (a lost cell's is cleared when found).
     let was = filled(was, n, f32::INFINITY);
     let settled = filled(settled, n, f32::INFINITY);
-    let tentative = filled(tentative, n, f32::NEG_INFINITY);
     let lost = filled(lost, n, false);
+    // Open cells take a distance (+∞), closed ones never (−∞), the padding included.
+    let tentative = filled(tentative, n, f32::NEG_INFINITY);
+    for j in 0..depth {
+        let row = (j + PAD) * stride + PAD;
+        let open = &after[j * width..(j + 1) * width];
+        for (t, &open) in tentative[row..row + width].iter_mut().zip(open) {
+            *t = if open {
+                f32::INFINITY
+            } else {
+                f32::NEG_INFINITY
+            };
+        }
+    }
     let mut queue = Vec::new();
     // Branch-free per cell (the passable pattern is what a branch would mispredict on).
-    for j in 0..depth {
-        let (row, cells) = ((j + PAD) * stride + PAD, j * width..(j + 1) * width);
+    for j in rows.clone() {
+        let (row, cells) = (
+            (j + PAD) * stride + PAD,
+            j * width + cols.start..j * width + cols.end,
+        );
         let (open, old) = (&after[cells.clone()], &field[cells]);
-        let rows = was[row..row + width]
+        let span = row + cols.start..row + cols.end;
+        let grids_row = was[span.clone()]
             .iter_mut()
-            .zip(&mut settled[row..row + width])
-            .zip(&mut tentative[row..row + width])
-            .zip(&mut lost[row..row + width]);
-        for ((((was, settled), tentative), lost), (&open, &v)) in rows.zip(open.iter().zip(old)) {
+            .zip(&mut settled[span.clone()])
+            .zip(&mut tentative[span.clone()])
+            .zip(&mut lost[span.clone()]);
+        for ((((was, settled), tentative), lost), (&open, &v)) in
+            grids_row.zip(open.iter().zip(old))
+        {
             *was = v;
             // Kept distances are settled already: −∞ in `tentative` like closed cells.
             *tentative = if open & !v.is_finite() {
@@ -721,19 +767,24 @@ fn repair_on(
             *settled = if open { v } else { f32::INFINITY };
             *lost = !open & v.is_finite();
         }
-        for (i, &lost) in lost[row..row + width].iter().enumerate() {
+        for (i, &lost) in lost[span.clone()].iter().enumerate() {
             if lost {
-                queue.push(row + i);
+                queue.push(span.start + i);
             }
         }
     }
-    for j in 0..depth {
-        let cells = j * width..(j + 1) * width;
+    // One cell around the bounds, clamped to the grid.
+    let (near_rows, near_cols) = (
+        rows.start.saturating_sub(1)..(rows.end + 1).min(depth),
+        cols.start.saturating_sub(1)..(cols.end + 1).min(width),
+    );
+    for j in near_rows.clone() {
+        let cells = j * width + near_cols.start..j * width + near_cols.end;
         let gained = after[cells.clone()].iter().zip(&before[cells]);
         for (i, (&a, &b)) in gained.enumerate() {
             // Rarely true; `&&` would branch on the passable pattern.
             if a & !b {
-                let kp = (j + PAD) * stride + i + PAD;
+                let kp = (j + PAD) * stride + near_cols.start + i + PAD;
                 if [kp - 1, kp + 1, kp - stride, kp + stride]
                     .iter()
                     .any(|&m| was[m].is_finite())
@@ -783,11 +834,12 @@ fn repair_on(
     // The new front: every open cell next to a kept distance, found branch-free a row at a
     // time (the pattern follows the map) and queued in index order.
     let mut front = BucketFront::new(h);
-    let mut on_front = vec![false; width];
-    for j in PAD..depth + PAD {
-        let row = j * stride + PAD;
-        let near = |k: usize| &settled[k..k + width];
-        let cells = tentative[row..row + width]
+    let span = near_cols.len();
+    let mut on_front = vec![false; span];
+    for j in near_rows.start + PAD..near_rows.end + PAD {
+        let row = j * stride + PAD + near_cols.start;
+        let near = |k: usize| &settled[k..k + span];
+        let cells = tentative[row..row + span]
             .iter()
             .zip(near(row - 1).iter().zip(near(row + 1)))
             .zip(near(row - stride).iter().zip(near(row + stride)));
@@ -1235,6 +1287,29 @@ mod tests {
             discounted_argmax(&gain, &part, 100.0),
             discounted_argmax(&gain, &whole, 100.0)
         );
+    }
+
+    #[test]
+    fn a_repair_scans_only_the_bounds_of_the_old_distances() {
+        let (w, d) = (12usize, 9usize);
+        let mut field = vec![f32::INFINITY; w * d];
+        assert_eq!(finite_bounds(w, d, &field), None);
+        // No distance: nothing to repair, whatever the masks.
+        let (open, closed) = (vec![true; w * d], vec![false; w * d]);
+        assert!(repair_field(
+            w,
+            d,
+            1.0,
+            &closed,
+            &open,
+            &mut field,
+            Until::Done
+        ));
+        assert!(field.iter().all(|v| v.is_infinite()));
+        field[2 * w + 7] = 1.0;
+        field[5 * w + 3] = 2.0;
+        field[5 * w + 11] = 3.0;
+        assert_eq!(finite_bounds(w, d, &field), Some((2..6, 3..12)));
     }
 
     #[test]
