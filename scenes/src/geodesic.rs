@@ -1313,6 +1313,47 @@ mod tests {
     }
 
     #[test]
+    fn a_repair_looks_one_cell_past_the_old_distances() {
+        // A corridor along the middle of three rows, marched from its west end to 2 past x = 5.
+        let (w, d) = (20usize, 3usize);
+        let pass: Vec<bool> = (0..w * d).map(|k| k / w == 1).collect();
+        let past = |margin| Until::Past {
+            cell: w + 5,
+            margin,
+        };
+        let field = march_from(w, d, 1.0, &pass, &[(w, 0.0)], past(2.0));
+        assert!(field[w + 7].is_finite() && field[w + 8].is_infinite());
+        // Marched further, the repair starts from the open cell beyond the last distance.
+        let mut further = field.clone();
+        assert!(repair_field(
+            w,
+            d,
+            1.0,
+            &pass,
+            &pass,
+            &mut further,
+            past(6.0)
+        ));
+        for i in 0..=11 {
+            assert_eq!(further[w + i], i as f32, "cell {i}");
+        }
+        // A cell gained beside a distance, in a row with none, could shorten paths.
+        let mut gained = pass.clone();
+        gained[3] = true;
+        let mut kept = field.clone();
+        assert!(!repair_field(
+            w,
+            d,
+            1.0,
+            &pass,
+            &gained,
+            &mut kept,
+            past(2.0)
+        ));
+        assert_eq!(kept, field);
+    }
+
+    #[test]
     fn a_repaired_field_matches_a_fresh_march_after_cells_are_lost() {
         let (w, d, before, seeds) = rooms();
         let agent = 80 * w + 100;
