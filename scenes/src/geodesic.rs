@@ -666,16 +666,18 @@ fn finite_bounds(
     field: &[f32],
 ) -> Option<(std::ops::Range<usize>, std::ops::Range<usize>)> {
     let (mut rows, mut cols) = (usize::MAX..0, usize::MAX..0);
+    let finite = |v: &f32| v.is_finite();
     for (j, row) in field.chunks(width).take(depth).enumerate() {
-        // Most rows hold none, which one vectorised pass tells.
-        if !row.iter().fold(false, |any, v| any | v.is_finite()) {
+        // Most rows hold none, which one vectorised pass tells before any search.
+        if !row.iter().fold(false, |any, v| any | finite(v)) {
             continue;
         }
-        if let Some(first) = row.iter().position(|v| v.is_finite()) {
-            let last = row.iter().rposition(|v| v.is_finite()).unwrap_or(first);
-            rows = rows.start.min(j)..j + 1;
-            cols = cols.start.min(first)..cols.end.max(last + 1);
-        }
+        let (Some(first), Some(last)) = (row.iter().position(finite), row.iter().rposition(finite))
+        else {
+            continue;
+        };
+        rows = rows.start.min(j)..j + 1;
+        cols = cols.start.min(first)..cols.end.max(last + 1);
     }
     (!rows.is_empty()).then_some((rows, cols))
 }
