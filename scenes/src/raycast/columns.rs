@@ -37,8 +37,7 @@ const GRAZE_M: f32 = 1e-3;
 const NEAR_PLANE_M: f32 = 1e-3;
 /// The prim of a pixel the column analysis leaves to the reference. Hits leave the analysis
 /// as plain `(prim, distance)` pairs (a packet's in two lane arrays), so no `Option` sits in
-/// memory on the per-pixel path; [`RayCaster::decided_or_reference`] builds the one the sink
-/// takes.
+/// memory on the per-pixel path; [`RayCaster::emit`] builds the one the sink takes.
 const UNDECIDED: u32 = u32::MAX;
 
 /// A box's part in a column: the lower bound of `s0` the column's candidates are ordered by,
@@ -80,6 +79,11 @@ struct Scratch {
     rows: Vec<(f32, f32)>,
     /// Per row: `up · y`, the vertical part of its rays' unnormalised directions.
     lifts: Vec<Vec3>,
+    /// The same rows as lanes: the lifts' x, y, z and the slopes' inverses, one array each,
+    /// so eight rows load as one vector. Built from scalars in a helper (`array::from_fn`,
+    /// not inlined), the vector was written by eight narrow stores and read by one wide load
+    /// per packet — a failed store-to-load forward each, about a fifth of a frame.
+    lanes: [Vec<f32>; 4],
 }
 
 thread_local! {
@@ -135,15 +139,21 @@ impl RayCaster {
             wanted_up,
             rows,
             lifts,
+            lanes,
             ..
         } = scratch;
         rows.clear();
         lifts.clear();
+        lanes.iter_mut().for_each(Vec::clear);
         for v in 0..h {
             let y = (cy - (v as f32 + 0.5)) / f;
             let slope = up.y * y;
-            rows.push((slope, if slope == 0.0 { 0.0 } else { 1.0 / slope }));
-            lifts.push(up * y);
+            let (inv, lift) = (if slope == 0.0 { 0.0 } else { 1.0 / slope }, up * y);
+            rows.push((slope, inv));
+            lifts.push(lift);
+            for (lane, value) in lanes.iter_mut().zip([lift.x, lift.y, lift.z, inv]) {
+                lane.push(value);
+            }
         }
         for u in 0..w {
             let x = (u as f32 + 0.5 - cx) / f;
@@ -210,13 +220,24 @@ impl RayCaster {
                 }
                 if packet {
                     let spans = if side { &up_spans[..] } else { &down[..] };
-                    let rays = Packet::new(g, &lifts[v..v + LANES]);
-                    let (prims, ts) =
-                        self.resolve_packet(spans, &rows[v..v + LANES], side, eye, &rays, max_m);
+                    let lift = [
+                        lanes_at(&lanes[0], v),
+                        lanes_at(&lanes[1], v),
+                        lanes_at(&lanes[2], v),
+                    ];
+                    let rays = Packet::new(g, lift);
+                    let hits = self.resolve_packet(
+                        spans,
+                        (&rows[v..v + LANES], lanes_at(&lanes[3], v)),
+                        side,
+                        eye,
+                        &rays,
+                        max_m,
+                    );
                     for l in 0..LANES {
                         let dir = rays.dir(l);
-                        let hit = self.decided_or_reference((prims[l], ts[l]), eye, dir, max_m);
-                        pixel.pixel((v + l) * w + u, dir, hit);
+                        let k = (v + l) * w + u;
+                        self.emit(pixel, k, (hits.0[l], hits.1[l]), (eye, dir, max_m));
                     }
                     v += LANES;
                     continue;
@@ -232,27 +253,28 @@ impl RayCaster {
                     &down[..]
                 };
                 let decided = self.resolve_row(spans, rows[v], (eye, dir, recip), max_m);
-                let hit = self.decided_or_reference(decided, eye, dir, max_m);
-                pixel.pixel(v * w + u, dir, hit);
+                self.emit(pixel, v * w + u, decided, (eye, dir, max_m));
                 v += 1;
             }
         }
     }
 
-    /// The pixel's hit: the column analysis' `(prim, distance (m))` when it decided, the
-    /// reference BVH's cast of the same ray when it left the pixel [`UNDECIDED`].
+    /// Hands pixel `k` its hit: the column analysis' `(prim, distance (m))` when it decided,
+    /// the reference BVH's cast of the same ray when it left the pixel [`UNDECIDED`]. The sink
+    /// is called in each branch so a decided hit reaches it in registers; through one call
+    /// after the branch, the `Option` sat on the stack, stored whole and read in part.
     #[inline(always)]
-    fn decided_or_reference(
+    fn emit(
         &self,
+        pixel: &mut impl PixelSink,
+        k: usize,
         (prim, t): (u32, f32),
-        eye: Vec3,
-        dir: Vec3,
-        max_m: f32,
-    ) -> Option<(u32, f32)> {
+        (eye, dir, max_m): (Vec3, Vec3, f32),
+    ) {
         if prim != UNDECIDED {
-            Some((prim, t))
+            pixel.pixel(k, dir, Some((prim, t)));
         } else {
-            self.cast_distance(eye, dir, max_m)
+            pixel.pixel(k, dir, self.cast_distance(eye, dir, max_m));
         }
     }
 
@@ -306,13 +328,12 @@ impl RayCaster {
     fn resolve_packet(
         &self,
         spans: &[Span],
-        rows: &[(f32, f32)],
+        (rows, inv): (&[(f32, f32)], f32x8),
         up: bool,
         eye: Vec3,
         rays: &Packet,
         max_m: f32,
     ) -> ([u32; LANES], [f32; LANES]) {
-        let inv = f32x8::new(std::array::from_fn(|l| rows[l].1));
         let (zero, inf) = (f32x8::splat(0.0), f32x8::splat(f32::INFINITY));
         let (mut best, mut second) = (inf, inf);
         let mut best_at = f32x8::splat(-1.0);
@@ -431,14 +452,14 @@ struct Packet {
 }
 
 impl Packet {
-    /// The rays `g + lift` (the column's horizontal part plus each row's vertical part).
+    /// The rays `g + lift` (the column's horizontal part plus each row's vertical part, its
+    /// x, y, z lanes).
     #[inline]
-    fn new(g: Vec3, lifts: &[Vec3]) -> Packet {
-        let lane = |k: usize| f32x8::new(std::array::from_fn(|l| lifts[l][k]));
+    fn new(g: Vec3, [lx, ly, lz]: [f32x8; 3]) -> Packet {
         let (x, y, z) = (
-            f32x8::splat(g.x) + lane(0),
-            f32x8::splat(g.y) + lane(1),
-            f32x8::splat(g.z) + lane(2),
+            f32x8::splat(g.x) + lx,
+            f32x8::splat(g.y) + ly,
+            f32x8::splat(g.z) + lz,
         );
         // glam: `length` = sqrt((x·x + y·y) + z·z), `normalize` = self × (1 / length).
         let len = (x * x + y * y + z * z).sqrt();
@@ -459,6 +480,13 @@ impl Packet {
     fn dir(&self, l: usize) -> Vec3 {
         Vec3::new(self.lanes[0][l], self.lanes[1][l], self.lanes[2][l])
     }
+}
+
+/// Lanes `v..v + 8` of a per-row array, as one vector.
+#[inline(always)]
+fn lanes_at(values: &[f32], v: usize) -> f32x8 {
+    let lanes: [f32; LANES] = values[v..v + LANES].try_into().expect("eight rows");
+    f32x8::new(lanes)
 }
 
 /// Whether the chosen box's exact hit `(enter, leave)` (m along the unit ray; `recip` converts
