@@ -336,7 +336,9 @@ impl RayCaster {
     ) -> ([u32; LANES], [f32; LANES]) {
         let (zero, inf) = (f32x8::splat(0.0), f32x8::splat(f32::INFINITY));
         let (mut best, mut second) = (inf, inf);
-        let mut best_at = f32x8::splat(-1.0);
+        // The chosen prims' bits ride in float lanes, so no lane index is read back and looked
+        // up after the walk (a dependent load per lane).
+        let mut best_prim = f32x8::splat(f32::from_bits(UNDECIDED));
         let mut stop = spans.len();
         for (i, sp) in spans.iter().enumerate() {
             // Every lane has its best nearer than this span can start.
@@ -352,17 +354,11 @@ impl RayCaster {
             let lo = lo.max(zero);
             let better = valid & lo.simd_lt(best);
             second = better.select(best, valid.select(second.min(lo), second));
-            best_at = better.select(f32x8::splat(i as f32), best_at);
+            best_prim = better.select(f32x8::splat(f32::from_bits(sp.prim)), best_prim);
             best = better.select(lo, best);
         }
-        let best_at = best_at.to_array();
+        let chosen = best_prim.to_bits().to_array();
         let (second, recip) = (second.to_array(), rays.recip.to_array());
-        let mut chosen = [UNDECIDED; LANES];
-        for l in 0..LANES {
-            if best_at[l] >= 0.0 {
-                chosen[l] = spans[best_at[l] as usize].prim;
-            }
-        }
         // Adjacent rows mostly hit the same box: then one cast of all eight lanes.
         let mut exact = [None; LANES];
         let shared = chosen[0] != UNDECIDED && chosen.iter().all(|&c| c == chosen[0]);
