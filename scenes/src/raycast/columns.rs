@@ -77,12 +77,11 @@ struct Scratch {
     wanted_up: Vec<Span>,
     /// Per row: the slope of its rays (height per unit `s`) and its inverse (0 when level).
     rows: Vec<(f32, f32)>,
-    /// Per row: `up · y`, the vertical part of its rays' unnormalised directions.
-    lifts: Vec<Vec3>,
-    /// The same rows as lanes: the lifts' x, y, z and the slopes' inverses, one array each,
-    /// so eight rows load as one vector. Built from scalars in a helper (`array::from_fn`,
-    /// not inlined), the vector was written by eight narrow stores and read by one wide load
-    /// per packet — a failed store-to-load forward each, about a fifth of a frame.
+    /// Per row, one array each: the x, y, z of `up · y` (the vertical part of its rays'
+    /// unnormalised directions) and the slope's inverse, so eight rows load as one vector.
+    /// Built per packet from scalars in a helper (`array::from_fn`, not inlined), the vector
+    /// was eight narrow stores read by one wide load — a failed store-to-load forward each,
+    /// about a fifth of a frame.
     lanes: [Vec<f32>; 4],
 }
 
@@ -138,19 +137,16 @@ impl RayCaster {
             wanted_down,
             wanted_up,
             rows,
-            lifts,
             lanes,
             ..
         } = scratch;
         rows.clear();
-        lifts.clear();
         lanes.iter_mut().for_each(Vec::clear);
         for v in 0..h {
             let y = (cy - (v as f32 + 0.5)) / f;
             let slope = up.y * y;
             let (inv, lift) = (if slope == 0.0 { 0.0 } else { 1.0 / slope }, up * y);
             rows.push((slope, inv));
-            lifts.push(lift);
             for (lane, value) in lanes.iter_mut().zip([lift.x, lift.y, lift.z, inv]) {
                 lane.push(value);
             }
@@ -201,7 +197,7 @@ impl RayCaster {
             // The ray of row `v` of this column: unit direction and inverse raw length.
             let ray = |v: usize| {
                 // Bit for bit `forward + right * x + up * y`, evaluated left to right.
-                let dir_raw = g + lifts[v];
+                let dir_raw = g + Vec3::new(lanes[0][v], lanes[1][v], lanes[2][v]);
                 // `normalize` is exactly this; the inverse length is needed below.
                 let recip = 1.0 / dir_raw.length();
                 (dir_raw * recip, recip)
